@@ -1,0 +1,20 @@
+//! The CLI's error: one variant per library crate, plus bad arguments.
+
+/// Why a `dexwm` command failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// Reading or writing data.
+    #[error(transparent)]
+    Data(#[from] dexwm_data::DataError),
+    /// Arguments that parse but make no sense together.
+    #[error("{0}")]
+    Usage(String),
+    /// Writing an output file.
+    #[error("{path}: {reason}")]
+    Output {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+}

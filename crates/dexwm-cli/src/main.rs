@@ -1,0 +1,86 @@
+//! `dexwm`: the command-line front of the dexwm crates. Each subcommand is a
+//! thin module over library calls; errors are printed with their context and
+//! turn into a non-zero exit code, never a panic.
+
+mod error;
+mod inspect;
+mod render;
+
+use clap::{Parser, Subcommand};
+use error::CliError;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Cross-embodiment particle world models for dexterous hands.
+#[derive(Parser)]
+#[command(name = "dexwm", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the episodes of a dataset: hands, tasks, domains, counts and step ranges.
+    Inspect {
+        /// A dexwm `.mcap` dataset.
+        file: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write one step of an episode as PLY.
+    Export {
+        /// A dexwm `.mcap` dataset.
+        file: PathBuf,
+        /// Episode index.
+        #[arg(long, default_value_t = 0)]
+        episode: usize,
+        /// Step index (negative counts from the end).
+        #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+        step: i64,
+        /// Which particles: the object, the hand, or both (with a `group` property: 0 object, 1 hand).
+        #[arg(long, value_enum, default_value_t = inspect::Which::Object)]
+        which: inspect::Which,
+        /// Write ASCII PLY instead of binary.
+        #[arg(long)]
+        ascii: bool,
+        /// Output `.ply` file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw an episode's hand and object particles (top and side views, colour by time) as PNG.
+    Render {
+        /// A dexwm `.mcap` dataset.
+        file: PathBuf,
+        /// Episode index.
+        #[arg(long, default_value_t = 0)]
+        episode: usize,
+        /// Output `.png` file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Image width in pixels (height is half of it).
+        #[arg(long, default_value_t = 1200)]
+        width: u32,
+    },
+}
+
+fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Inspect { file, json } => inspect::inspect(&file, json),
+        Command::Export { file, episode, step, which, ascii, out } => {
+            inspect::export(&file, episode, step, which, ascii, &out)
+        }
+        Command::Render { file, episode, out, width } => render::render_episode(&file, episode, &out, width),
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("dexwm: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,131 @@
+//! `dexwm inspect`, `export` and `render` on a dataset written through
+//! dexwm-data, and their refusal of bad input.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_data::{DatasetWriter, Domain, EpisodeInfo, StepRecord, Task, read_ply};
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn dexwm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn write_dataset(path: &Path) {
+    let mut w = DatasetWriter::create(path).unwrap();
+    for (e, hand) in ["leap", "leap", "ability"].iter().enumerate() {
+        w.begin_episode(EpisodeInfo {
+            hand: hand.to_string(),
+            task: if e < 2 { Task::Pushing } else { Task::Reshaping },
+            domain: Domain::Sim,
+            joint_names: vec!["a".into(), "b".into()],
+            n_hand: 4,
+            n_object: 6,
+            object_correspondence: true,
+            step_dt: 0.1,
+            seed: e as u64,
+            params: serde_json::json!({}),
+        })
+        .unwrap();
+        for t in 0..5 {
+            let s = t as f32 * 0.01;
+            let hand: Vec<[f32; 3]> = (0..4).map(|i| [s, i as f32 * 0.01, 0.05]).collect();
+            let object: Vec<[f32; 3]> = (0..6).map(|i| [i as f32 * 0.01 + s, 0.0, 0.0]).collect();
+            let pa = vec![[0.01, 0.0, 0.0]; 4];
+            w.write_step(&StepRecord {
+                hand: &hand,
+                object: &object,
+                q: &[s, 0.0],
+                u: &[0.01, 0.0],
+                particle_action: &pa,
+            })
+            .unwrap();
+        }
+        w.end_episode().unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn inspect_lists_runs_and_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("d.mcap");
+    write_dataset(&file);
+    let o = dexwm(&["inspect", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("3 episodes"), "{t}");
+    assert!(
+        t.lines().any(|l| l.starts_with("leap") && l.contains("pushing") && l.split_whitespace().nth(3) == Some("2")),
+        "{t}"
+    );
+    let o = dexwm(&["inspect", "--json", file.to_str().unwrap()]);
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(doc["episodes"].as_array().unwrap().len(), 3);
+    assert_eq!(doc["episodes"][2]["info"]["task"], "reshaping");
+    assert_eq!(doc["episodes"][1]["steps"], 5);
+}
+
+#[test]
+fn export_writes_the_requested_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("d.mcap");
+    write_dataset(&file);
+    let out = dir.path().join("s.ply");
+    let o =
+        dexwm(&["export", file.to_str().unwrap(), "--episode", "1", "--step", "-1", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let cloud = read_ply(&out).unwrap();
+    assert_eq!(cloud.points.len(), 6);
+    assert_eq!(cloud.points[0], [0.04, 0.0, 0.0]);
+    let o = dexwm(&["export", file.to_str().unwrap(), "--which", "both", "--ascii", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let cloud = read_ply(&out).unwrap();
+    assert_eq!(cloud.points.len(), 10);
+    assert_eq!(cloud.property("group").unwrap().iter().sum::<f32>(), 4.0);
+    let o = dexwm(&["export", file.to_str().unwrap(), "--step", "5", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("step 5 is out of range"), "{}", text(&o));
+}
+
+#[test]
+fn render_writes_a_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("d.mcap");
+    write_dataset(&file);
+    let out = dir.path().join("e.png");
+    let o =
+        dexwm(&["render", file.to_str().unwrap(), "--episode", "2", "--out", out.to_str().unwrap(), "--width", "400"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let png = std::fs::read(&out).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // IHDR holds width and height, big-endian, at bytes 16..24.
+    assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 400);
+    assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 200);
+}
+
+#[test]
+fn bad_files_give_an_error_and_exit_code_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let garbage = dir.path().join("garbage.mcap");
+    std::fs::write(&garbage, b"\x89MCAP0\r\n\xff\xff\xff").unwrap();
+    for args in [
+        vec!["inspect", garbage.to_str().unwrap()],
+        vec!["inspect", "/nonexistent/x.mcap"],
+        vec!["render", garbage.to_str().unwrap(), "--out", "/tmp/never.png"],
+    ] {
+        let o = dexwm(&args);
+        let t = text(&o);
+        // A file with no complete episode is readable (empty) or refused; never a panic.
+        assert!(!t.contains("panicked"), "{t}");
+        if !o.status.success() {
+            assert!(t.starts_with("dexwm: error: "), "{t}");
+        }
+    }
+    let o = dexwm(&["inspect", "/nonexistent/x.mcap"]);
+    assert!(!o.status.success() && text(&o).contains("/nonexistent/x.mcap"));
+    let o = dexwm(&["render", garbage.to_str().unwrap(), "--out", "/tmp/never.png"]);
+    assert!(!o.status.success() && text(&o).contains("no episode 0"), "{}", text(&o));
+}

@@ -1,0 +1,15 @@
+#![doc = include_str!("../README.md")]
+
+mod episode;
+mod error;
+pub mod format;
+mod ply;
+mod reader;
+mod writer;
+
+pub use episode::{Domain, Episode, EpisodeInfo, StepArray, StepRecord, Task, as_flat, as_points};
+pub use error::{DataError, Result};
+pub use format::EpisodeSpan;
+pub use ply::{Cloud, PlyEncoding, parse_ply, read_ply, write_ply};
+pub use reader::{AttachmentData, DatasetReader, EpisodeEntry};
+pub use writer::{DatasetWriter, FinishReport};

@@ -1,0 +1,25 @@
+"""dexwm_py: cross-embodiment particle world models for dexterous hands.
+
+The same API as the Rust crates and the ``dexwm`` command, with numpy arrays
+in and out. Errors derive from :class:`DexwmError`.
+"""
+
+from dexwm_py._dexwm import (
+    DataError,
+    Dataset,
+    DatasetWriter,
+    DexwmError,
+    __version__,
+    read_ply,
+    write_ply,
+)
+
+__all__ = [
+    "DataError",
+    "Dataset",
+    "DatasetWriter",
+    "DexwmError",
+    "__version__",
+    "read_ply",
+    "write_ply",
+]

@@ -1,0 +1,32 @@
+//! The `dexwm_py.DexwmError` hierarchy and the mapping of each crate's error
+//! enum onto it. Bad shapes and dtypes are `ValueError`/`TypeError`; missing
+//! files are `FileNotFoundError`.
+
+use pyo3::create_exception;
+use pyo3::exceptions::{PyException, PyFileNotFoundError, PyIndexError, PyPermissionError};
+use pyo3::prelude::*;
+
+create_exception!(dexwm_py, DexwmError, PyException, "Base class of every dexwm error.");
+create_exception!(dexwm_py, DataError, DexwmError, "A dataset or point-cloud file is malformed or misused.");
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("DexwmError", py.get_type::<DexwmError>())?;
+    m.add("DataError", py.get_type::<DataError>())?;
+    Ok(())
+}
+
+/// Converts a dexwm-data error, keeping the OS error kind visible to Python.
+pub fn data_err(e: dexwm_data::DataError) -> PyErr {
+    use dexwm_data::DataError as E;
+    match &e {
+        E::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            PyFileNotFoundError::new_err(e.to_string())
+        }
+        E::Io { source, .. } if source.kind() == std::io::ErrorKind::PermissionDenied => {
+            PyPermissionError::new_err(e.to_string())
+        }
+        E::OutOfRange { .. } => PyIndexError::new_err(e.to_string()),
+        _ => DataError::new_err(e.to_string()),
+    }
+}

@@ -1,0 +1,18 @@
+//! `dexwm_py._dexwm`: the compiled half of the `dexwm_py` package. Each
+//! module here wraps one Rust crate; `python/dexwm_py/__init__.py` re-exports
+//! the public names.
+
+mod convert;
+mod data;
+mod errors;
+
+use pyo3::prelude::*;
+
+/// The extension module.
+#[pymodule]
+fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    data::register(m)?;
+    Ok(())
+}

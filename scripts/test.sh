@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Installs everything the tests need and runs all of them:
+# rustfmt check, clippy -D warnings, cargo test --workspace, the dexwm_py
+# wheel build, pytest (which also runs mypy and stubtest on the stubs).
+# Works on a fresh machine with a Rust toolchain and Python >= 3.10.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PYTHON=${PYTHON:-python3}
+VENV=${DEXWM_VENV:-.venv}
+
+step() { printf '\n==> %s\n' "$*"; }
+
+step "Rust toolchain components"
+rustup component add rustfmt clippy >/dev/null 2>&1 || true
+
+step "cargo fmt --check"
+cargo fmt --all -- --check
+
+step "clippy (all crates, all targets, -D warnings)"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
+step "cargo test --workspace"
+cargo test --workspace --locked
+
+step "Python virtualenv ($VENV) with maturin and the test dependencies"
+if [ ! -x "$VENV/bin/python" ]; then
+  "$PYTHON" -m venv "$VENV"
+fi
+"$VENV/bin/python" -m pip install --quiet --upgrade pip
+"$VENV/bin/python" -m pip install --quiet "maturin>=1.9,<2"
+
+step "dexwm_py wheel"
+rm -rf target/wheels
+"$VENV/bin/maturin" build --release --locked -m crates/dexwm-py/Cargo.toml -o target/wheels
+wheel=$(ls target/wheels/dexwm_py-*.whl)
+"$VENV/bin/python" -m pip install --quiet --force-reinstall "${wheel}[test]"
+
+step "pytest"
+"$VENV/bin/python" -m pytest

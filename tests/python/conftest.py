@@ -1,0 +1,49 @@
+"""Shared fixtures: small datasets written through dexwm_py itself."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dexwm_py
+
+
+def make_episode(rng: np.random.Generator, steps: int, n_hand: int, n_object: int, dof: int) -> dict[str, np.ndarray]:
+    return {
+        "hand": rng.standard_normal((steps, n_hand, 3)).astype(np.float32),
+        "object": rng.standard_normal((steps, n_object, 3)).astype(np.float32),
+        "q": rng.standard_normal((steps, dof)).astype(np.float32),
+        "u": rng.standard_normal((steps, dof)).astype(np.float32),
+        "particle_action": rng.standard_normal((steps, n_hand, 3)).astype(np.float32),
+    }
+
+
+@pytest.fixture
+def dataset(tmp_path: Path) -> tuple[Path, list[dict[str, np.ndarray]]]:
+    """Three episodes of two hands, with an attachment."""
+    rng = np.random.default_rng(0)
+    path = tmp_path / "d.mcap"
+    episodes = []
+    with dexwm_py.DatasetWriter(path) as w:
+        w.attach("hands/leap/hand.urdf", "application/xml", b"<robot name='leap'/>")
+        for e, (hand, task, dof) in enumerate([("leap", "pushing", 16), ("ability", "reshaping", 6), ("leap", "pushing", 16)]):
+            arrays = make_episode(rng, steps=4 + e, n_hand=50, n_object=100, dof=dof)
+            w.begin_episode(
+                hand=hand,
+                task=task,
+                domain="sim",
+                joint_names=[f"j{i}" for i in range(dof)],
+                n_hand=50,
+                n_object=100,
+                object_correspondence=True,
+                step_dt=0.1,
+                seed=e,
+                params={"episode": e, "box": [0.1, 0.1, 0.1]},
+            )
+            for t in range(4 + e):
+                w.write_step(*(arrays[k][t] for k in ("hand", "object", "q", "u", "particle_action")))
+            w.end_episode()
+            episodes.append(arrays)
+    return path, episodes
