@@ -1,0 +1,123 @@
+//! Hand particles: points fixed on the links' surfaces, chosen once at the
+//! rest pose, so Φ(q) is one rigid transform per particle and particle `i`
+//! is the same material point at every q.
+
+use crate::error::{KinError, Result};
+use crate::fps::farthest_point_sampling;
+use crate::geometry::{ShapeKind, sample_surface};
+use crate::hand::Hand;
+use nalgebra::{Isometry3, Point3};
+use rand::SeedableRng;
+
+/// Particles as (link, point in the link frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParticleSet {
+    link: Vec<usize>,
+    local: Vec<Point3<f64>>,
+}
+
+/// Samples closer than this inside another primitive are interior, not surface.
+const INTERIOR_MARGIN: f64 = 5e-4;
+
+impl ParticleSet {
+    /// Draws `n` particles on `hand`: `spec.particles.surface_samples` points
+    /// uniformly by (density-weighted) area over every link's geometry, minus
+    /// those buried inside other primitives, then farthest-point sampling at
+    /// the rest pose. Deterministic for the spec's seed.
+    pub fn sample(hand: &Hand, n: usize) -> Result<Self> {
+        let err = |reason: String| KinError::Particles { hand: hand.name().into(), reason };
+        if n == 0 {
+            return Err(err("the particle count must be at least 1".into()));
+        }
+        let model = hand.model();
+        let spec = &hand.spec().particles;
+        let poses = hand.link_poses(&hand.rest_q())?;
+        // Every surface piece with its link, weighted area and world-frame pose.
+        let mut pieces = Vec::new();
+        for (l, link) in model.links().iter().enumerate() {
+            let weight = spec.density.get(&link.name).copied().unwrap_or(1.0);
+            if !(weight.is_finite() && weight >= 0.0) {
+                return Err(err(format!("density of link {:?} must be a non-negative number", link.name)));
+            }
+            if weight == 0.0 {
+                continue;
+            }
+            for (s, shape) in link.shapes.iter().enumerate() {
+                let mesh = shape.surface();
+                let area = mesh.area() * weight;
+                if area > 0.0 {
+                    pieces.push((l, s, mesh, area));
+                }
+            }
+        }
+        let total: f64 = pieces.iter().map(|p| p.3).sum();
+        if total <= 0.0 {
+            return Err(err("no link has surface geometry to put particles on".into()));
+        }
+        let samples = spec.surface_samples.max(n);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(spec.seed);
+        let (mut link, mut local, mut world) = (Vec::new(), Vec::new(), Vec::new());
+        for (l, s, mesh, area) in &pieces {
+            let count = ((area / total) * samples as f64).round() as usize;
+            for p in sample_surface(mesh, count, &mut rng) {
+                let w = poses[*l] * p;
+                let buried = model.links().iter().enumerate().any(|(ol, other)| {
+                    other.shapes.iter().enumerate().any(|(os, shape)| {
+                        let itself = ol == *l && os == *s;
+                        let mesh = matches!(shape.kind, ShapeKind::Mesh(_));
+                        !itself && !mesh && shape.contains(&poses[ol].inverse_transform_point(&w), INTERIOR_MARGIN)
+                    })
+                });
+                if !buried {
+                    link.push(*l);
+                    local.push(p);
+                    world.push([w.x as f32, w.y as f32, w.z as f32]);
+                }
+            }
+        }
+        if world.len() < n {
+            return Err(err(format!("only {} surface samples for {n} particles; raise surface_samples", world.len())));
+        }
+        let chosen = farthest_point_sampling(&world, n, 0);
+        Ok(Self { link: chosen.iter().map(|&i| link[i]).collect(), local: chosen.iter().map(|&i| local[i]).collect() })
+    }
+
+    /// Particles from explicit (link, local point) pairs.
+    pub fn from_parts(link: Vec<usize>, local: Vec<Point3<f64>>) -> Option<Self> {
+        (link.len() == local.len()).then_some(Self { link, local })
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.link.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.link.is_empty()
+    }
+
+    /// Link of each particle.
+    pub fn links(&self) -> &[usize] {
+        &self.link
+    }
+
+    /// Position of each particle in its link frame.
+    pub fn local_points(&self) -> &[Point3<f64>] {
+        &self.local
+    }
+
+    /// World positions for link `poses` (from [`Hand::fk_into`]) into `out`.
+    #[inline]
+    pub fn place(&self, poses: &[Isometry3<f64>], out: &mut [[f32; 3]]) {
+        for ((o, &l), p) in out.iter_mut().zip(&self.link).zip(&self.local) {
+            let w = poses[l] * p;
+            *o = [w.x as f32, w.y as f32, w.z as f32];
+        }
+    }
+
+    /// World positions in f64.
+    pub fn place_f64(&self, poses: &[Isometry3<f64>]) -> Vec<[f64; 3]> {
+        self.link.iter().zip(&self.local).map(|(&l, p)| (poses[l] * p).coords.into()).collect()
+    }
+}

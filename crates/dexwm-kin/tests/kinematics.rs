@@ -1,0 +1,332 @@
+//! Properties of forward kinematics and particles, on built-in hands and
+//! small hand-written URDFs.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_kin::{
+    BUILTIN_HANDS, Hand, HandSpec, KinError, KinematicModel, MeshResolver, ParticleSet, builtin_hand,
+    farthest_point_sampling,
+};
+use nalgebra::{Isometry3, Point3};
+use rand::{RngExt, SeedableRng};
+use std::path::Path;
+
+fn rng(seed: u64) -> rand_chacha::ChaCha8Rng {
+    rand_chacha::ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// A random configuration within the limits (mount coordinates within ±0.1 m / ±π).
+fn random_q(hand: &Hand, r: &mut impl rand::Rng) -> Vec<f64> {
+    let rest = hand.rest_q();
+    (0..hand.dof())
+        .map(|i| {
+            let (lo, hi) = (hand.lower()[i], hand.upper()[i]);
+            if lo.is_finite() && hi.is_finite() { r.random_range(lo..=hi) } else { rest[i] + r.random_range(-0.1..0.1) }
+        })
+        .collect()
+}
+
+#[test]
+fn builtin_hands_load_with_expected_dof() {
+    let expected = [
+        ("ability", 6),
+        ("allegro", 16),
+        ("xhand", 12),
+        ("leap", 16),
+        ("shadow", 24),
+        ("shadow-noforearm", 22),
+        ("human", 20),
+    ];
+    assert_eq!(BUILTIN_HANDS.len(), expected.len());
+    for (name, dof) in expected {
+        let hand = builtin_hand(name).unwrap();
+        assert_eq!(hand.dof() - hand.mount_dof(), dof, "{name}");
+        assert_eq!(&hand.joint_names()[..4], ["mount_x", "mount_y", "mount_z", "mount_yaw"]);
+        let set = ParticleSet::sample(&hand, hand.spec().particles.reshaping).unwrap();
+        assert_eq!(set.len(), 200);
+        assert_eq!(ParticleSet::sample(&hand, hand.spec().particles.pushing).unwrap().len(), 50);
+        assert_eq!(ParticleSet::sample(&hand, 200).unwrap(), set, "{name}: sampling must be deterministic");
+        // Palm down: at rest every particle is below the wrist and the hand is not upside down.
+        let x = hand.particles(&set, &hand.rest_q()).unwrap();
+        let wrist_z = hand.rest_q()[2] as f32;
+        assert!(x.iter().all(|p| p[2] < wrist_z + 0.08), "{name}");
+    }
+    let err = builtin_hand("robotiq").unwrap_err();
+    assert!(matches!(err, KinError::UnknownHand { .. }) && err.to_string().contains("leap"), "{err}");
+}
+
+#[test]
+fn particle_action_is_the_displacement_field() {
+    for name in BUILTIN_HANDS {
+        let hand = builtin_hand(name).unwrap();
+        let set = ParticleSet::sample(&hand, 200).unwrap();
+        let mut r = rng(7);
+        for _ in 0..20 {
+            let q = random_q(&hand, &mut r);
+            // Small steps that stay inside the limits, so no clamping is involved.
+            let u: Vec<f64> = q
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| {
+                    let step = r.random_range(-0.05..0.05);
+                    (v + step).clamp(hand.lower()[i], hand.upper()[i]) - v
+                })
+                .collect();
+            let x0 = hand.particles(&set, &q).unwrap();
+            let a = hand.particle_action(&set, &q, &u).unwrap();
+            let next: Vec<f64> = q.iter().zip(&u).map(|(a, b)| a + b).collect();
+            let x1 = hand.particles(&set, &next).unwrap();
+            for i in 0..set.len() {
+                for k in 0..3 {
+                    assert!((x0[i][k] + a[i][k] - x1[i][k]).abs() < 2e-6, "{name}: particle {i}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn particles_keep_their_distance_to_their_link() {
+    let hand = builtin_hand("shadow").unwrap();
+    let set = ParticleSet::sample(&hand, 200).unwrap();
+    let mut r = rng(3);
+    let reference = hand.link_poses(&hand.rest_q()).unwrap();
+    let dist = |poses: &[Isometry3<f64>], x: &[[f32; 3]]| -> Vec<f64> {
+        set.links()
+            .iter()
+            .zip(x)
+            .map(|(&l, p)| {
+                (Point3::new(p[0] as f64, p[1] as f64, p[2] as f64) - Point3::from(poses[l].translation.vector)).norm()
+            })
+            .collect()
+    };
+    let d0 = dist(&reference, &hand.particles(&set, &hand.rest_q()).unwrap());
+    for _ in 0..50 {
+        let q = random_q(&hand, &mut r);
+        let d = dist(&hand.link_poses(&q).unwrap(), &hand.particles(&set, &q).unwrap());
+        for (a, b) in d0.iter().zip(&d) {
+            assert!((a - b).abs() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn batch_equals_one_by_one_bit_for_bit() {
+    let hand = builtin_hand("leap").unwrap();
+    let set = ParticleSet::sample(&hand, 200).unwrap();
+    let mut r = rng(11);
+    let qs: Vec<Vec<f64>> = (0..37).map(|_| random_q(&hand, &mut r)).collect();
+    let flat: Vec<f64> = qs.concat();
+    let mut out = vec![[0.0f32; 3]; 37 * 200];
+    hand.particles_batch(&set, &flat, &mut out).unwrap();
+    for (b, q) in qs.iter().enumerate() {
+        let one = hand.particles(&set, q).unwrap();
+        let bits = |v: &[[f32; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&out[b * 200..(b + 1) * 200]), bits(&one), "row {b}");
+    }
+    let err = hand.particles_batch(&set, &flat[..flat.len() - 1], &mut out).unwrap_err();
+    assert!(matches!(err, KinError::WrongDof { .. }), "{err}");
+}
+
+#[test]
+fn limits_clamp_nan_refused_and_wrong_length_named() {
+    let hand = builtin_hand("allegro").unwrap();
+    let set = ParticleSet::sample(&hand, 50).unwrap();
+    let mut q = hand.rest_q();
+    let j = hand.q_index("joint_1.0").unwrap();
+    q[j] = 5.0;
+    let clamped = hand.clamp(&q);
+    assert_eq!(clamped[j], hand.upper()[j]);
+    assert_eq!(hand.particles(&set, &q).unwrap(), hand.particles(&set, &clamped).unwrap());
+    let err = hand.check_limits(&q).unwrap_err();
+    assert!(err.to_string().contains("joint_1.0 = 5 is outside its limits"), "{err}");
+    q[j] = f64::NAN;
+    let err = hand.particles(&set, &q).unwrap_err();
+    assert!(matches!(err, KinError::NonFinite { .. }) && err.to_string().contains("joint_1.0"), "{err}");
+    let err = hand.particles(&set, &q[..3]).unwrap_err();
+    assert!(err.to_string().contains("has 3 values, expected 20"), "{err}");
+}
+
+#[test]
+fn mimic_joints_follow_multiplier_and_offset() {
+    let hand = builtin_hand("ability").unwrap();
+    let m = hand.model();
+    let (q1, q2) = (m.joint_index("index_q1").unwrap(), m.joint_index("index_q2").unwrap());
+    assert!(m.joints()[q2].mimic.is_some() && m.joints()[q1].mimic.is_none());
+    let independent: Vec<f64> = m.independent_joints().iter().map(|&k| if k == q1 { 0.8 } else { 0.0 }).collect();
+    let mut values = vec![0.0; m.joints().len()];
+    m.joint_values(&independent, &mut values);
+    assert!((values[q2] - 1.05851325 * 0.8).abs() < 1e-12);
+
+    let urdf = r#"<robot name="m"><link name="a"/><link name="b"/><link name="c"/><link name="d"/>
+      <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+      <joint name="j2" type="revolute"><parent link="b"/><child link="c"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/><mimic joint="j1" multiplier="2" offset="0.1"/></joint>
+      <joint name="j3" type="revolute"><parent link="c"/><child link="d"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/><mimic joint="j2" multiplier="-1" offset="0.2"/></joint>
+    </robot>"#;
+    let m = KinematicModel::from_urdf_str(urdf, Path::new("m.urdf"), Path::new("."), &MeshResolver::default()).unwrap();
+    assert_eq!(m.independent_joints().len(), 1);
+    let mut values = vec![0.0; 3];
+    m.joint_values(&[0.5], &mut values);
+    // A mimic of a mimic resolves to the source: j3 = -(2 j1 + 0.1) + 0.2.
+    assert!((values[1] - 1.1).abs() < 1e-12 && (values[2] - (-1.1 + 0.2)).abs() < 1e-12, "{values:?}");
+}
+
+#[test]
+fn two_joint_chain_matches_the_hand_computed_pose() {
+    // Shoulder at the origin about z, a 0.3 m link along x, elbow about z, a 0.2 m link to the tip.
+    let urdf = r#"<robot name="arm">
+      <link name="tip"/><link name="upper"/><link name="base"/><link name="fore"/>
+      <joint name="shoulder" type="revolute"><parent link="base"/><child link="upper"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+      <joint name="elbow" type="revolute"><parent link="upper"/><child link="fore"/><origin xyz="0.3 0 0"/><axis xyz="0 0 -1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+      <joint name="tool" type="fixed"><parent link="fore"/><child link="tip"/><origin xyz="0.2 0 0" rpy="0 0 0"/><axis xyz="0 0 0"/></joint>
+    </robot>"#;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("arm.urdf");
+    std::fs::write(&path, urdf).unwrap();
+    let hand = Hand::from_files(&path, None, &MeshResolver::default()).unwrap();
+    assert_eq!(hand.model().root(), hand.model().link_index("base").unwrap(), "the root is not the first <link>");
+    let mut q = hand.rest_q();
+    let (a, b) = (0.7, 0.4);
+    q[hand.q_index("shoulder").unwrap()] = a;
+    q[hand.q_index("elbow").unwrap()] = b;
+    // Put the mount at the origin so the hand frame is the world frame.
+    q[..3].copy_from_slice(&[0.0, 0.0, 0.0]);
+    let poses = hand.link_poses(&q).unwrap();
+    let tip = poses[hand.model().link_index("tip").unwrap()].translation.vector;
+    // The elbow axis is -z, so it subtracts its angle.
+    let expected = [0.3 * a.cos() + 0.2 * (a - b).cos(), 0.3 * a.sin() + 0.2 * (a - b).sin(), 0.0];
+    for k in 0..3 {
+        assert!((tip[k] - expected[k]).abs() < 1e-12, "{tip:?} vs {expected:?}");
+    }
+}
+
+fn urdf_error(text: &str) -> String {
+    KinematicModel::from_urdf_str(text, Path::new("bad.urdf"), Path::new("."), &MeshResolver::default())
+        .unwrap_err()
+        .to_string()
+}
+
+#[test]
+fn bad_urdfs_are_refused_with_file_and_element() {
+    let link = |n: &str| format!("<link name=\"{n}\"/>");
+    let joint = |n: &str, p: &str, c: &str, extra: &str| {
+        format!(
+            "<joint name=\"{n}\" type=\"revolute\"><parent link=\"{p}\"/><child link=\"{c}\"/><axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/>{extra}</joint>"
+        )
+    };
+    let robot = |body: String| format!("<robot name=\"r\">{body}</robot>");
+    let cases = [
+        (robot(format!("{}{}{}", link("a"), link("b"), joint("j", "a", "missing", ""))), "joint \"j\": child link \"missing\" does not exist"),
+        (robot(format!("{}{}{}", link("a"), link("b"), joint("j", "nope", "b", ""))), "joint \"j\": parent link \"nope\" does not exist"),
+        (robot(format!("{}{}{}{}", link("a"), link("b"), joint("j1", "a", "b", ""), joint("j2", "b", "a", ""))), "no root link"),
+        (robot(format!("{}{}{}", link("a"), link("b"), "<joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 0 0\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>")), "axis [0.0, 0.0, 0.0] is zero"),
+        (robot(format!("{}{}{}", link("a"), link("b"), "<joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/><limit lower=\"nan\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>")), "limit is NaN"),
+        (robot(format!("{}{}{}", link("a"), link("b"), "<joint name=\"j\" type=\"planar\"><parent link=\"a\"/><child link=\"b\"/></joint>")), "joint \"j\": joint type Planar is not supported"),
+        (robot(format!("{}{}", link("a"), link("a"))), "link \"a\": is defined twice"),
+        (robot(format!("{}{}{}", link("a"), link("b"), joint("j", "a", "b", "<mimic joint=\"ghost\"/>"))), "mimics joint \"ghost\", which does not exist"),
+        (robot(format!("{}{}{}", link("a"), link("c"), link("b"))), "several root links"),
+        ("<robot name=\"r\"><link name=\"a\"><visual><geometry><mesh filename=\"nowhere/m.stl\"/></geometry></visual></link></robot>".to_string(), "nowhere/m.stl: file not found"),
+    ];
+    for (text, expected) in cases {
+        let e = urdf_error(&text);
+        assert!(e.starts_with("bad.urdf: ") && e.contains(expected), "expected {expected:?} in {e:?}");
+    }
+    // Truncated XML and an unknown joint type are reported by the parser, still naming the file.
+    let e = urdf_error("<robot name=\"r\"><link name=\"a\"/><joint name=\"j\" type=\"revolute\"><parent");
+    assert!(e.starts_with("bad.urdf: invalid URDF"), "{e}");
+    let e = urdf_error(&robot(format!(
+        "{}{}{}",
+        link("a"),
+        link("b"),
+        "<joint name=\"j\" type=\"hinge\"><parent link=\"a\"/><child link=\"b\"/></joint>"
+    )));
+    assert!(e.starts_with("bad.urdf: invalid URDF") && e.contains("hinge"), "{e}");
+}
+
+/// Writes a binary STL of one triangle (upper-case extension) and an OBJ quad with a missing .mtl.
+fn write_meshes(dir: &Path) {
+    let mut stl = vec![0u8; 80];
+    stl.extend_from_slice(&1u32.to_le_bytes());
+    for v in [[0.0f32, 0.0, 1.0], [0.0, 0.0, 0.0], [1000.0, 0.0, 0.0], [0.0, 1000.0, 0.0]] {
+        for c in v {
+            stl.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    stl.extend_from_slice(&[0, 0]);
+    std::fs::create_dir_all(dir.join("pkg/meshes")).unwrap();
+    std::fs::write(dir.join("pkg/meshes/TRI.STL"), stl).unwrap();
+    std::fs::write(
+        dir.join("quad.obj"),
+        "mtllib quad.mtl\nv 0 0 0\nv 0.1 0 0\nv 0.1 0.1 0\nv 0 0.1 0\nusemtl none\nf 1 2 3 4\n",
+    )
+    .unwrap();
+}
+
+#[test]
+fn meshes_resolve_relative_and_package_paths_with_scale() {
+    let dir = tempfile::tempdir().unwrap();
+    write_meshes(dir.path());
+    let urdf = r#"<robot name="m"><link name="a">
+        <collision><geometry><mesh filename="package://pkg/meshes/TRI.STL" scale="0.001 0.001 0.001"/></geometry></collision>
+        <collision><origin xyz="0 0 1"/><geometry><mesh filename="quad.obj"/></geometry></collision>
+      </link></robot>"#;
+    let path = dir.path().join("m.urdf");
+    std::fs::write(&path, urdf).unwrap();
+    let resolver = MeshResolver { package_paths: vec![dir.path().to_path_buf()], ..Default::default() };
+    let m = KinematicModel::from_urdf_file(&path, &resolver).unwrap();
+    let shapes = &m.links()[0].shapes;
+    assert_eq!(shapes.len(), 2);
+    let tri = shapes[0].surface();
+    assert!((tri.area() - 0.5).abs() < 1e-9, "1000 mm triangle scaled to 1 m legs: area {}", tri.area());
+    let quad = shapes[1].surface();
+    assert_eq!(quad.triangles.len(), 2);
+    assert!((quad.area() - 0.01).abs() < 1e-9 && quad.vertices.iter().all(|v| (v.z - 1.0).abs() < 1e-12));
+    // Without the search path the package resolves from the URDF's folder.
+    assert!(KinematicModel::from_urdf_file(&path, &MeshResolver::default()).is_ok());
+    let missing = urdf.replace("package://pkg", "package://other");
+    std::fs::write(&path, missing).unwrap();
+    let e = KinematicModel::from_urdf_file(&path, &resolver).unwrap_err().to_string();
+    assert!(e.contains("m.urdf") && e.contains("package://other") && e.contains("not found"), "{e}");
+}
+
+#[test]
+fn hand_spec_mistakes_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let (urdf, _) = dexwm_kin::builtin_sources("leap").unwrap();
+    let urdf_path = dir.path().join("leap.urdf");
+    std::fs::write(&urdf_path, urdf).unwrap();
+    let spec_path = dir.path().join("leap.toml");
+    for (spec, expected) in [
+        ("name = \"x\"\nactuated = [\"99\"]\n", "joint \"99\" is not in the URDF"),
+        ("name = \"x\"\nactuated = [\"index_tip\"]\n", "\"index_tip\" is fixed or a mimic"),
+        ("name = \"x\"\nactuated = [\"1\", \"1\"]\n", "listed twice"),
+        ("name = \"x\"\n[[fingers]]\nname = \"index\"\njoints = [\"1\"]\ntip = \"nail\"\n", "tip link \"nail\""),
+        ("name = \"x\"\ncolour = \"red\"\n", "unknown field `colour`"),
+    ] {
+        std::fs::write(&spec_path, spec).unwrap();
+        let e = Hand::from_files(&urdf_path, Some(&spec_path), &MeshResolver::default()).unwrap_err().to_string();
+        assert!(e.contains("leap.toml") && e.contains(expected), "expected {expected:?} in {e}");
+    }
+    // Round trip of a spec through TOML.
+    let spec = builtin_hand("xhand").unwrap().spec().clone();
+    assert_eq!(HandSpec::from_toml(&spec.to_toml()).unwrap(), spec);
+}
+
+#[test]
+fn fps_matches_a_naive_reference() {
+    let mut r = rng(5);
+    let points: Vec<[f32; 3]> = (0..3000).map(|_| [r.random(), r.random(), r.random()]).collect();
+    let fast = farthest_point_sampling(&points, 300, 17);
+    // Naive: recompute every distance from scratch.
+    let d2 = |a: &[f32; 3], b: &[f32; 3]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2);
+    let mut naive = vec![17usize];
+    while naive.len() < 300 {
+        let next = (0..points.len())
+            .filter(|i| !naive.contains(i))
+            .map(|i| (i, naive.iter().map(|&c| d2(&points[i], &points[c])).fold(f32::INFINITY, f32::min)))
+            .fold((usize::MAX, f32::NEG_INFINITY), |best, (i, d)| if d > best.1 { (i, d) } else { best });
+        naive.push(next.0);
+    }
+    assert_eq!(fast, naive);
+    assert_eq!(farthest_point_sampling(&points[..10], 50, 0).len(), 10);
+    assert!(farthest_point_sampling(&[], 5, 0).is_empty());
+}
