@@ -6,6 +6,9 @@ pub enum CliError {
     /// Reading or writing data.
     #[error(transparent)]
     Data(#[from] dexwm_data::DataError),
+    /// Loading a hand or evaluating its kinematics.
+    #[error(transparent)]
+    Kin(#[from] dexwm_kin::KinError),
     /// Arguments that parse but make no sense together.
     #[error("{0}")]
     Usage(String),

@@ -3,6 +3,7 @@
 //! turn into a non-zero exit code, never a panic.
 
 mod error;
+mod hands;
 mod inspect;
 mod render;
 
@@ -21,6 +22,17 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// List the built-in hands with DoF, joints, limits and particle counts.
+    Hands {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Hand tools.
+    Hand {
+        #[command(subcommand)]
+        command: HandCommand,
+    },
     /// Print the episodes of a dataset: hands, tasks, domains, counts and step ranges.
     Inspect {
         /// A dexwm `.mcap` dataset.
@@ -65,8 +77,16 @@ enum Command {
     },
 }
 
+#[derive(Subcommand)]
+enum HandCommand {
+    /// Write a hand's particles at a configuration as PLY (and a scene as MCAP).
+    Show(hands::ShowArgs),
+}
+
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        Command::Hands { json } => hands::list(json),
+        Command::Hand { command: HandCommand::Show(args) } => hands::show(&args),
         Command::Inspect { file, json } => inspect::inspect(&file, json),
         Command::Export { file, episode, step, which, ascii, out } => {
             inspect::export(&file, episode, step, which, ascii, &out)
@@ -75,7 +95,19 @@ fn run(cli: Cli) -> Result<(), CliError> {
     }
 }
 
+/// Restores the default SIGPIPE action, so `dexwm inspect x | head` ends
+/// quietly like other Unix tools instead of failing on a closed pipe.
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: setting a signal disposition to SIG_DFL at startup, before any thread exists.
+    #[allow(unsafe_code)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    default_sigpipe();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

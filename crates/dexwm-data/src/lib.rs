@@ -5,6 +5,7 @@ mod error;
 pub mod format;
 mod ply;
 mod reader;
+mod scene;
 mod writer;
 
 pub use episode::{Domain, Episode, EpisodeInfo, StepArray, StepRecord, Task, as_flat, as_points};
@@ -12,4 +13,5 @@ pub use error::{DataError, Result};
 pub use format::EpisodeSpan;
 pub use ply::{Cloud, PlyEncoding, parse_ply, read_ply, write_ply};
 pub use reader::{AttachmentData, DatasetReader, EpisodeEntry};
+pub use scene::{Transform, write_scene};
 pub use writer::{DatasetWriter, FinishReport};

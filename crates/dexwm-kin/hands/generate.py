@@ -134,7 +134,7 @@ class HandDef:
         return next(j.pos for j in self.joints if j.link == link)
 
     def segment(self, link: str, a: Vec, b: Vec, radius: float, kind: str = "capsule", width: tuple[float, float] | None = None, hint: Vec = (1.0, 0.0, 0.0)) -> None:
-        """A capsule (or box of `width`) from a to b on `link`."""
+        """A capsule of `radius` (or a box of cross-section `width`) from a to b on `link`."""
         d = sub(b, a)
         length = norm(d)
         centre = scale(add(a, b), 0.5)
@@ -144,7 +144,11 @@ class HandDef:
             assert width is not None
             self.shape(link, Shape("box", centre, (width[0], width[1], length), axis=d, hint=hint))
         else:
-            self.shape(link, Shape("capsule", centre, (radius, length), axis=d))
+            # A capsule as standard URDF: a cylinder with a sphere at each end (<capsule> is an
+            # extension that urdfdom, pinocchio and ROS tools reject).
+            self.shape(link, Shape("cylinder", centre, (radius, length), axis=d))
+            self.shape(link, Shape("sphere", a, (radius,)))
+            self.shape(link, Shape("sphere", b, (radius,)))
 
     def chain(self, links: list[str], tip: Vec, radii: list[float], kind: str = "capsule", widths: list[tuple[float, float]] | None = None, hint: Vec = (1.0, 0.0, 0.0)) -> None:
         """Segments joint-to-joint along a finger, the last one to the tip point."""
@@ -200,8 +204,8 @@ class HandDef:
 
     def toml(self) -> str:
         lines = [f'name = "{self.name}"', f'description = "{self.description}"']
-        if self.actuated is not None:
-            lines.append("actuated = [" + ", ".join(f'"{a}"' for a in self.actuated) + "]")
+        actuated = self.actuated or [j.name for j in self.joints if j.axis is not None and j.mimic is None]
+        lines.append("actuated = [" + ", ".join(f'"{a}"' for a in actuated) + "]")
         if self.rest:
             lines.append("rest = { " + ", ".join(f'"{k}" = {v}' for k, v in self.rest.items()) + " }")
         lines.append(f'palm = "{self.palm}"')
@@ -237,14 +241,14 @@ def ability() -> HandDef:
     for f, (p1, p2, tip, axis) in fingers.items():
         h.joint(J(f"{f}_q1", f"{f}_proximal", "base", p1, axis, 0.0, 1.74))
         h.joint(J(f"{f}_q2", f"{f}_distal", f"{f}_proximal", p2, axis, 0.0, 1.844, mimic=(f"{f}_q1", m, 0.0)))
-        h.joint(J(f"{f}_tip", f"{f}_tip", f"{f}_distal", tip))
+        h.joint(J(f"{f}_tip_joint", f"{f}_tip", f"{f}_distal", tip))
         h.segment(f"{f}_proximal", p1, p2, 0.009)
         # The distal segment is pre-bent; it runs past the pad frame toward the nail.
         h.segment(f"{f}_distal", p2, add(tip, scale(unit(sub(tip, p2)), 0.006)), 0.009)
     t1, t2, tt = (-0.0240, 0.0038, 0.0323), (-0.0500, -0.0015, 0.0494), (-0.1012, 0.0024, 0.0793)
     h.joint(J("thumb_q1", "thumb_proximal", "base", t1, (0.088, 0.0, 0.996), -1.74, 0.0))
     h.joint(J("thumb_q2", "thumb_distal", "thumb_proximal", t2, (-0.205, 0.949, -0.242), 0.0, 1.74))
-    h.joint(J("thumb_tip", "thumb_tip", "thumb_distal", tt))
+    h.joint(J("thumb_tip_joint", "thumb_tip", "thumb_distal", tt))
     h.segment("thumb_proximal", t1, t2, 0.011)
     h.segment("thumb_distal", t2, tt, 0.012)
     # Palm shell x -0.040..0.041, y -0.030..0.023, z 0.014..0.092; wrist disc 0.040 diameter at the bottom.
@@ -312,6 +316,7 @@ def allegro() -> HandDef:
     h.shape("palm", Shape("box", (-0.009, 0.0, -0.0465), (0.042, 0.112, 0.097)))
     h.fingers = groups
     h.rest = {"joint_12.0": 0.263}
+    h.actuated = [f"joint_{i}.0" for i in range(16)]
     return h
 
 
@@ -370,7 +375,7 @@ def leap() -> HandDef:
         h.joint(J(str(j0), f"{f}_proximal", f"{f}_mcp", abd, (1, 0, 0), -1.047, 1.047))
         h.joint(J(str(j0 + 2), f"{f}_medial", f"{f}_proximal", pip, (0, 1, 0), -0.506, 1.885))
         h.joint(J(str(j0 + 3), f"{f}_distal", f"{f}_medial", dip, (0, 1, 0), -0.366, 2.042))
-        h.joint(J(f"{f}_tip", f"{f}_tip", f"{f}_distal", tip))
+        h.joint(J(f"{f}_tip_joint", f"{f}_tip", f"{f}_distal", tip))
         yc = tip[1]  # the servo column's centre line runs through the fingertip
         # Servo bodies as boxes on the column (~0.030 thick, ~0.032 wide); the abduction
         # servo stands out on the dorsal side (x < 0) between the MCP and PIP joints.
@@ -385,7 +390,7 @@ def leap() -> HandDef:
     h.joint(J("13", "thumb_proximal", "thumb_base", t[1], (0, 1, 0), -0.470, 2.443))
     h.joint(J("14", "thumb_medial", "thumb_proximal", t[2], (1, 0, 0), -1.200, 1.900))
     h.joint(J("15", "thumb_distal", "thumb_medial", t[3], (1, 0, 0), -1.340, 1.880))
-    h.joint(J("thumb_tip", "thumb_tip", "thumb_distal", tt))
+    h.joint(J("thumb_tip_joint", "thumb_tip", "thumb_distal", tt))
     h.segment("thumb_base", t[0], t[1], 0.012)
     h.segment("thumb_proximal", (0.0145, 0.0511, 0.0157), (0.0145, 0.0681, 0.0157), 0.0, "box", (0.030, 0.030), hint=(1, 0, 0))
     h.segment("thumb_medial", (0.0145, 0.0681, 0.0157), (0.0145, 0.1147, 0.0157), 0.0, "box", (0.030, 0.030), hint=(1, 0, 0))
@@ -515,7 +520,7 @@ def human() -> HandDef:
         h.joint(J(f"{f}_mcp_flexion", f"{f}_proximal", f"{f}_knuckle", mcp, (1, 0, 0), -0.17, 1.57))
         h.joint(J(f"{f}_pip", f"{f}_middle", f"{f}_proximal", pip, (1, 0, 0), 0.0, 1.75))
         h.joint(J(f"{f}_dip", f"{f}_distal", f"{f}_middle", dip, (1, 0, 0), 0.0, 1.40))
-        h.joint(J(f"{f}_tip", f"{f}_tip", f"{f}_distal", tip))
+        h.joint(J(f"{f}_tip_joint", f"{f}_tip", f"{f}_distal", tip))
         h.segment(f"{f}_proximal", mcp, pip, r)
         h.segment(f"{f}_middle", pip, dip, r * 0.9)
         h.segment(f"{f}_distal", dip, sub(tip, (0.0, 0.0, r * 0.75)), r * 0.75)
@@ -530,7 +535,7 @@ def human() -> HandDef:
     h.joint(J("thumb_cmc_flexion", "thumb_metacarpal", "thumb_trapezium", cmc, cross(along, (0, -1, 0)), -0.40, 0.80))
     h.joint(J("thumb_mcp", "thumb_proximal", "thumb_metacarpal", mcp, cross(along, (0, -1, 0)), 0.0, 0.96))
     h.joint(J("thumb_ip", "thumb_distal", "thumb_proximal", ip, cross(along, (0, -1, 0)), -0.17, 1.40))
-    h.joint(J("thumb_tip", "thumb_tip", "thumb_distal", tip))
+    h.joint(J("thumb_tip_joint", "thumb_tip", "thumb_distal", tip))
     h.segment("thumb_metacarpal", cmc, mcp, 0.012)
     h.segment("thumb_proximal", mcp, ip, 0.0105)
     h.segment("thumb_distal", ip, sub(tip, scale(along, 0.008)), 0.0095)

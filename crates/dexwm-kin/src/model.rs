@@ -364,7 +364,9 @@ impl KinematicModel {
                 links[i].shapes.push(shape);
             }
         }
-        let independent = (0..joints.len()).filter(|&k| joints[k].is_independent()).collect();
+        // Independent joints in URDF file order (the default order of q).
+        let mut independent: Vec<usize> = (0..joints.len()).filter(|&k| joints[k].is_independent()).collect();
+        independent.sort_by_key(|&k| order[k]);
         Ok(Self { name: robot.name.clone(), source: path.to_path_buf(), links, joints, root, independent })
     }
 
@@ -393,7 +395,7 @@ impl KinematicModel {
         self.joints.iter().position(|j| j.name == name)
     }
 
-    /// The joints with their own coordinate (not fixed, not mimic), in tree order.
+    /// The joints with their own coordinate (not fixed, not mimic), in URDF file order.
     pub fn independent_joints(&self) -> &[usize] {
         &self.independent
     }

@@ -297,7 +297,7 @@ fn hand_spec_mistakes_are_named() {
     let spec_path = dir.path().join("leap.toml");
     for (spec, expected) in [
         ("name = \"x\"\nactuated = [\"99\"]\n", "joint \"99\" is not in the URDF"),
-        ("name = \"x\"\nactuated = [\"index_tip\"]\n", "\"index_tip\" is fixed or a mimic"),
+        ("name = \"x\"\nactuated = [\"index_tip_joint\"]\n", "\"index_tip_joint\" is fixed or a mimic"),
         ("name = \"x\"\nactuated = [\"1\", \"1\"]\n", "listed twice"),
         ("name = \"x\"\n[[fingers]]\nname = \"index\"\njoints = [\"1\"]\ntip = \"nail\"\n", "tip link \"nail\""),
         ("name = \"x\"\ncolour = \"red\"\n", "unknown field `colour`"),

@@ -179,6 +179,9 @@ fn builtin_hands_match_vendor_kinematics_and_shape() {
         // surface (12000 samples), Chamfer as the authors define it (sum of both mean distances).
         // The vendor side uses the visual meshes.
         let cloud = |h: &Hand, n: usize| -> Vec<[f32; 3]> {
+            let mut spec = h.spec().clone();
+            spec.particles.surface_samples = 3 * n;
+            let h = &Hand::new(h.model().clone(), String::new(), spec, "dense".into()).unwrap();
             let set = ParticleSet::sample(h, n).unwrap();
             // Zero clamped into the limits (Allegro's thumb starts at 0.263 rad).
             let rest: HashMap<String, f64> =

@@ -8,11 +8,13 @@ use pyo3::prelude::*;
 
 create_exception!(dexwm_py, DexwmError, PyException, "Base class of every dexwm error.");
 create_exception!(dexwm_py, DataError, DexwmError, "A dataset or point-cloud file is malformed or misused.");
+create_exception!(dexwm_py, KinematicsError, DexwmError, "A URDF, hand spec or joint vector is invalid.");
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("DexwmError", py.get_type::<DexwmError>())?;
     m.add("DataError", py.get_type::<DataError>())?;
+    m.add("KinematicsError", py.get_type::<KinematicsError>())?;
     Ok(())
 }
 
@@ -28,5 +30,17 @@ pub fn data_err(e: dexwm_data::DataError) -> PyErr {
         }
         E::OutOfRange { .. } => PyIndexError::new_err(e.to_string()),
         _ => DataError::new_err(e.to_string()),
+    }
+}
+
+/// Converts a dexwm-kin error; wrong lengths are `ValueError`, missing files `FileNotFoundError`.
+pub fn kin_err(e: dexwm_kin::KinError) -> PyErr {
+    use dexwm_kin::KinError as E;
+    match &e {
+        E::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            PyFileNotFoundError::new_err(e.to_string())
+        }
+        E::WrongDof { .. } => pyo3::exceptions::PyValueError::new_err(e.to_string()),
+        _ => KinematicsError::new_err(e.to_string()),
     }
 }

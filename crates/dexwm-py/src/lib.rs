@@ -5,6 +5,7 @@
 mod convert;
 mod data;
 mod errors;
+mod kin;
 
 use pyo3::prelude::*;
 
@@ -14,5 +15,6 @@ fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     errors::register(m)?;
     data::register(m)?;
+    kin::register(m)?;
     Ok(())
 }

@@ -7,42 +7,62 @@
     <collision><origin xyz="0 0 0.007" rpy="0 0 0"/><geometry><cylinder radius="0.02" length="0.014"/></geometry></collision>
   </link>
   <link name="index_proximal">
-    <collision><origin xyz="-0.00085 -0.00315 0.01905" rpy="0.164027 -0.0434035 -0.00718153"/><geometry><capsule radius="0.009" length="0.0386548"/></geometry></collision>
+    <collision><origin xyz="-0.00085 -0.00315 0.01905" rpy="0.164027 -0.0434035 -0.00718153"/><geometry><cylinder radius="0.009" length="0.0386548"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="-0.0017 -0.0063 0.0381" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="index_distal">
-    <collision><origin xyz="-0.000118049 0.0038366 0.019242" rpy="-0.196809 -0.00590033 0.00117646"/><geometry><capsule radius="0.009" length="0.0392423"/></geometry></collision>
+    <collision><origin xyz="-0.000118049 0.0038366 0.019242" rpy="-0.196809 -0.00590033 0.00117646"/><geometry><cylinder radius="0.009" length="0.0392423"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="-0.000236099 0.0076732 0.0384841" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="index_tip">
   </link>
   <link name="middle_proximal">
-    <collision><origin xyz="0.00015 -0.00315 0.01905" rpy="0.163876 0.0076643 0.00126735"/><geometry><capsule radius="0.009" length="0.0386185"/></geometry></collision>
+    <collision><origin xyz="0.00015 -0.00315 0.01905" rpy="0.163876 0.0076643 0.00126735"/><geometry><cylinder radius="0.009" length="0.0386185"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0.0003 -0.0063 0.0381" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="middle_distal">
-    <collision><origin xyz="0.00035414 0.00383652 0.0192416" rpy="-0.196837 0.0176992 -0.00352937"/><geometry><capsule radius="0.009" length="0.0392471"/></geometry></collision>
+    <collision><origin xyz="0.00035414 0.00383652 0.0192416" rpy="-0.196837 0.0176992 -0.00352937"/><geometry><cylinder radius="0.009" length="0.0392471"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0.00070828 0.00767303 0.0384832" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="middle_tip">
   </link>
   <link name="ring_proximal">
-    <collision><origin xyz="0.0011 -0.00315 0.019" rpy="0.164558 0.056284 0.0093413"/><geometry><capsule radius="0.009" length="0.0385815"/></geometry></collision>
+    <collision><origin xyz="0.0011 -0.00315 0.019" rpy="0.164558 0.056284 0.0093413"/><geometry><cylinder radius="0.009" length="0.0385815"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0.0022 -0.0063 0.038" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="ring_distal">
-    <collision><origin xyz="0.000826235 0.00383609 0.0192395" rpy="-0.196976 0.0412779 -0.00823503"/><geometry><capsule radius="0.009" length="0.0392712"/></geometry></collision>
+    <collision><origin xyz="0.000826235 0.00383609 0.0192395" rpy="-0.196976 0.0412779 -0.00823503"/><geometry><cylinder radius="0.009" length="0.0392712"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0.00165247 0.00767219 0.038479" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="ring_tip">
   </link>
   <link name="pinky_proximal">
-    <collision><origin xyz="0.0011 -0.00315 0.019" rpy="0.164558 0.056284 0.0093413"/><geometry><capsule radius="0.009" length="0.0385815"/></geometry></collision>
+    <collision><origin xyz="0.0011 -0.00315 0.019" rpy="0.164558 0.056284 0.0093413"/><geometry><cylinder radius="0.009" length="0.0385815"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0.0022 -0.0063 0.038" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="pinky_distal">
-    <collision><origin xyz="0.000295119 0.00383655 0.0192418" rpy="-0.196827 0.0147499 -0.00294114"/><geometry><capsule radius="0.009" length="0.0392455"/></geometry></collision>
+    <collision><origin xyz="0.000295119 0.00383655 0.0192418" rpy="-0.196827 0.0147499 -0.00294114"/><geometry><cylinder radius="0.009" length="0.0392455"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0.000590238 0.00767309 0.0384835" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="pinky_tip">
   </link>
   <link name="thumb_proximal">
-    <collision><origin xyz="-0.013 -0.00265 0.00855" rpy="0.500166 -0.905468 -0.406059"/><geometry><capsule radius="0.011" length="0.0315674"/></geometry></collision>
+    <collision><origin xyz="-0.013 -0.00265 0.00855" rpy="0.500166 -0.905468 -0.406059"/><geometry><cylinder radius="0.011" length="0.0315674"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.011"/></geometry></collision>
+    <collision><origin xyz="-0.026 -0.0053 0.0171" rpy="0 0 0"/><geometry><sphere radius="0.011"/></geometry></collision>
   </link>
   <link name="thumb_distal">
-    <collision><origin xyz="-0.0256 0.00195 0.01495" rpy="-0.251586 -1.02446 0.216185"/><geometry><capsule radius="0.012" length="0.0594194"/></geometry></collision>
+    <collision><origin xyz="-0.0256 0.00195 0.01495" rpy="-0.251586 -1.02446 0.216185"/><geometry><cylinder radius="0.012" length="0.0594194"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.012"/></geometry></collision>
+    <collision><origin xyz="-0.0512 0.0039 0.0299" rpy="0 0 0"/><geometry><sphere radius="0.012"/></geometry></collision>
   </link>
   <link name="thumb_tip">
   </link>
@@ -59,7 +79,7 @@
     <limit lower="0" upper="1.844" effort="1" velocity="3"/>
     <mimic joint="index_q1" multiplier="1.05851325" offset="0"/>
   </joint>
-  <joint name="index_tip" type="fixed">
+  <joint name="index_tip_joint" type="fixed">
     <parent link="index_distal"/><child link="index_tip"/>
     <origin xyz="-0.0002 0.0065 0.0326" rpy="0 0 0"/>
   </joint>
@@ -76,7 +96,7 @@
     <limit lower="0" upper="1.844" effort="1" velocity="3"/>
     <mimic joint="middle_q1" multiplier="1.05851325" offset="0"/>
   </joint>
-  <joint name="middle_tip" type="fixed">
+  <joint name="middle_tip_joint" type="fixed">
     <parent link="middle_distal"/><child link="middle_tip"/>
     <origin xyz="0.0006 0.0065 0.0326" rpy="0 0 0"/>
   </joint>
@@ -93,7 +113,7 @@
     <limit lower="0" upper="1.844" effort="1" velocity="3"/>
     <mimic joint="ring_q1" multiplier="1.05851325" offset="0"/>
   </joint>
-  <joint name="ring_tip" type="fixed">
+  <joint name="ring_tip_joint" type="fixed">
     <parent link="ring_distal"/><child link="ring_tip"/>
     <origin xyz="0.0014 0.0065 0.0326" rpy="0 0 0"/>
   </joint>
@@ -110,7 +130,7 @@
     <limit lower="0" upper="1.844" effort="1" velocity="3"/>
     <mimic joint="pinky_q1" multiplier="1.05851325" offset="0"/>
   </joint>
-  <joint name="pinky_tip" type="fixed">
+  <joint name="pinky_tip_joint" type="fixed">
     <parent link="pinky_distal"/><child link="pinky_tip"/>
     <origin xyz="0.0005 0.0065 0.0326" rpy="0 0 0"/>
   </joint>
@@ -126,7 +146,7 @@
     <axis xyz="-0.204878 0.948436 -0.241856"/>
     <limit lower="0" upper="1.74" effort="1" velocity="3"/>
   </joint>
-  <joint name="thumb_tip" type="fixed">
+  <joint name="thumb_tip_joint" type="fixed">
     <parent link="thumb_distal"/><child link="thumb_tip"/>
     <origin xyz="-0.0512 0.0039 0.0299" rpy="0 0 0"/>
   </joint>

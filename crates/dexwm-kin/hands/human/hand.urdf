@@ -8,65 +8,95 @@
   <link name="index_knuckle">
   </link>
   <link name="index_proximal">
-    <collision><origin xyz="0 0 0.025175" rpy="0 0 0"/><geometry><capsule radius="0.0095" length="0.05035"/></geometry></collision>
+    <collision><origin xyz="0 0 0.025175" rpy="0 0 0"/><geometry><cylinder radius="0.0095" length="0.05035"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
+    <collision><origin xyz="0 0 0.05035" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
   </link>
   <link name="index_middle">
-    <collision><origin xyz="0 0 0.013585" rpy="0 0 0"/><geometry><capsule radius="0.00855" length="0.02717"/></geometry></collision>
+    <collision><origin xyz="0 0 0.013585" rpy="0 0 0"/><geometry><cylinder radius="0.00855" length="0.02717"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.00855"/></geometry></collision>
+    <collision><origin xyz="0 0 0.02717" rpy="0 0 0"/><geometry><sphere radius="0.00855"/></geometry></collision>
   </link>
   <link name="index_distal">
-    <collision><origin xyz="0 0 0.0056525" rpy="0 0 0"/><geometry><capsule radius="0.007125" length="0.011305"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0056525" rpy="0 0 0"/><geometry><cylinder radius="0.007125" length="0.011305"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.007125"/></geometry></collision>
+    <collision><origin xyz="0 0 0.011305" rpy="0 0 0"/><geometry><sphere radius="0.007125"/></geometry></collision>
   </link>
   <link name="index_tip">
   </link>
   <link name="middle_knuckle">
   </link>
   <link name="middle_proximal">
-    <collision><origin xyz="0 0 0.026315" rpy="0 0 0"/><geometry><capsule radius="0.0098" length="0.05263"/></geometry></collision>
+    <collision><origin xyz="0 0 0.026315" rpy="0 0 0"/><geometry><cylinder radius="0.0098" length="0.05263"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0098"/></geometry></collision>
+    <collision><origin xyz="0 0 0.05263" rpy="0 0 0"/><geometry><sphere radius="0.0098"/></geometry></collision>
   </link>
   <link name="middle_middle">
-    <collision><origin xyz="0 0 0.01615" rpy="0 0 0"/><geometry><capsule radius="0.00882" length="0.0323"/></geometry></collision>
+    <collision><origin xyz="0 0 0.01615" rpy="0 0 0"/><geometry><cylinder radius="0.00882" length="0.0323"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.00882"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0323" rpy="0 0 0"/><geometry><sphere radius="0.00882"/></geometry></collision>
   </link>
   <link name="middle_distal">
-    <collision><origin xyz="0 0 0.006585" rpy="0 0 0"/><geometry><capsule radius="0.00735" length="0.01317"/></geometry></collision>
+    <collision><origin xyz="0 0 0.006585" rpy="0 0 0"/><geometry><cylinder radius="0.00735" length="0.01317"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.00735"/></geometry></collision>
+    <collision><origin xyz="0 0 0.01317" rpy="0 0 0"/><geometry><sphere radius="0.00735"/></geometry></collision>
   </link>
   <link name="middle_tip">
   </link>
   <link name="ring_knuckle">
   </link>
   <link name="ring_proximal">
-    <collision><origin xyz="0 0 0.024605" rpy="0 0 0"/><geometry><capsule radius="0.0092" length="0.04921"/></geometry></collision>
+    <collision><origin xyz="0 0 0.024605" rpy="0 0 0"/><geometry><cylinder radius="0.0092" length="0.04921"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0092"/></geometry></collision>
+    <collision><origin xyz="0 0 0.04921" rpy="0 0 0"/><geometry><sphere radius="0.0092"/></geometry></collision>
   </link>
   <link name="ring_middle">
-    <collision><origin xyz="0 0 0.015675" rpy="0 0 0"/><geometry><capsule radius="0.00828" length="0.03135"/></geometry></collision>
+    <collision><origin xyz="0 0 0.015675" rpy="0 0 0"/><geometry><cylinder radius="0.00828" length="0.03135"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.00828"/></geometry></collision>
+    <collision><origin xyz="0 0 0.03135" rpy="0 0 0"/><geometry><sphere radius="0.00828"/></geometry></collision>
   </link>
   <link name="ring_distal">
-    <collision><origin xyz="0 0 0.006715" rpy="0 0 0"/><geometry><capsule radius="0.0069" length="0.01343"/></geometry></collision>
+    <collision><origin xyz="0 0 0.006715" rpy="0 0 0"/><geometry><cylinder radius="0.0069" length="0.01343"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0069"/></geometry></collision>
+    <collision><origin xyz="0 0 0.01343" rpy="0 0 0"/><geometry><sphere radius="0.0069"/></geometry></collision>
   </link>
   <link name="ring_tip">
   </link>
   <link name="little_knuckle">
   </link>
   <link name="little_proximal">
-    <collision><origin xyz="0 0 0.01957" rpy="0 0 0"/><geometry><capsule radius="0.0082" length="0.03914"/></geometry></collision>
+    <collision><origin xyz="0 0 0.01957" rpy="0 0 0"/><geometry><cylinder radius="0.0082" length="0.03914"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0082"/></geometry></collision>
+    <collision><origin xyz="0 0 0.03914" rpy="0 0 0"/><geometry><sphere radius="0.0082"/></geometry></collision>
   </link>
   <link name="little_middle">
-    <collision><origin xyz="0 0 0.011115" rpy="0 0 0"/><geometry><capsule radius="0.00738" length="0.02223"/></geometry></collision>
+    <collision><origin xyz="0 0 0.011115" rpy="0 0 0"/><geometry><cylinder radius="0.00738" length="0.02223"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.00738"/></geometry></collision>
+    <collision><origin xyz="0 0 0.02223" rpy="0 0 0"/><geometry><sphere radius="0.00738"/></geometry></collision>
   </link>
   <link name="little_distal">
-    <collision><origin xyz="0 0 0.00576" rpy="0 0 0"/><geometry><capsule radius="0.00615" length="0.01152"/></geometry></collision>
+    <collision><origin xyz="0 0 0.00576" rpy="0 0 0"/><geometry><cylinder radius="0.00615" length="0.01152"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.00615"/></geometry></collision>
+    <collision><origin xyz="0 0 0.01152" rpy="0 0 0"/><geometry><sphere radius="0.00615"/></geometry></collision>
   </link>
   <link name="little_tip">
   </link>
   <link name="thumb_trapezium">
   </link>
   <link name="thumb_metacarpal">
-    <collision><origin xyz="0.0163574 -0.00578408 0.0163574" rpy="0.452371 0.703309 0.30453"/><geometry><capsule radius="0.012" length="0.04769"/></geometry></collision>
+    <collision><origin xyz="0.0163574 -0.00578408 0.0163574" rpy="0.452371 0.703309 0.30453"/><geometry><cylinder radius="0.012" length="0.04769"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.012"/></geometry></collision>
+    <collision><origin xyz="0.0327148 -0.0115682 0.0327148" rpy="0 0 0"/><geometry><sphere radius="0.012"/></geometry></collision>
   </link>
   <link name="thumb_proximal">
-    <collision><origin xyz="0.0127731 -0.00451666 0.0127731" rpy="0.452371 0.703309 0.30453"/><geometry><capsule radius="0.0105" length="0.03724"/></geometry></collision>
+    <collision><origin xyz="0.0127731 -0.00451666 0.0127731" rpy="0.452371 0.703309 0.30453"/><geometry><cylinder radius="0.0105" length="0.03724"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0105"/></geometry></collision>
+    <collision><origin xyz="0.0255462 -0.00903331 0.0255462" rpy="0 0 0"/><geometry><sphere radius="0.0105"/></geometry></collision>
   </link>
   <link name="thumb_distal">
-    <collision><origin xyz="0.00755273 -0.0026707 0.00755273" rpy="0.452371 0.703309 0.30453"/><geometry><capsule radius="0.0095" length="0.02202"/></geometry></collision>
+    <collision><origin xyz="0.00755273 -0.0026707 0.00755273" rpy="0.452371 0.703309 0.30453"/><geometry><cylinder radius="0.0095" length="0.02202"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
+    <collision><origin xyz="0.0151055 -0.00534139 0.0151055" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
   </link>
   <link name="thumb_tip">
   </link>
@@ -94,7 +124,7 @@
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.4" effort="1" velocity="3"/>
   </joint>
-  <joint name="index_tip" type="fixed">
+  <joint name="index_tip_joint" type="fixed">
     <parent link="index_distal"/><child link="index_tip"/>
     <origin xyz="0 0 0.01843" rpy="0 0 0"/>
   </joint>
@@ -122,7 +152,7 @@
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.4" effort="1" velocity="3"/>
   </joint>
-  <joint name="middle_tip" type="fixed">
+  <joint name="middle_tip_joint" type="fixed">
     <parent link="middle_distal"/><child link="middle_tip"/>
     <origin xyz="0 0 0.02052" rpy="0 0 0"/>
   </joint>
@@ -150,7 +180,7 @@
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.4" effort="1" velocity="3"/>
   </joint>
-  <joint name="ring_tip" type="fixed">
+  <joint name="ring_tip_joint" type="fixed">
     <parent link="ring_distal"/><child link="ring_tip"/>
     <origin xyz="0 0 0.02033" rpy="0 0 0"/>
   </joint>
@@ -178,7 +208,7 @@
     <axis xyz="1 0 0"/>
     <limit lower="0" upper="1.4" effort="1" velocity="3"/>
   </joint>
-  <joint name="little_tip" type="fixed">
+  <joint name="little_tip_joint" type="fixed">
     <parent link="little_distal"/><child link="little_tip"/>
     <origin xyz="0 0 0.01767" rpy="0 0 0"/>
   </joint>
@@ -206,7 +236,7 @@
     <axis xyz="0.707107 0 -0.707107"/>
     <limit lower="-0.17" upper="1.4" effort="1" velocity="3"/>
   </joint>
-  <joint name="thumb_tip" type="fixed">
+  <joint name="thumb_tip_joint" type="fixed">
     <parent link="thumb_distal"/><child link="thumb_tip"/>
     <origin xyz="0.0205934 -0.00728195 0.0205934" rpy="0 0 0"/>
   </joint>

@@ -48,7 +48,9 @@
   <link name="ring_tip">
   </link>
   <link name="thumb_base">
-    <collision><origin xyz="0 0.00715 -0.0065" rpy="-2.30861 0 0"/><geometry><capsule radius="0.012" length="0.0193259"/></geometry></collision>
+    <collision><origin xyz="0 0.00715 -0.0065" rpy="-2.30861 0 0"/><geometry><cylinder radius="0.012" length="0.0193259"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.012"/></geometry></collision>
+    <collision><origin xyz="0 0.0143 -0.013" rpy="0 0 0"/><geometry><sphere radius="0.012"/></geometry></collision>
   </link>
   <link name="thumb_proximal">
     <collision><origin xyz="-0.0071 0.0085 0" rpy="-1.5708 0 0"/><geometry><box size="0.03 0.03 0.017"/></geometry></collision>
@@ -85,7 +87,7 @@
     <axis xyz="0 1 0"/>
     <limit lower="-0.366" upper="2.042" effort="1" velocity="3"/>
   </joint>
-  <joint name="index_tip" type="fixed">
+  <joint name="index_tip_joint" type="fixed">
     <parent link="index_distal"/><child link="index_tip"/>
     <origin xyz="0 -0.015 0.048" rpy="0 0 0"/>
   </joint>
@@ -113,7 +115,7 @@
     <axis xyz="0 1 0"/>
     <limit lower="-0.366" upper="2.042" effort="1" velocity="3"/>
   </joint>
-  <joint name="middle_tip" type="fixed">
+  <joint name="middle_tip_joint" type="fixed">
     <parent link="middle_distal"/><child link="middle_tip"/>
     <origin xyz="0 -0.015 0.048" rpy="0 0 0"/>
   </joint>
@@ -141,7 +143,7 @@
     <axis xyz="0 1 0"/>
     <limit lower="-0.366" upper="2.042" effort="1" velocity="3"/>
   </joint>
-  <joint name="ring_tip" type="fixed">
+  <joint name="ring_tip_joint" type="fixed">
     <parent link="ring_distal"/><child link="ring_tip"/>
     <origin xyz="0 -0.015 0.048" rpy="0 0 0"/>
   </joint>
@@ -169,7 +171,7 @@
     <axis xyz="1 0 0"/>
     <limit lower="-1.34" upper="1.88" effort="1" velocity="3"/>
   </joint>
-  <joint name="thumb_tip" type="fixed">
+  <joint name="thumb_tip_joint" type="fixed">
     <parent link="thumb_distal"/><child link="thumb_tip"/>
     <origin xyz="0.015 0.06 0" rpy="0 0 0"/>
   </joint>

@@ -9,13 +9,19 @@
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="ffproximal">
-    <collision><origin xyz="0 0 0.0225" rpy="0 0 0"/><geometry><capsule radius="0.0095" length="0.045"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0225" rpy="0 0 0"/><geometry><cylinder radius="0.0095" length="0.045"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
+    <collision><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
   </link>
   <link name="ffmiddle">
-    <collision><origin xyz="0 0 0.0125" rpy="0 0 0"/><geometry><capsule radius="0.009" length="0.025"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0125" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.025"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0 0 0.025" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="ffdistal">
-    <collision><origin xyz="0 -0.0005 0.009" rpy="0.0554985 0 0"/><geometry><capsule radius="0.008" length="0.0180278"/></geometry></collision>
+    <collision><origin xyz="0 -0.0005 0.009" rpy="0.0554985 0 0"/><geometry><cylinder radius="0.008" length="0.0180278"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.008"/></geometry></collision>
+    <collision><origin xyz="0 -0.001 0.018" rpy="0 0 0"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
   <link name="fftip">
   </link>
@@ -23,13 +29,19 @@
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="mfproximal">
-    <collision><origin xyz="0 0 0.0225" rpy="0 0 0"/><geometry><capsule radius="0.0095" length="0.045"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0225" rpy="0 0 0"/><geometry><cylinder radius="0.0095" length="0.045"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
+    <collision><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
   </link>
   <link name="mfmiddle">
-    <collision><origin xyz="0 0 0.0125" rpy="0 0 0"/><geometry><capsule radius="0.009" length="0.025"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0125" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.025"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0 0 0.025" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="mfdistal">
-    <collision><origin xyz="0 -0.0005 0.009" rpy="0.0554985 0 0"/><geometry><capsule radius="0.008" length="0.0180278"/></geometry></collision>
+    <collision><origin xyz="0 -0.0005 0.009" rpy="0.0554985 0 0"/><geometry><cylinder radius="0.008" length="0.0180278"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.008"/></geometry></collision>
+    <collision><origin xyz="0 -0.001 0.018" rpy="0 0 0"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
   <link name="mftip">
   </link>
@@ -37,13 +49,19 @@
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="rfproximal">
-    <collision><origin xyz="0 0 0.0225" rpy="0 0 0"/><geometry><capsule radius="0.0095" length="0.045"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0225" rpy="0 0 0"/><geometry><cylinder radius="0.0095" length="0.045"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
+    <collision><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
   </link>
   <link name="rfmiddle">
-    <collision><origin xyz="0 0 0.0125" rpy="0 0 0"/><geometry><capsule radius="0.009" length="0.025"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0125" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.025"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0 0 0.025" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="rfdistal">
-    <collision><origin xyz="0 -0.0005 0.009" rpy="0.0554985 0 0"/><geometry><capsule radius="0.008" length="0.0180278"/></geometry></collision>
+    <collision><origin xyz="0 -0.0005 0.009" rpy="0.0554985 0 0"/><geometry><cylinder radius="0.008" length="0.0180278"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.008"/></geometry></collision>
+    <collision><origin xyz="0 -0.001 0.018" rpy="0 0 0"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
   <link name="rftip">
   </link>
@@ -54,28 +72,40 @@
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="lfproximal">
-    <collision><origin xyz="0 0 0.0225" rpy="0 0 0"/><geometry><capsule radius="0.0095" length="0.045"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0225" rpy="0 0 0"/><geometry><cylinder radius="0.0095" length="0.045"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
+    <collision><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><sphere radius="0.0095"/></geometry></collision>
   </link>
   <link name="lfmiddle">
-    <collision><origin xyz="0 0 0.0125" rpy="0 0 0"/><geometry><capsule radius="0.009" length="0.025"/></geometry></collision>
+    <collision><origin xyz="0 0 0.0125" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.025"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
+    <collision><origin xyz="0 0 0.025" rpy="0 0 0"/><geometry><sphere radius="0.009"/></geometry></collision>
   </link>
   <link name="lfdistal">
-    <collision><origin xyz="0 -0.0005 0.009" rpy="0.0554985 0 0"/><geometry><capsule radius="0.008" length="0.0180278"/></geometry></collision>
+    <collision><origin xyz="0 -0.0005 0.009" rpy="0.0554985 0 0"/><geometry><cylinder radius="0.008" length="0.0180278"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.008"/></geometry></collision>
+    <collision><origin xyz="0 -0.001 0.018" rpy="0 0 0"/><geometry><sphere radius="0.008"/></geometry></collision>
   </link>
   <link name="lftip">
   </link>
   <link name="thbase">
   </link>
   <link name="thproximal">
-    <collision><origin xyz="0.01345 0 0.01345" rpy="0 0.785398 0"/><geometry><capsule radius="0.013" length="0.0380423"/></geometry></collision>
+    <collision><origin xyz="0.01345 0 0.01345" rpy="0 0.785398 0"/><geometry><cylinder radius="0.013" length="0.0380423"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.013"/></geometry></collision>
+    <collision><origin xyz="0.0269 0 0.0269" rpy="0 0 0"/><geometry><sphere radius="0.013"/></geometry></collision>
   </link>
   <link name="thhub">
   </link>
   <link name="thmiddle">
-    <collision><origin xyz="0.0113 0 0.0113" rpy="0 0.785398 0"/><geometry><capsule radius="0.011" length="0.0319612"/></geometry></collision>
+    <collision><origin xyz="0.0113 0 0.0113" rpy="0 0.785398 0"/><geometry><cylinder radius="0.011" length="0.0319612"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.011"/></geometry></collision>
+    <collision><origin xyz="0.0226 0 0.0226" rpy="0 0 0"/><geometry><sphere radius="0.011"/></geometry></collision>
   </link>
   <link name="thdistal">
-    <collision><origin xyz="0.00707107 0 0.00707107" rpy="0 0.785398 0"/><geometry><capsule radius="0.01" length="0.02"/></geometry></collision>
+    <collision><origin xyz="0.00707107 0 0.00707107" rpy="0 0.785398 0"/><geometry><cylinder radius="0.01" length="0.02"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.01"/></geometry></collision>
+    <collision><origin xyz="0.0141421 0 0.0141421" rpy="0 0 0"/><geometry><sphere radius="0.01"/></geometry></collision>
   </link>
   <link name="thtip">
   </link>

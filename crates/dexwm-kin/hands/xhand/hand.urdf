@@ -41,7 +41,9 @@
   <link name="pinky_tip">
   </link>
   <link name="thumb_base">
-    <collision><origin xyz="0.0143 0.00415 0.0009" rpy="1.51042 0.0174756 1.85219"/><geometry><capsule radius="0.012" length="0.0298344"/></geometry></collision>
+    <collision><origin xyz="0.0143 0.00415 0.0009" rpy="1.51042 0.0174756 1.85219"/><geometry><cylinder radius="0.012" length="0.0298344"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><sphere radius="0.012"/></geometry></collision>
+    <collision><origin xyz="0.0286 0.0083 0.0018" rpy="0 0 0"/><geometry><sphere radius="0.012"/></geometry></collision>
   </link>
   <link name="thumb_proximal">
     <collision><origin xyz="0.02765 0.00115 0" rpy="1.5708 0 1.61236"/><geometry><box size="0.034 0.028 0.0553478"/></geometry></collision>

@@ -1,0 +1,104 @@
+//! `dexwm hands` and `dexwm hand show`.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_data::read_ply;
+use std::process::{Command, Output};
+
+fn dexwm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+#[test]
+fn hands_lists_all_seven_with_dof() {
+    let o = dexwm(&["hands", "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let dof: Vec<(String, u64)> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| (h["name"].as_str().unwrap().to_string(), h["dof"].as_u64().unwrap()))
+        .collect();
+    let expected = [
+        ("ability", 6),
+        ("allegro", 16),
+        ("xhand", 12),
+        ("leap", 16),
+        ("shadow", 24),
+        ("shadow-noforearm", 22),
+        ("human", 20),
+    ];
+    assert_eq!(dof, expected.map(|(n, d)| (n.to_string(), d)));
+    assert_eq!(v[3]["joints"][4]["name"], "0", "LEAP joints are its Dynamixel IDs, after the 4 mount coordinates");
+    let o = dexwm(&["hands"]);
+    assert!(text(&o).lines().any(|l| l.starts_with("shadow-noforearm") && l.contains("22")));
+}
+
+#[test]
+fn hand_show_writes_particles_and_a_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let ply = dir.path().join("leap.ply");
+    let mcap = dir.path().join("leap.mcap");
+    let o = dexwm(&[
+        "hand",
+        "show",
+        "--hand",
+        "leap",
+        "--q",
+        "1=0.5",
+        "--q",
+        "mount_z=0.3",
+        "--out",
+        ply.to_str().unwrap(),
+        "--mcap",
+        mcap.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("1=0.5000") && text(&o).contains("mount_z=0.3000"));
+    let cloud = read_ply(&ply).unwrap();
+    assert_eq!(cloud.points.len(), 200);
+    assert!(cloud.property("link").is_some());
+    assert!(cloud.points.iter().all(|p| p[2] < 0.35 && p[2] > 0.15), "the hand hangs at the wrist height");
+    assert!(std::fs::metadata(&mcap).unwrap().len() > 1000);
+
+    let o = dexwm(&["hand", "show", "--hand", "leap", "--random", "--particles", "50", "--out", ply.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(read_ply(&ply).unwrap().points.len(), 50);
+}
+
+#[test]
+fn hand_show_refuses_bad_input_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let ply = dir.path().join("x.ply");
+    for (args, expected) in [
+        (vec!["hand", "show", "--hand", "leap", "--q", "3=9", "--out"], "joint 3 = 9 is outside its limits"),
+        (vec!["hand", "show", "--hand", "leap", "--q", "wrist=1", "--out"], "has no joint \"wrist\""),
+        (vec!["hand", "show", "--hand", "gripper", "--out"], "unknown hand \"gripper\""),
+        (vec!["hand", "show", "--urdf", "/nonexistent/h.urdf", "--out"], "/nonexistent/h.urdf"),
+    ] {
+        let mut args = args;
+        args.push(ply.to_str().unwrap());
+        let o = dexwm(&args);
+        let t = text(&o);
+        assert!(!o.status.success() && t.contains(expected) && !t.contains("panicked"), "{t}");
+    }
+}
+
+#[test]
+fn hand_show_works_for_any_vendor_urdf_without_a_spec() {
+    let shared = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/hands");
+    if !shared.is_dir() {
+        eprintln!("skipped: ../shared/hands is absent");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let ply = dir.path().join("x.ply");
+    let urdf = shared.join("xhand/xhand_right.urdf");
+    let o = dexwm(&["hand", "show", "--urdf", urdf.to_str().unwrap(), "--random", "--out", ply.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(read_ply(&ply).unwrap().points.len(), 200);
+}
