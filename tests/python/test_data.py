@@ -42,7 +42,7 @@ def test_official_mcap_reader_decodes_every_message(dataset: tuple[Path, list[di
         summary = reader.get_summary()
         assert summary is not None
         schemas = {s.name for s in summary.schemas.values()}
-        assert schemas == {"foxglove.PointCloud", "dexwm.JointState", "dexwm.JointAction", "dexwm.ParticleAction"}
+        assert schemas == {"foxglove.PointCloud", "foxglove.PoseInFrame", "dexwm.JointState", "dexwm.JointAction", "dexwm.ParticleAction"}
         headers = [m for m in reader.iter_metadata() if m.name == "dexwm.episode"]
         assert [int(m.metadata["steps"]) for m in headers] == [4, 5, 6]
         starts = [int(m.metadata["start_time_ns"]) for m in headers]
@@ -149,3 +149,23 @@ def test_read_only_inputs_are_accepted(tmp_path: Path) -> None:
     pts.setflags(write=False)
     dexwm_py.write_ply(tmp_path / "ro.ply", pts)
     assert dexwm_py.read_ply(tmp_path / "ro.ply")[0].shape == (4, 3)
+
+
+def test_object_poses_round_trip(tmp_path: Path) -> None:
+    path = tmp_path / "pose.mcap"
+    poses = np.array([[0.1 * t, 0, 0.05, 0, 0, np.sin(t / 10), np.cos(t / 10)] for t in range(3)], dtype=np.float32)
+    with dexwm_py.DatasetWriter(path) as w:
+        w.begin_episode(hand="leap", task="pushing", domain="sim", joint_names=["a"], n_hand=1, n_object=1, object_correspondence=True, step_dt=0.1)
+        for t in range(3):
+            w.write_step(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)), poses[t])
+        w.end_episode()
+        w.begin_episode(hand="leap", task="pushing", domain="sim", joint_names=["a"], n_hand=1, n_object=1, object_correspondence=True, step_dt=0.1)
+        w.write_step(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)))
+        with pytest.raises(dexwm_py.DataError, match="at every step or at none"):
+            w.write_step(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)), poses[0])
+        w.end_episode()
+    ds = dexwm_py.Dataset(path)
+    np.testing.assert_array_equal(ds.episode(0)["object_pose"], poses)
+    assert "object_pose" not in ds.episode(1)
+    with pytest.raises(ValueError, match=r"object_pose: expected shape \(7\)"):
+        dexwm_py.DatasetWriter(tmp_path / "x.mcap").write_step(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)), np.zeros(6))

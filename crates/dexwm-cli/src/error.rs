@@ -9,6 +9,9 @@ pub enum CliError {
     /// Loading a hand or evaluating its kinematics.
     #[error(transparent)]
     Kin(#[from] dexwm_kin::KinError),
+    /// Running a simulation.
+    #[error(transparent)]
+    Sim(#[from] dexwm_sim::SimError),
     /// Arguments that parse but make no sense together.
     #[error("{0}")]
     Usage(String),

@@ -2,6 +2,7 @@
 //! thin module over library calls; errors are printed with their context and
 //! turn into a non-zero exit code, never a panic.
 
+mod collect;
 mod error;
 mod hands;
 mod inspect;
@@ -22,6 +23,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Collect a random-interaction dataset in simulation.
+    Collect(collect::CollectArgs),
     /// List the built-in hands with DoF, joints, limits and particle counts.
     Hands {
         /// Print JSON instead of a table.
@@ -85,6 +88,7 @@ enum HandCommand {
 
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        Command::Collect(args) => collect::collect(&args),
         Command::Hands { json } => hands::list(json),
         Command::Hand { command: HandCommand::Show(args) } => hands::show(&args),
         Command::Inspect { file, json } => inspect::inspect(&file, json),

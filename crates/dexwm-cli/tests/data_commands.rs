@@ -41,6 +41,7 @@ fn write_dataset(path: &Path) {
                 q: &[s, 0.0],
                 u: &[0.01, 0.0],
                 particle_action: &pa,
+                object_pose: None,
             })
             .unwrap();
         }

@@ -44,7 +44,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let q: Vec<f32> = (0..dof).map(|j| (phase + j as f32).sin()).collect();
             let u = vec![0.01; dof];
             let pa = vec![[0.0, 0.0, -0.001]; n_hand];
-            w.write_step(&StepRecord { hand: &hand, object: &object, q: &q, u: &u, particle_action: &pa })?;
+            w.write_step(&StepRecord {
+                hand: &hand,
+                object: &object,
+                q: &q,
+                u: &u,
+                particle_action: &pa,
+                object_pose: None,
+            })?;
         }
         w.end_episode()?;
     }

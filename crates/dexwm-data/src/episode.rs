@@ -103,6 +103,8 @@ pub struct StepRecord<'a> {
     pub u: &'a [f32],
     /// Particle action Φ(q_t + u_t) − Φ(q_t), `n_hand` displacements.
     pub particle_action: &'a [[f32; 3]],
+    /// Pose of a rigid object, `[x, y, z, qx, qy, qz, qw]`, where there is one.
+    pub object_pose: Option<[f32; 7]>,
 }
 
 /// A dense `steps × rows × cols` array of f32 in row-major order; for
@@ -181,6 +183,8 @@ pub struct Episode {
     pub u: StepArray,
     /// Particle actions, `T × n_hand × 3`.
     pub particle_action: StepArray,
+    /// Rigid object poses `[x, y, z, qx, qy, qz, qw]`, `T × 1 × 7`, where recorded.
+    pub object_pose: Option<StepArray>,
 }
 
 impl Episode {

@@ -27,6 +27,8 @@ pub const TOPIC_Q: &str = "/hand/joint_state";
 pub const TOPIC_U: &str = "/hand/joint_action";
 /// Particle action, `dexwm.ParticleAction`.
 pub const TOPIC_PARTICLE_ACTION: &str = "/hand/particle_action";
+/// Pose of a rigid object, `foxglove.PoseInFrame` (optional: pushing only).
+pub const TOPIC_OBJECT_POSE: &str = "/object/pose";
 
 /// Name of the per-file metadata record.
 pub const META_DATASET: &str = "dexwm.dataset";
@@ -65,6 +67,36 @@ pub fn point_cloud_schema() -> SchemaSpec {
 /// The schema of a dexwm-owned message, by its protobuf name.
 pub fn dexwm_schema(message: &str) -> SchemaSpec {
     SchemaSpec { name: format!("dexwm.{message}"), encoding: "protobuf".into(), data: DEXWM_DESCRIPTOR.to_vec() }
+}
+
+/// The schema of the object pose channel.
+pub fn pose_schema() -> SchemaSpec {
+    let schema = foxglove::messages::PoseInFrame::get_schema()
+        .unwrap_or_else(|| foxglove::Schema::new("foxglove.PoseInFrame", "protobuf", Vec::new()));
+    SchemaSpec { name: schema.name, encoding: schema.encoding, data: schema.data.into_owned() }
+}
+
+/// `[x, y, z, qx, qy, qz, qw]` as a `foxglove.PoseInFrame` in the world frame.
+pub fn encode_pose(pose: &[f32; 7], log_time_ns: u64) -> foxglove::messages::PoseInFrame {
+    let p = pose.map(f64::from);
+    foxglove::messages::PoseInFrame {
+        timestamp: Some(timestamp(log_time_ns)),
+        frame_id: WORLD_FRAME.into(),
+        pose: Some(Pose {
+            position: Some(Vector3 { x: p[0], y: p[1], z: p[2] }),
+            orientation: Some(Quaternion { x: p[3], y: p[4], z: p[5], w: p[6] }),
+        }),
+    }
+}
+
+/// The `[x, y, z, qx, qy, qz, qw]` of a decoded pose.
+pub fn decode_pose(m: &foxglove::messages::PoseInFrame) -> Result<[f32; 7], String> {
+    let pose = m.pose.as_ref().ok_or("pose is missing")?;
+    let (p, q) = (
+        pose.position.as_ref().ok_or("position is missing")?,
+        pose.orientation.as_ref().ok_or("orientation is missing")?,
+    );
+    Ok([p.x, p.y, p.z, q.x, q.y, q.z, q.w].map(|v| v as f32))
 }
 
 /// Packs points as a `foxglove.PointCloud` with float32 x/y/z at offsets

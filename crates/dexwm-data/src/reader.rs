@@ -47,10 +47,13 @@ enum Topic {
     Q,
     U,
     ParticleAction,
+    ObjectPose,
 }
 
 impl Topic {
-    const ALL: [Topic; 5] = [Topic::Hand, Topic::Object, Topic::Q, Topic::U, Topic::ParticleAction];
+    /// Topics every step has.
+    const REQUIRED: [Topic; 5] = [Topic::Hand, Topic::Object, Topic::Q, Topic::U, Topic::ParticleAction];
+    const ALL: [Topic; 6] = [Topic::Hand, Topic::Object, Topic::Q, Topic::U, Topic::ParticleAction, Topic::ObjectPose];
 
     fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|t| t.name() == name)
@@ -63,6 +66,7 @@ impl Topic {
             Topic::Q => format::TOPIC_Q,
             Topic::U => format::TOPIC_U,
             Topic::ParticleAction => format::TOPIC_PARTICLE_ACTION,
+            Topic::ObjectPose => format::TOPIC_OBJECT_POSE,
         }
     }
 }
@@ -170,12 +174,13 @@ impl DatasetReader {
             q: StepArray::zeros(n, 1, info.dof()),
             u: StepArray::zeros(n, 1, info.dof()),
             particle_action: StepArray::zeros(n, info.n_hand, 3),
+            object_pose: None,
         };
         if n == 0 {
             return Ok(out);
         }
         let (t0, t1) = (entry.span.time_of(range.start), entry.span.time_of(range.end - 1));
-        let mut seen = vec![[false; 5]; n];
+        let mut seen = vec![[false; 6]; n];
         let mut scratch = Vec::new();
         for chunk in self.chunks.iter().filter(|c| c.end_ns >= t0 && c.start_ns <= t1) {
             let body = &self.mmap[chunk.offset + 9..chunk.offset + chunk.length];
@@ -209,8 +214,10 @@ impl DatasetReader {
                 seen[local][topic as usize] = true;
             }
         }
+        let posed = seen.iter().any(|s| s[Topic::ObjectPose as usize]);
         for (local, seen) in seen.iter().enumerate() {
-            if let Some(topic) = Topic::ALL.into_iter().find(|t| !seen[*t as usize]) {
+            let required = Topic::REQUIRED.into_iter().chain(posed.then_some(Topic::ObjectPose));
+            if let Some(topic) = required.into_iter().find(|t| !seen[*t as usize]) {
                 return Err(DataError::MissingMessage {
                     path: self.path.clone(),
                     episode,
@@ -263,6 +270,12 @@ impl DatasetReader {
                 *scratch = m.delta;
                 scratch
             }
+            Topic::ObjectPose => {
+                let m = <foxglove::messages::PoseInFrame as prost::Message>::decode(data)
+                    .map_err(|e| decode_err(e.to_string()))?;
+                *scratch = format::decode_pose(&m).map_err(decode_err)?.to_vec();
+                scratch
+            }
         };
         let target = match topic {
             Topic::Hand => &mut out.hand,
@@ -270,6 +283,7 @@ impl DatasetReader {
             Topic::Q => &mut out.q,
             Topic::U => &mut out.u,
             Topic::ParticleAction => &mut out.particle_action,
+            Topic::ObjectPose => out.object_pose.get_or_insert_with(|| StepArray::zeros(out.hand.steps(), 1, 7)),
         };
         let slot = target.step_mut(local);
         if values.len() != slot.len() {

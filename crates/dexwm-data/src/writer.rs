@@ -15,12 +15,14 @@ struct Channels {
     q: u16,
     u: u16,
     particle_action: u16,
+    object_pose: u16,
 }
 
 struct OpenEpisode {
     index: usize,
     info: EpisodeInfo,
     span: EpisodeSpan,
+    has_pose: bool,
 }
 
 /// Writes episodes to one `.mcap` file, one step at a time.
@@ -71,6 +73,7 @@ impl DatasetWriter {
             q: channel(format::TOPIC_Q, format::dexwm_schema("JointState"))?,
             u: channel(format::TOPIC_U, format::dexwm_schema("JointAction"))?,
             particle_action: channel(format::TOPIC_PARTICLE_ACTION, format::dexwm_schema("ParticleAction"))?,
+            object_pose: channel(format::TOPIC_OBJECT_POSE, format::pose_schema())?,
         };
         let dataset = Metadata {
             name: format::META_DATASET.into(),
@@ -151,7 +154,7 @@ impl DatasetWriter {
         }
         let index = self.episodes;
         let span = EpisodeSpan { start_ns: self.next_time_ns, step_ns: format::step_ns(info.step_dt), steps: 0 };
-        self.open = Some(OpenEpisode { index, info, span });
+        self.open = Some(OpenEpisode { index, info, span, has_pose: false });
         Ok(index)
     }
 
@@ -169,6 +172,15 @@ impl DatasetWriter {
         check_values(ctx, "q", step.q, info.dof())?;
         check_values(ctx, "u", step.u, info.dof())?;
         check_values(ctx, "particle action", as_flat(step.particle_action), info.n_hand * 3)?;
+        if let Some(pose) = &step.object_pose {
+            check_values(ctx, "object pose", pose, 7)?;
+        }
+        if t > 0 && step.object_pose.is_some() != open.has_pose {
+            return Err(DataError::Usage {
+                path,
+                reason: format!("episode {episode} step {t}: an object pose must be given at every step or at none"),
+            });
+        }
 
         let time = open.span.time_of(t);
         let (e, s) = (episode as u32, t as u32);
@@ -192,15 +204,40 @@ impl DatasetWriter {
                 }),
             ),
         ];
+        let pose = step.object_pose.map(|p| prost::Message::encode_to_vec(&format::encode_pose(&p, time)));
+        let pose_channel = self.channels.object_pose;
         let mcap = self.mcap()?;
-        for (channel_id, data) in &messages {
-            let header = MessageHeader { channel_id: *channel_id, sequence: s, log_time: time, publish_time: time };
+        for (channel_id, data) in messages.iter().map(|(c, d)| (*c, d)).chain(pose.as_ref().map(|d| (pose_channel, d)))
+        {
+            let header = MessageHeader { channel_id, sequence: s, log_time: time, publish_time: time };
             mcap.write_to_known_channel(&header, data).map_err(|e| DataError::mcap(&path, e))?;
         }
         if let Some(open) = &mut self.open {
             open.span.steps += 1;
+            open.has_pose = step.object_pose.is_some();
         }
         Ok(())
+    }
+
+    /// Writes a whole episode read from another file (for copying, merging and resuming).
+    pub fn write_episode(&mut self, episode: &crate::Episode) -> Result<usize> {
+        self.begin_episode(episode.info.clone())?;
+        for t in 0..episode.steps() {
+            let pose = episode.object_pose.as_ref().map(|p| {
+                let mut a = [0.0f32; 7];
+                a.copy_from_slice(p.step(t));
+                a
+            });
+            self.write_step(&StepRecord {
+                hand: crate::as_points(episode.hand.step(t)),
+                object: crate::as_points(episode.object.step(t)),
+                q: episode.q.step(t),
+                u: episode.u.step(t),
+                particle_action: crate::as_points(episode.particle_action.step(t)),
+                object_pose: pose,
+            })?;
+        }
+        self.end_episode()
     }
 
     /// Closes the open episode: writes its header record and flushes, after

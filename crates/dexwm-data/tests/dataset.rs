@@ -65,6 +65,7 @@ fn write_episode(w: &mut DatasetWriter, info: &EpisodeInfo, s: &Steps) {
             q: &s.q[t],
             u: &s.u[t],
             particle_action: &s.pa[t],
+            object_pose: None,
         })
         .unwrap();
     }
@@ -145,6 +146,7 @@ fn killed_writer_leaves_completed_episodes_readable() {
             q: &s2.q[t],
             u: &s2.u[t],
             particle_action: &s2.pa[t],
+            object_pose: None,
         })
         .unwrap();
     }
@@ -208,6 +210,7 @@ fn writer_refuses_bad_steps_and_keeps_going() {
         q: &[0.0, 1.0],
         u: &[0.0, 0.0],
         particle_action: &[[0.0; 3]; 2],
+        object_pose: None,
     };
     assert!(matches!(w.write_step(&good), Err(DataError::Usage { .. })));
     w.begin_episode(a.clone()).unwrap();

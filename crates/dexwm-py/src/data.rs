@@ -42,6 +42,9 @@ fn episode_dict<'py>(py: Python<'py>, e: data::Episode) -> PyResult<Bound<'py, P
     d.set_item("q", step_array(py, e.q)?)?;
     d.set_item("u", step_array(py, e.u)?)?;
     d.set_item("particle_action", step_array(py, e.particle_action)?)?;
+    if let Some(pose) = e.object_pose {
+        d.set_item("object_pose", step_array(py, pose)?)?;
+    }
     Ok(d)
 }
 
@@ -174,7 +177,9 @@ impl DatasetWriter {
     }
 
     /// Appends one step: `hand` (n_hand, 3), `object` (n_object, 3), `q` and `u` (dof,),
-    /// `particle_action` (n_hand, 3); float32 or float64.
+    /// `particle_action` (n_hand, 3), and for rigid objects `object_pose` (7,) as
+    /// x, y, z, qx, qy, qz, qw; float32 or float64.
+    #[pyo3(signature = (hand, object, q, u, particle_action, object_pose = None))]
     fn write_step(
         &self,
         hand: &Bound<'_, PyAny>,
@@ -182,14 +187,31 @@ impl DatasetWriter {
         q: &Bound<'_, PyAny>,
         u: &Bound<'_, PyAny>,
         particle_action: &Bound<'_, PyAny>,
+        object_pose: Option<Bound<'_, PyAny>>,
     ) -> PyResult<()> {
         let hand = points(hand, "hand", None)?;
         let object = points(object, "object", None)?;
         let (_, q) = f32_array(q, "q", &[None])?;
         let (_, u) = f32_array(u, "u", &[None])?;
         let pa = points(particle_action, "particle_action", None)?;
+        let object_pose = match object_pose {
+            Some(p) => {
+                let (_, v) = f32_array(&p, "object_pose", &[Some(7)])?;
+                let mut a = [0.0f32; 7];
+                a.copy_from_slice(&v);
+                Some(a)
+            }
+            None => None,
+        };
         self.with(|w| {
-            w.write_step(&data::StepRecord { hand: &hand, object: &object, q: &q, u: &u, particle_action: &pa })
+            w.write_step(&data::StepRecord {
+                hand: &hand,
+                object: &object,
+                q: &q,
+                u: &u,
+                particle_action: &pa,
+                object_pose,
+            })
         })
     }
 

@@ -30,12 +30,15 @@ class EpisodeHeader(TypedDict):
     seed: int
     params: Any
 
-class EpisodeArrays(TypedDict):
+class _EpisodeArraysBase(TypedDict):
     hand: npt.NDArray[np.float32]
     object: npt.NDArray[np.float32]
     q: npt.NDArray[np.float32]
     u: npt.NDArray[np.float32]
     particle_action: npt.NDArray[np.float32]
+
+class EpisodeArrays(_EpisodeArraysBase, total=False):
+    object_pose: npt.NDArray[np.float32]
 
 @final
 class Dataset:
@@ -76,6 +79,7 @@ class DatasetWriter:
         q: FloatArray,
         u: FloatArray,
         particle_action: FloatArray,
+        object_pose: FloatArray | None = None,
     ) -> None: ...
     def end_episode(self) -> int: ...
     def attach(self, name: str, media_type: str, data: bytes) -> None: ...

@@ -1,0 +1,126 @@
+//! `dexwm collect`: a small pushing dataset, determinism across thread
+//! counts, resume, and refusals.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_data::DatasetReader;
+use std::process::{Command, Output};
+
+fn dexwm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+#[test]
+fn collect_writes_a_readable_dataset_identical_for_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
+    for (path, threads) in [(&a, "1"), (&b, "2")] {
+        let o = dexwm(&[
+            "collect",
+            "--hand",
+            "ability",
+            "--episodes",
+            "4",
+            "--steps",
+            "5",
+            "--seed",
+            "3",
+            "--threads",
+            threads,
+            "--quiet",
+            "--out",
+            path.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let r = DatasetReader::open(&a).unwrap();
+    assert_eq!(r.episodes().len(), 4);
+    assert_eq!(r.episodes()[0].steps(), 6);
+    assert_eq!(r.episodes()[0].info.hand, "ability");
+    assert_eq!(r.episodes()[0].info.params["sampler"]["steps"], 5);
+    assert!(r.attachments().iter().any(|x| x.name == "hands/ability/hand.urdf"));
+}
+
+#[test]
+fn resume_completes_an_interrupted_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let (full, part) = (dir.path().join("full.mcap"), dir.path().join("part.mcap"));
+    let args = |episodes: &str, out: &std::path::Path, resume: bool| {
+        let mut v = vec!["collect", "--hand", "leap", "--steps", "4", "--quiet", "--episodes"]
+            .into_iter()
+            .map(String::from)
+            .collect::<Vec<_>>();
+        v.push(episodes.into());
+        v.push("--out".into());
+        v.push(out.to_str().unwrap().into());
+        if resume {
+            v.push("--resume".into());
+        }
+        v
+    };
+    let run = |v: Vec<String>| dexwm(&v.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(run(args("5", &full, false)).status.success());
+    assert!(run(args("2", &part, false)).status.success());
+    let o = run(args("5", &part, true));
+    assert!(o.status.success(), "{}", text(&o));
+    let (f, p) = (DatasetReader::open(&full).unwrap(), DatasetReader::open(&part).unwrap());
+    assert_eq!(p.episodes().len(), 5);
+    for e in 0..5 {
+        assert_eq!(f.episode(e).unwrap(), p.episode(e).unwrap(), "episode {e}");
+    }
+    // Resuming with another hand is refused.
+    let mut other = args("6", &part, true);
+    other[2] = "ability".into();
+    let o = run(other);
+    assert!(!o.status.success() && text(&o).contains("--resume needs the same hand"), "{}", text(&o));
+}
+
+#[test]
+fn collect_refuses_what_it_cannot_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.mcap");
+    let o = dexwm(&["collect", "--hand", "leap", "--task", "reshaping", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("plasticine simulator"), "{}", text(&o));
+    let o = dexwm(&["collect", "--hand", "leap", "--task", "pouring", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("pouring"), "{}", text(&o));
+    let cfg = dir.path().join("c.toml");
+    std::fs::write(&cfg, "[pushing]\nbox_mass = -1.0\n").unwrap();
+    let o = dexwm(&["collect", "--hand", "leap", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("pushing.box_mass"), "{}", text(&o));
+    std::fs::write(&cfg, "[pushing]\nbox_colour = 1\n").unwrap();
+    let o = dexwm(&["collect", "--hand", "leap", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("box_colour"), "{}", text(&o));
+}
+
+#[test]
+fn ctrl_c_keeps_the_completed_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("int.mcap");
+    let child = Command::new(env!("CARGO_BIN_EXE_dexwm"))
+        .args([
+            "collect",
+            "--hand",
+            "shadow",
+            "--episodes",
+            "100000",
+            "--threads",
+            "1",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let r = DatasetReader::open(&out).unwrap();
+    assert!(r.recovery().is_none(), "an interrupted run still finishes its file");
+    assert!(!r.episodes().is_empty() && r.episodes().len() < 100000);
+}

@@ -1,0 +1,199 @@
+//! Episodes of random interaction, generated in parallel and written in order.
+
+use crate::error::{Result, SimError};
+use crate::push_sampler::PushSampler;
+use crate::pushing::PushingSetup;
+use dexwm_data::{DatasetWriter, Domain, EpisodeInfo, StepRecord, Task};
+use rand::SeedableRng;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// One generated episode, ready to write.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeData {
+    /// The header.
+    pub info: EpisodeInfo,
+    /// Hand particles per step.
+    pub hand: Vec<Vec<[f32; 3]>>,
+    /// Object particles per step.
+    pub object: Vec<Vec<[f32; 3]>>,
+    /// Joint states per step.
+    pub q: Vec<Vec<f32>>,
+    /// Joint actions per step (zeros at the last step).
+    pub u: Vec<Vec<f32>>,
+    /// Particle actions per step (zeros at the last step).
+    pub particle_action: Vec<Vec<[f32; 3]>>,
+    /// Object poses per step, for rigid objects.
+    pub object_pose: Vec<[f32; 7]>,
+    /// Physics frames simulated.
+    pub frames: u64,
+}
+
+impl EpisodeData {
+    /// Writes the episode as one dataset episode.
+    pub fn write(&self, w: &mut DatasetWriter) -> Result<usize> {
+        w.begin_episode(self.info.clone())?;
+        for t in 0..self.hand.len() {
+            w.write_step(&StepRecord {
+                hand: &self.hand[t],
+                object: &self.object[t],
+                q: &self.q[t],
+                u: &self.u[t],
+                particle_action: &self.particle_action[t],
+                object_pose: self.object_pose.get(t).copied(),
+            })?;
+        }
+        Ok(w.end_episode()?)
+    }
+}
+
+/// The random stream of episode `episode` under `seed`: independent of the
+/// thread count and of which other episodes run.
+fn episode_rng(seed: u64, episode: usize) -> rand_chacha::ChaCha8Rng {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(episode as u64);
+    rng
+}
+
+/// Simulates pushing episode `episode` of a run seeded with `seed`.
+pub fn pushing_episode(setup: &PushingSetup, sampler: &PushSampler, seed: u64, episode: usize) -> Result<EpisodeData> {
+    check_travel(setup, sampler)?;
+    let hand = setup.hand();
+    let mut rng = episode_rng(seed, episode);
+    let plan = sampler.plan(setup, &mut rng)?;
+    let mut scene = setup.scene(&plan.q0, plan.box_xy, plan.box_yaw)?;
+    let steps = plan.targets.len() + 1;
+    let set = &setup.hand_particles;
+    let mut data = EpisodeData {
+        info: EpisodeInfo {
+            hand: hand.name().to_string(),
+            task: Task::Pushing,
+            domain: Domain::Sim,
+            joint_names: hand.joint_names().to_vec(),
+            n_hand: set.len(),
+            n_object: setup.config().n_object,
+            object_correspondence: true,
+            step_dt: setup.config().step_dt(),
+            seed,
+            params: serde_json::Value::Null,
+        },
+        hand: Vec::with_capacity(steps),
+        object: Vec::with_capacity(steps),
+        q: Vec::with_capacity(steps),
+        u: Vec::with_capacity(steps),
+        particle_action: Vec::with_capacity(steps),
+        object_pose: Vec::with_capacity(steps),
+        frames: 0,
+    };
+    // Let the box settle on the table before the first recorded state.
+    let q0 = plan.q0.clone();
+    for _ in 0..setup.config().frames_per_step {
+        scene.frame(&q0);
+    }
+    for t in 0..steps {
+        let q = scene.q().to_vec();
+        let next = plan.targets.get(t).cloned().unwrap_or_else(|| q.clone());
+        let u: Vec<f64> = next.iter().zip(&q).map(|(a, b)| a - b).collect();
+        let pose = scene.box_pose();
+        if pose.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::Diverged { episode, step: t, what: "box pose".into() });
+        }
+        data.hand.push(hand.particles(set, &q)?);
+        data.object.push(scene.object_particles());
+        data.q.push(q.iter().map(|&v| v as f32).collect());
+        data.u.push(u.iter().map(|&v| v as f32).collect());
+        data.particle_action.push(hand.particle_action(set, &q, &u)?);
+        data.object_pose.push(pose);
+        if t + 1 < steps {
+            scene.step_to(&next);
+        }
+    }
+    data.frames = scene.frames();
+    data.info.params = serde_json::json!({
+        "simulator": "dexwm-sim pushing (rapier3d 0.36.1, kinematic hand links)",
+        "pushing": setup.config(),
+        "sampler": sampler,
+        "episode": {
+            "index": episode,
+            "box_xy": plan.box_xy,
+            "box_yaw": plan.box_yaw,
+            "direction": plan.direction,
+            "speed": plan.speed,
+            "extended_fingers": plan.extended,
+            "table_clamps": plan.table_clamps,
+            "frames": data.frames,
+            "final_step_has_no_action": true,
+        },
+    });
+    Ok(data)
+}
+
+/// Fingers are a few millimetres thick and the box has no CCD against
+/// kinematic bodies' sweeps: keep the wrist's travel per physics frame well
+/// below the thinnest link.
+const MAX_TRAVEL_PER_FRAME: f64 = 0.002;
+
+fn check_travel(setup: &PushingSetup, sampler: &PushSampler) -> Result<()> {
+    sampler.validate()?;
+    let travel = sampler.speed[1] * setup.config().dt;
+    if travel > MAX_TRAVEL_PER_FRAME {
+        return Err(crate::error::config_err(
+            "sampler.speed",
+            format!(
+                "{} m/s moves the hand {:.1} mm per physics frame; keep it under {} mm (lower the speed or dt)",
+                sampler.speed[1],
+                travel * 1e3,
+                MAX_TRAVEL_PER_FRAME * 1e3
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// What [`collect_pushing`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CollectReport {
+    /// Episodes written.
+    pub episodes: usize,
+    /// Physics frames simulated.
+    pub frames: u64,
+    /// Whether `stop` ended the run early.
+    pub stopped: bool,
+}
+
+/// Simulates `episodes` (indices, e.g. `0..100`) in parallel (on the current
+/// rayon pool) and writes them in order. The file is identical whatever the
+/// thread count. `stop` is checked between batches: completed episodes are
+/// kept. `on_episode(frames)` is called after each written episode.
+pub fn collect_pushing(
+    setup: &PushingSetup,
+    sampler: &PushSampler,
+    seed: u64,
+    episodes: std::ops::Range<usize>,
+    writer: &mut DatasetWriter,
+    stop: &AtomicBool,
+    on_episode: &(dyn Fn(u64) + Sync),
+) -> Result<CollectReport> {
+    check_travel(setup, sampler)?;
+    let batch = (rayon::current_num_threads() * 2).max(1);
+    let mut report = CollectReport { episodes: 0, frames: 0, stopped: false };
+    let mut next = episodes.start;
+    while next < episodes.end {
+        if stop.load(Ordering::Relaxed) {
+            report.stopped = true;
+            break;
+        }
+        let end = (next + batch).min(episodes.end);
+        let episodes: Vec<Result<EpisodeData>> =
+            (next..end).into_par_iter().map(|e| pushing_episode(setup, sampler, seed, e)).collect();
+        for episode in episodes {
+            let episode = episode?;
+            episode.write(writer)?;
+            report.episodes += 1;
+            report.frames += episode.frames;
+            on_episode(episode.frames);
+        }
+        next = end;
+    }
+    Ok(report)
+}
