@@ -3,7 +3,10 @@
 use crate::error::CliError;
 use crate::hands::HandArgs;
 use dexwm_data::{DatasetReader, DatasetWriter, Task};
-use dexwm_sim::{PushSampler, PushingConfig, PushingSetup, collect_pushing};
+use dexwm_sim::{
+    CollectReport, PushSampler, PushingConfig, PushingSetup, ReshapeSampler, ReshapingConfig, ReshapingSetup,
+    collect_pushing, collect_reshaping,
+};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -30,7 +33,7 @@ pub struct CollectArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// TOML with `[pushing]` scene and `[sampler]` action parameters (defaults otherwise).
+    /// TOML with `[pushing]`/`[push_sampler]` or `[reshaping]`/`[reshape_sampler]` tables (defaults otherwise).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Continue an interrupted run: keep the file's episodes and add the missing ones.
@@ -51,7 +54,11 @@ struct CollectConfig {
     #[serde(default)]
     pushing: PushingConfig,
     #[serde(default)]
-    sampler: PushSampler,
+    push_sampler: PushSampler,
+    #[serde(default)]
+    reshaping: ReshapingConfig,
+    #[serde(default)]
+    reshape_sampler: ReshapeSampler,
 }
 
 fn read_config(path: Option<&Path>) -> Result<CollectConfig, CliError> {
@@ -62,21 +69,25 @@ fn read_config(path: Option<&Path>) -> Result<CollectConfig, CliError> {
 }
 
 pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
-    if args.task == Task::Reshaping {
-        return Err(CliError::Usage(
-            "--task reshaping needs the plasticine simulator, which is not built yet; --task pushing works".into(),
-        ));
-    }
     let hand = args.hand.load("leap")?;
     let mut config = read_config(args.config.as_deref())?;
     if let Some(steps) = args.steps {
-        config.sampler.steps = steps;
+        config.push_sampler.steps = steps;
+        config.reshape_sampler.steps = steps;
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
         .map_err(|e| CliError::Usage(format!("cannot start {:?} threads: {e}", args.threads)))?;
-    let setup = PushingSetup::new(&hand, config.pushing.clone())?;
+    // Both setups check their configuration before any file is touched.
+    enum Setup {
+        Pushing(PushingSetup),
+        Reshaping(ReshapingSetup),
+    }
+    let setup = match args.task {
+        Task::Pushing => Setup::Pushing(PushingSetup::new(&hand, config.pushing.clone())?),
+        Task::Reshaping => Setup::Reshaping(ReshapingSetup::new(&hand, config.reshaping.clone())?),
+    };
 
     // Resuming rewrites the completed episodes into a fresh file, then continues.
     let tmp = args.out.with_extension("mcap.partial");
@@ -125,10 +136,16 @@ pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
     let on_episode = |f: u64| {
         let total = frames.fetch_add(f, Ordering::Relaxed) + f;
         bar.inc(1);
-        bar.set_message(format!("{:.0} sim steps/s", total as f64 / started.elapsed().as_secs_f64().max(1e-9)));
+        bar.set_message(format!("{:.0} simulator steps/s", total as f64 / started.elapsed().as_secs_f64().max(1e-9)));
     };
-    let report = pool.install(|| {
-        collect_pushing(&setup, &config.sampler, args.seed, first..first + todo, &mut writer, &stop, &on_episode)
+    let episodes = first..first + todo;
+    let report: CollectReport = pool.install(|| match &setup {
+        Setup::Pushing(s) => {
+            collect_pushing(s, &config.push_sampler, args.seed, episodes, &mut writer, &stop, &on_episode)
+        }
+        Setup::Reshaping(s) => {
+            collect_reshaping(s, &config.reshape_sampler, args.seed, episodes, &mut writer, &stop, &on_episode)
+        }
     })?;
     bar.finish_and_clear();
     let written = writer.finish()?.episodes;
@@ -138,7 +155,7 @@ pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
     }
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
-        "{}: {written} episodes of {} {} ({} new, {} sim steps in {secs:.1} s, {:.0} steps/s){}",
+        "{}: {written} episodes of {} {} ({} new, {} simulator steps in {secs:.1} s, {:.0} steps/s){}",
         args.out.display(),
         hand.name(),
         args.task,

@@ -42,6 +42,7 @@ fn collect_writes_a_readable_dataset_identical_for_any_thread_count() {
     assert_eq!(r.episodes()[0].steps(), 6);
     assert_eq!(r.episodes()[0].info.hand, "ability");
     assert_eq!(r.episodes()[0].info.params["sampler"]["steps"], 5);
+    assert_eq!(r.episodes()[0].info.params["pushing"]["frames_per_step"], 24);
     assert!(r.attachments().iter().any(|x| x.name == "hands/ability/hand.urdf"));
 }
 
@@ -83,8 +84,21 @@ fn resume_completes_an_interrupted_file() {
 fn collect_refuses_what_it_cannot_do() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.mcap");
-    let o = dexwm(&["collect", "--hand", "leap", "--task", "reshaping", "--out", out.to_str().unwrap()]);
-    assert!(!o.status.success() && text(&o).contains("plasticine simulator"), "{}", text(&o));
+    let cfg0 = dir.path().join("dt.toml");
+    std::fs::write(&cfg0, "[reshaping.solver]\ndt = 0.01\n").unwrap();
+    let o = dexwm(&[
+        "collect",
+        "--hand",
+        "leap",
+        "--task",
+        "reshaping",
+        "--config",
+        cfg0.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && text(&o).contains("unstable"), "{}", text(&o));
+    assert!(!out.exists(), "a refused configuration writes no file");
     let o = dexwm(&["collect", "--hand", "leap", "--task", "pouring", "--out", out.to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("pouring"), "{}", text(&o));
     let cfg = dir.path().join("c.toml");
@@ -123,4 +137,39 @@ fn ctrl_c_keeps_the_completed_episodes() {
     let r = DatasetReader::open(&out).unwrap();
     assert!(r.recovery().is_none(), "an interrupted run still finishes its file");
     assert!(!r.episodes().is_empty() && r.episodes().len() < 100000);
+}
+
+#[test]
+fn collect_reshaping_writes_tracked_clay_particles() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("clay.mcap");
+    let cfg = dir.path().join("small.toml");
+    // A small, quick block; the physics is covered by dexwm-sim's own tests.
+    std::fs::write(&cfg, "[reshaping]\nblock_size = [0.03, 0.03, 0.02]\nsubsteps_per_step = 10\nn_object = 100\n")
+        .unwrap();
+    let o = dexwm(&[
+        "collect",
+        "--hand",
+        "xhand",
+        "--task",
+        "reshaping",
+        "--episodes",
+        "2",
+        "--steps",
+        "2",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r = DatasetReader::open(&out).unwrap();
+    assert_eq!(r.episodes().len(), 2);
+    let e = r.episode(1).unwrap();
+    assert_eq!(e.info.task, dexwm_data::Task::Reshaping);
+    assert_eq!(e.object.shape(), [3, 100, 3]);
+    assert_eq!(e.hand.shape(), [3, 200, 3]);
+    assert!(e.object_pose.is_none());
+    assert!(r.episodes()[0].info.params["episode"]["skill"].is_string());
 }

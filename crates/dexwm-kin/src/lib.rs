@@ -7,6 +7,7 @@ mod geometry;
 mod hand;
 mod model;
 mod particles;
+mod skills;
 mod spec;
 
 pub use builtin::{BUILTIN_HANDS, builtin_hand, builtin_sources};
@@ -16,4 +17,5 @@ pub use geometry::{Shape, ShapeKind, TriMesh, load_mesh, sample_surface};
 pub use hand::{FkScratch, Hand};
 pub use model::{GeometrySource, Joint, JointKind, KinematicModel, Link, MeshResolver, Mimic, pose_from_urdf};
 pub use particles::ParticleSet;
+pub use skills::{Skill, SkillParams, closed_value, skill_targets};
 pub use spec::{Finger, FingerSpec, HandSpec, MountAxis, MountSpec, ParticleSpec};

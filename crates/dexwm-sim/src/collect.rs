@@ -3,6 +3,8 @@
 use crate::error::{Result, SimError};
 use crate::push_sampler::PushSampler;
 use crate::pushing::PushingSetup;
+use crate::reshape_sampler::ReshapeSampler;
+use crate::reshaping::ReshapingSetup;
 use dexwm_data::{DatasetWriter, Domain, EpisodeInfo, StepRecord, Task};
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -161,10 +163,41 @@ pub struct CollectReport {
     pub stopped: bool,
 }
 
-/// Simulates `episodes` (indices, e.g. `0..100`) in parallel (on the current
-/// rayon pool) and writes them in order. The file is identical whatever the
-/// thread count. `stop` is checked between batches: completed episodes are
-/// kept. `on_episode(frames)` is called after each written episode.
+/// Generates `episodes` (indices, e.g. `0..100`) in parallel (on the current
+/// rayon pool) with `generate` and writes them in order, so the file is
+/// identical whatever the thread count. `stop` is checked between batches:
+/// completed episodes are kept. `on_episode(frames)` is called after each
+/// written episode.
+pub fn collect_episodes(
+    episodes: std::ops::Range<usize>,
+    generate: &(dyn Fn(usize) -> Result<EpisodeData> + Sync),
+    writer: &mut DatasetWriter,
+    stop: &AtomicBool,
+    on_episode: &(dyn Fn(u64) + Sync),
+) -> Result<CollectReport> {
+    let batch = (rayon::current_num_threads() * 2).max(1);
+    let mut report = CollectReport { episodes: 0, frames: 0, stopped: false };
+    let mut next = episodes.start;
+    while next < episodes.end {
+        if stop.load(Ordering::Relaxed) {
+            report.stopped = true;
+            break;
+        }
+        let end = (next + batch).min(episodes.end);
+        let done: Vec<Result<EpisodeData>> = (next..end).into_par_iter().map(generate).collect();
+        for episode in done {
+            let episode = episode?;
+            episode.write(writer)?;
+            report.episodes += 1;
+            report.frames += episode.frames;
+            on_episode(episode.frames);
+        }
+        next = end;
+    }
+    Ok(report)
+}
+
+/// [`collect_episodes`] of [`pushing_episode`].
 pub fn collect_pushing(
     setup: &PushingSetup,
     sampler: &PushSampler,
@@ -175,25 +208,93 @@ pub fn collect_pushing(
     on_episode: &(dyn Fn(u64) + Sync),
 ) -> Result<CollectReport> {
     check_travel(setup, sampler)?;
-    let batch = (rayon::current_num_threads() * 2).max(1);
-    let mut report = CollectReport { episodes: 0, frames: 0, stopped: false };
-    let mut next = episodes.start;
-    while next < episodes.end {
-        if stop.load(Ordering::Relaxed) {
-            report.stopped = true;
-            break;
+    collect_episodes(episodes, &|e| pushing_episode(setup, sampler, seed, e), writer, stop, on_episode)
+}
+
+/// [`collect_episodes`] of [`reshaping_episode`].
+pub fn collect_reshaping(
+    setup: &ReshapingSetup,
+    sampler: &ReshapeSampler,
+    seed: u64,
+    episodes: std::ops::Range<usize>,
+    writer: &mut DatasetWriter,
+    stop: &AtomicBool,
+    on_episode: &(dyn Fn(u64) + Sync),
+) -> Result<CollectReport> {
+    sampler.validate()?;
+    collect_episodes(episodes, &|e| reshaping_episode(setup, sampler, seed, e), writer, stop, on_episode)
+}
+
+/// Simulates reshaping episode `episode` of a run seeded with `seed`.
+pub fn reshaping_episode(
+    setup: &ReshapingSetup,
+    sampler: &ReshapeSampler,
+    seed: u64,
+    episode: usize,
+) -> Result<EpisodeData> {
+    let hand = setup.hand();
+    let mut rng = episode_rng(seed, episode);
+    let plan = sampler.plan(setup, &mut rng)?;
+    let mut scene = setup.scene(&plan.q0)?;
+    scene.settle(sampler.settle_steps)?;
+    let steps = plan.targets.len() + 1;
+    let set = &setup.hand_particles;
+    let c = setup.config();
+    let mut data = EpisodeData {
+        info: EpisodeInfo {
+            hand: hand.name().to_string(),
+            task: Task::Reshaping,
+            domain: Domain::Sim,
+            joint_names: hand.joint_names().to_vec(),
+            n_hand: set.len(),
+            n_object: c.n_object,
+            object_correspondence: true,
+            step_dt: c.solver.dt * c.substeps_per_step as f64,
+            seed,
+            params: serde_json::Value::Null,
+        },
+        hand: Vec::with_capacity(steps),
+        object: Vec::with_capacity(steps),
+        q: Vec::with_capacity(steps),
+        u: Vec::with_capacity(steps),
+        particle_action: Vec::with_capacity(steps),
+        object_pose: Vec::new(),
+        frames: 0,
+    };
+    for t in 0..steps {
+        let q = scene.q().to_vec();
+        let next = plan.targets.get(t).cloned().unwrap_or_else(|| q.clone());
+        let u: Vec<f64> = next.iter().zip(&q).map(|(a, b)| a - b).collect();
+        let object = scene.object_particles();
+        if object.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(SimError::Diverged { episode, step: t, what: "clay particles".into() });
         }
-        let end = (next + batch).min(episodes.end);
-        let episodes: Vec<Result<EpisodeData>> =
-            (next..end).into_par_iter().map(|e| pushing_episode(setup, sampler, seed, e)).collect();
-        for episode in episodes {
-            let episode = episode?;
-            episode.write(writer)?;
-            report.episodes += 1;
-            report.frames += episode.frames;
-            on_episode(episode.frames);
+        data.hand.push(hand.particles(set, &q)?);
+        data.object.push(object);
+        data.q.push(q.iter().map(|&v| v as f32).collect());
+        data.u.push(u.iter().map(|&v| v as f32).collect());
+        data.particle_action.push(hand.particle_action(set, &q, &u)?);
+        if t + 1 < steps {
+            scene.step_to(&next)?;
         }
-        next = end;
     }
-    Ok(report)
+    data.frames = scene.substeps();
+    data.info.params = serde_json::json!({
+        "simulator": "dexwm-sim reshaping (MLS-MPM, corotated + von Mises in Hencky strain, kinematic hand colliders)",
+        "units": "positions in metres; MPM time, material and gravity in PlasticineLab's unit-cube units (step_dt is MPM time)",
+        "reshaping": c,
+        "clay_particles": scene.clay.len(),
+        "sampler": sampler,
+        "episode": {
+            "index": episode,
+            "skill": plan.params.skill,
+            "yaw": plan.params.yaw,
+            "close": plan.params.close,
+            "depth": plan.params.depth,
+            "table_clamps": plan.table_clamps,
+            "substeps": data.frames,
+            "final_step_has_no_action": true,
+        },
+    });
+    Ok(data)
 }

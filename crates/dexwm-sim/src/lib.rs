@@ -1,11 +1,20 @@
 #![doc = include_str!("../README.md")]
 
 mod collect;
+mod colliders;
 mod error;
+pub mod mpm;
 mod push_sampler;
 mod pushing;
+mod reshape_sampler;
+mod reshaping;
 
-pub use collect::{CollectReport, EpisodeData, collect_pushing, pushing_episode};
+pub use collect::{
+    CollectReport, EpisodeData, collect_episodes, collect_pushing, collect_reshaping, pushing_episode,
+    reshaping_episode,
+};
 pub use error::{Result, SimError};
 pub use push_sampler::{PushEpisodePlan, PushSampler};
 pub use pushing::{PushingConfig, PushingScene, PushingSetup, point};
+pub use reshape_sampler::{ReshapePlan, ReshapeSampler};
+pub use reshaping::{Domain, MAX_CELLS_PER_SUBSTEP, ReshapingConfig, ReshapingScene, ReshapingSetup};

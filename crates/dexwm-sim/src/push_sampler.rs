@@ -192,20 +192,7 @@ impl PushSampler {
     }
 }
 
-/// Bends joint `qi` to `curl` of its range; joints whose range is symmetric
-/// about zero (abduction, rotation) stay at rest.
+/// Bends joint `qi` to `curl` of the way from rest to its closed value.
 fn curl_joint(hand: &Hand, qi: usize, curl: f64, q: &mut [f64]) {
-    let (lo, hi) = (hand.lower()[qi], hand.upper()[qi]);
-    if !(lo.is_finite() && hi.is_finite()) {
-        return;
-    }
-    let symmetric = (lo + hi).abs() < 0.25 * (hi - lo);
-    if !symmetric {
-        // Flex toward the far end of the range from zero.
-        q[qi] = if hi.abs() >= lo.abs() {
-            lo.max(0.0) + curl * (hi - lo.max(0.0))
-        } else {
-            hi.min(0.0) + curl * (lo - hi.min(0.0))
-        };
-    }
+    q[qi] += (dexwm_kin::closed_value(hand, qi) - q[qi]) * curl;
 }

@@ -7,6 +7,7 @@
 //! with fixed ones, so targets that would put the hand into the table are
 //! raised above it before they are executed, and each such clamp is counted.
 
+use crate::colliders::{TableGuard, link_colliders, to_pose};
 use crate::error::{Result, SimError, config_err};
 use dexwm_kin::{FkScratch, Hand, ParticleSet, ShapeKind, farthest_point_sampling, sample_surface};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -119,68 +120,26 @@ pub struct PushingSetup {
     config: PushingConfig,
     /// Recorded hand particles.
     pub hand_particles: ParticleSet,
-    clearance: ParticleSet,
+    guard: TableGuard,
     /// Object particles in the box frame.
     box_points: Vec<[f32; 3]>,
     /// For each link with geometry: its collider shapes in the link frame.
     link_shapes: Vec<(usize, Vec<(Pose, SharedShape)>)>,
-    mount_z: usize,
-}
-
-fn to_pose(iso: &Isometry3<f64>) -> Pose {
-    let q = iso.rotation.quaternion();
-    let t = iso.translation.vector;
-    Pose::from_parts(
-        Vector::new(t.x as f32, t.y as f32, t.z as f32),
-        Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
-    )
-}
-
-fn shape_collider(kind: &ShapeKind) -> Option<(SharedShape, Pose)> {
-    // Rapier's cylinders run along y, URDF's along z: turn them by 90° about x.
-    let y_to_z = Pose::from_rotation(Rotation::from_rotation_x(std::f32::consts::FRAC_PI_2));
-    Some(match kind {
-        ShapeKind::Cuboid { half } => {
-            (SharedShape::cuboid(half.x as f32, half.y as f32, half.z as f32), Pose::IDENTITY)
-        }
-        ShapeKind::Sphere { radius } => (SharedShape::ball(*radius as f32), Pose::IDENTITY),
-        ShapeKind::Cylinder { radius, half_length } => {
-            (SharedShape::cylinder(*half_length as f32, *radius as f32), y_to_z)
-        }
-        ShapeKind::Capsule { radius, half_length } => {
-            (SharedShape::capsule_z(*half_length as f32, *radius as f32), Pose::IDENTITY)
-        }
-        ShapeKind::Mesh(mesh) => {
-            let points: Vec<Vector> =
-                mesh.vertices.iter().map(|v| Vector::new(v.x as f32, v.y as f32, v.z as f32)).collect();
-            (SharedShape::convex_hull(&points)?, Pose::IDENTITY)
-        }
-    })
 }
 
 impl PushingSetup {
     /// Prepares `hand` for pushing with `config`.
     pub fn new(hand: &Hand, config: PushingConfig) -> Result<Self> {
         config.validate()?;
-        let mount_z = hand.q_index("mount_z").ok_or_else(|| SimError::Hand {
-            hand: hand.name().into(),
-            reason: "pushing needs the mount's z coordinate in q (spec `mount.actuated` must include \"z\")".into(),
+        let guard = TableGuard::new(hand, config.clearance_particles, config.table_clearance)?.ok_or_else(|| {
+            SimError::Hand {
+                hand: hand.name().into(),
+                reason: "pushing needs the mount's z coordinate in q (spec `mount.actuated` must include \"z\")".into(),
+            }
         })?;
         let n_hand = config.n_hand.unwrap_or(hand.spec().particles.pushing);
         let hand_particles = ParticleSet::sample(hand, n_hand)?;
-        let clearance = ParticleSet::sample(hand, config.clearance_particles)?;
-        let mut link_shapes = Vec::new();
-        for (l, link) in hand.model().links().iter().enumerate() {
-            let mut shapes = Vec::new();
-            for s in &link.shapes {
-                if let Some((shape, inner)) = shape_collider(&s.kind) {
-                    shapes.push((to_pose(&s.pose) * inner, shape));
-                }
-            }
-            if !shapes.is_empty() {
-                link_shapes.push((l, shapes));
-            }
-        }
+        let link_shapes = link_colliders(hand);
         if link_shapes.is_empty() {
             return Err(SimError::Hand { hand: hand.name().into(), reason: "no link has collision geometry".into() });
         }
@@ -193,7 +152,7 @@ impl PushingSetup {
             .map(|p| [p.x as f32, p.y as f32, p.z as f32])
             .collect();
         let box_points = farthest_point_sampling(&dense, config.n_object, 0).into_iter().map(|i| dense[i]).collect();
-        Ok(Self { hand: hand.clone(), config, hand_particles, clearance, box_points, link_shapes, mount_z })
+        Ok(Self { hand: hand.clone(), config, hand_particles, guard, box_points, link_shapes })
     }
 
     /// The hand.
@@ -209,21 +168,7 @@ impl PushingSetup {
     /// Raises the wrist so every surface point of the hand is at least the
     /// clearance above the table. Returns whether `q` was changed.
     pub fn clamp_above_table(&self, q: &mut [f64], scratch: &mut FkScratch) -> bool {
-        let poses = self.hand.fk_into(q, scratch);
-        let lowest = self
-            .clearance
-            .links()
-            .iter()
-            .zip(self.clearance.local_points())
-            .map(|(&l, p)| (poses[l] * p).z)
-            .fold(f64::INFINITY, f64::min);
-        let deficit = self.config.table_clearance - lowest;
-        if deficit > 0.0 {
-            q[self.mount_z] += deficit;
-            true
-        } else {
-            false
-        }
+        self.guard.lift(&self.hand, q, scratch)
     }
 
     /// A fresh scene with the hand at `q` and the box resting at (x, y) with yaw.

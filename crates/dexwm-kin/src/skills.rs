@@ -1,0 +1,99 @@
+//! The paper's three reshaping motion primitives, for any hand with finger
+//! groups: each maps a small parameter vector to a sequence of joint
+//! targets. Data collection samples them at random; the planner optimises
+//! their parameters.
+
+use crate::error::{KinError, Result};
+use crate::hand::Hand;
+use crate::spec::Finger;
+use serde::{Deserialize, Serialize};
+
+/// A motion primitive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Skill {
+    /// Rotation about z plus the index finger and thumb closing on each other.
+    FingersPinch,
+    /// Rotation about z plus a translation along z (pressing down with the palm).
+    PalmPress,
+    /// Rotation about z plus the thumb's own joints.
+    ThumbPinch,
+}
+
+impl Skill {
+    /// All three.
+    pub const ALL: [Skill; 3] = [Skill::FingersPinch, Skill::PalmPress, Skill::ThumbPinch];
+}
+
+/// Parameters of one primitive execution.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SkillParams {
+    /// Which primitive.
+    pub skill: Skill,
+    /// Total rotation of the wrist about world z over the execution (rad).
+    pub yaw: f64,
+    /// Closing fraction of the moving fingers in [0, 1] (pinches), 0 for a press.
+    pub close: f64,
+    /// Downward travel of the wrist (m), for a press; 0 for pinches.
+    pub depth: f64,
+}
+
+/// Where a flexion joint moves when its finger closes: toward the end of its
+/// range farther from zero; joints whose range is symmetric about zero
+/// (abduction, axial rotation) do not move.
+pub fn closed_value(hand: &Hand, qi: usize) -> f64 {
+    let (lo, hi) = (hand.lower()[qi], hand.upper()[qi]);
+    if !(lo.is_finite() && hi.is_finite()) || (lo + hi).abs() < 0.25 * (hi - lo) {
+        return hand.rest_q()[qi];
+    }
+    if hi.abs() >= lo.abs() { hi } else { lo }
+}
+
+/// Joint targets of `params` over `steps` model steps from `q0` (`steps` rows of `dof`),
+/// interpolated linearly and clamped into the joint limits.
+pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize) -> Result<Vec<Vec<f64>>> {
+    hand.check_q(q0, "q0")?;
+    if ![params.yaw, params.close, params.depth].iter().all(|v| v.is_finite()) {
+        return Err(KinError::Particles {
+            hand: hand.name().into(),
+            reason: format!("skill parameters must be finite: {params:?}"),
+        });
+    }
+    let need = |name: &str| {
+        hand.q_index(name).ok_or_else(|| KinError::Particles {
+            hand: hand.name().into(),
+            reason: format!("skills need the mount coordinate {name} in q"),
+        })
+    };
+    let (iyaw, iz) = (need("mount_yaw")?, need("mount_z")?);
+    let fingers: &[Finger] = match params.skill {
+        Skill::FingersPinch => &[Finger::Index, Finger::Thumb],
+        Skill::ThumbPinch => &[Finger::Thumb],
+        Skill::PalmPress => &[],
+    };
+    let mut moving = Vec::new();
+    for f in fingers {
+        let group = hand.spec().finger(*f).ok_or_else(|| KinError::Particles {
+            hand: hand.name().into(),
+            reason: format!("{:?} needs a {f:?} finger group in the hand spec", params.skill),
+        })?;
+        for j in &group.joints {
+            if let Some(qi) = hand.q_index(j) {
+                moving.push((qi, closed_value(hand, qi)));
+            }
+        }
+    }
+    let close = params.close.clamp(0.0, 1.0);
+    let mut out = Vec::with_capacity(steps);
+    for t in 1..=steps {
+        let s = t as f64 / steps as f64;
+        let mut q = q0.to_vec();
+        q[iyaw] += params.yaw * s;
+        q[iz] -= params.depth * s;
+        for &(qi, closed) in &moving {
+            q[qi] = q0[qi] + (closed - q0[qi]) * close * s;
+        }
+        out.push(hand.clamp(&q));
+    }
+    Ok(out)
+}

@@ -1,0 +1,456 @@
+//! MLS-MPM (moving least squares material point method, APIC transfers,
+//! quadratic B-splines) for elastoplastic clay: corotated elasticity with
+//! von Mises plasticity by return mapping in log (Hencky) strain, as in
+//! PlasticineLab. Everything runs in a normalised cube [0, 1]³ so the
+//! published parameters apply unchanged; [`Domain`] maps it to metres.
+//!
+//! Determinism: every phase is either per particle or per node, except the
+//! particle-to-grid scatter, which runs over a fixed partition of the
+//! particles into blocks with private grids summed in block order, so the
+//! result does not depend on the thread count.
+
+use crate::error::{Result, config_err};
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Clay material (normalised units: the domain is a unit cube).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Material {
+    /// Young's modulus (PlasticineLab: 5e3).
+    pub youngs_modulus: f64,
+    /// Poisson's ratio (0.2).
+    pub poisson_ratio: f64,
+    /// Von Mises yield stress; `inf` makes the clay purely elastic (50: soft clay, 130–200: firm).
+    pub yield_stress: f64,
+    /// Density (1).
+    pub density: f64,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Self { youngs_modulus: 5e3, poisson_ratio: 0.2, yield_stress: 50.0, density: 1.0 }
+    }
+}
+
+impl Material {
+    /// Lamé parameters (μ, λ).
+    pub fn lame(&self) -> (f64, f64) {
+        let (e, nu) = (self.youngs_modulus, self.poisson_ratio);
+        (e / (2.0 * (1.0 + nu)), e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)))
+    }
+
+    /// Speed of the fastest (P) wave, in domain units per second.
+    pub fn wave_speed(&self) -> f64 {
+        let (mu, lambda) = self.lame();
+        ((lambda + 2.0 * mu) / self.density).sqrt()
+    }
+}
+
+/// Grid and time stepping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Solver {
+    /// Grid cells per axis of the unit domain.
+    pub grid: usize,
+    /// Substep (normalised seconds).
+    pub dt: f64,
+    /// Gravity (normalised units/s², along −z).
+    pub gravity: f64,
+    /// Cells at each face where the walls and the floor act.
+    pub bound: usize,
+    /// Coulomb friction of the floor (table).
+    pub floor_friction: f64,
+    /// Particle blocks of the parallel scatter (fixed, so results do not depend on threads).
+    pub scatter_blocks: usize,
+}
+
+impl Default for Solver {
+    fn default() -> Self {
+        Self { grid: 64, dt: 1e-4, gravity: 30.0, bound: 3, floor_friction: 1.5, scatter_blocks: 8 }
+    }
+}
+
+impl Solver {
+    /// Refuses grids, steps and materials that cannot be stable.
+    pub fn check(&self, material: &Material) -> Result<()> {
+        let positive = |what: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(config_err(what, format!("must be a positive number, got {v}")))
+            }
+        };
+        positive("solver.dt", self.dt)?;
+        positive("material.youngs_modulus", material.youngs_modulus)?;
+        positive("material.density", material.density)?;
+        if !(material.poisson_ratio > -1.0 && material.poisson_ratio < 0.5) {
+            return Err(config_err(
+                "material.poisson_ratio",
+                format!("must be in (-1, 0.5), got {}", material.poisson_ratio),
+            ));
+        }
+        if material.yield_stress.is_nan() || material.yield_stress <= 0.0 {
+            return Err(config_err(
+                "material.yield_stress",
+                format!("must be positive (or inf), got {}", material.yield_stress),
+            ));
+        }
+        if !(8..=256).contains(&self.grid) || self.bound < 2 || 2 * self.bound + 4 >= self.grid {
+            return Err(config_err(
+                "solver.grid",
+                format!("{} cells with a {}-cell boundary is not a usable grid", self.grid, self.bound),
+            ));
+        }
+        if self.scatter_blocks == 0 {
+            return Err(config_err("solver.scatter_blocks", "must be at least 1"));
+        }
+        // Elastic waves must not cross a cell per substep (CFL); keep a margin of 2.
+        let dx = 1.0 / self.grid as f64;
+        let cfl = material.wave_speed() * self.dt / dx;
+        if cfl > 0.5 {
+            return Err(config_err(
+                "solver.dt",
+                format!(
+                    "unstable: the elastic wave speed {:.1} units/s crosses {cfl:.2} cells per substep (at most 0.5); use dt <= {:.2e}",
+                    material.wave_speed(),
+                    0.5 * dx / material.wave_speed()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Cell size.
+    pub fn dx(&self) -> f64 {
+        1.0 / self.grid as f64
+    }
+}
+
+/// Something the grid must not let clay into: signed distance and velocity at a point.
+pub trait Collider: Sync {
+    /// Axis-aligned bounds `(lo, hi)` of what may touch the clay this substep (normalised units).
+    fn bounds(&self) -> Option<([f32; 3], [f32; 3])>;
+    /// Signed distance (negative inside), outward unit normal and velocity at `p`, or `None`
+    /// when `p` is farther than `band` from the surface.
+    fn query(&self, p: Vector3<f32>, band: f32) -> Option<(f32, Vector3<f32>, Vector3<f32>)>;
+    /// Coulomb friction with the clay.
+    fn friction(&self) -> f32;
+}
+
+/// The clay: particles and their state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Clay {
+    /// Positions (normalised).
+    pub x: Vec<Vector3<f32>>,
+    /// Velocities.
+    pub v: Vec<Vector3<f32>>,
+    /// APIC affine velocity matrices.
+    pub c: Vec<Matrix3<f32>>,
+    /// Elastic deformation gradients.
+    pub f: Vec<Matrix3<f32>>,
+    /// Mass of each particle.
+    pub mass: f32,
+    /// Initial volume of each particle.
+    pub volume: f32,
+}
+
+impl Clay {
+    /// A box of clay with `per_cell` particles per grid cell on a jittered lattice.
+    pub fn block(
+        lo: [f64; 3],
+        hi: [f64; 3],
+        solver: &Solver,
+        material: &Material,
+        per_axis: usize,
+        rng: &mut impl rand::Rng,
+    ) -> Self {
+        use rand::RngExt;
+        let spacing = solver.dx() / per_axis as f64;
+        let n: Vec<usize> = (0..3).map(|k| ((hi[k] - lo[k]) / spacing).round().max(1.0) as usize).collect();
+        let mut x = Vec::with_capacity(n[0] * n[1] * n[2]);
+        for i in 0..n[0] {
+            for j in 0..n[1] {
+                for k in 0..n[2] {
+                    let jitter = |rng: &mut dyn rand::Rng| (rng.random::<f64>() - 0.5) * 0.5 * spacing;
+                    x.push(Vector3::new(
+                        (lo[0] + (i as f64 + 0.5) * spacing + jitter(rng)) as f32,
+                        (lo[1] + (j as f64 + 0.5) * spacing + jitter(rng)) as f32,
+                        (lo[2] + (k as f64 + 0.5) * spacing + jitter(rng)) as f32,
+                    ));
+                }
+            }
+        }
+        let volume = spacing.powi(3) as f32;
+        let count = x.len();
+        Self {
+            x,
+            v: vec![Vector3::zeros(); count],
+            c: vec![Matrix3::zeros(); count],
+            f: vec![Matrix3::identity(); count],
+            mass: volume * material.density as f32,
+            volume,
+        }
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+}
+
+/// Quadratic B-spline weights and the base node of a particle.
+#[inline]
+fn stencil(x: &Vector3<f32>, inv_dx: f32) -> ([i32; 3], [[f32; 3]; 3], Vector3<f32>) {
+    let g = x * inv_dx;
+    let base = [(g.x - 0.5).floor() as i32, (g.y - 0.5).floor() as i32, (g.z - 0.5).floor() as i32];
+    let fx = Vector3::new(g.x - base[0] as f32, g.y - base[1] as f32, g.z - base[2] as f32);
+    let mut w = [[0.0f32; 3]; 3];
+    for k in 0..3 {
+        let f = fx[k];
+        w[0][k] = 0.5 * (1.5 - f) * (1.5 - f);
+        w[1][k] = 0.75 - (f - 1.0) * (f - 1.0);
+        w[2][k] = 0.5 * (f - 0.5) * (f - 0.5);
+    }
+    (base, w, fx)
+}
+
+/// The background grid and the scratch buffers of one simulation.
+pub struct Mpm {
+    /// Solver parameters.
+    pub solver: Solver,
+    /// Material.
+    pub material: Material,
+    n: usize,
+    /// Per particle: the stress term of the scatter (computed in parallel).
+    affine: Vec<Matrix3<f32>>,
+    /// Private grids of the scatter blocks, over the particle bounding box.
+    block_mass: Vec<Vec<f32>>,
+    block_mom: Vec<Vec<Vector3<f32>>>,
+    /// Per node of the bounding box: mass and velocity after the grid update.
+    grid: Vec<(f32, Vector3<f32>)>,
+    grid_mass: f64,
+}
+
+impl Mpm {
+    /// A solver after checking its stability.
+    pub fn new(solver: Solver, material: Material) -> Result<Self> {
+        solver.check(&material)?;
+        Ok(Self {
+            n: solver.grid,
+            affine: Vec::new(),
+            block_mass: Vec::new(),
+            block_mom: Vec::new(),
+            grid: Vec::new(),
+            grid_mass: 0.0,
+            solver,
+            material,
+        })
+    }
+
+    /// Total mass the last substep scattered to the grid (equals the clay's mass).
+    pub fn grid_mass(&self) -> f64 {
+        self.grid_mass
+    }
+
+    /// Advances the clay by one substep with `colliders` (positioned for this substep).
+    pub fn substep(&mut self, clay: &mut Clay, colliders: &[&dyn Collider]) {
+        let dt = self.solver.dt as f32;
+        let inv_dx = self.n as f32;
+        let dx = 1.0 / inv_dx;
+        let (mu, lambda) = self.material.lame();
+        let (mu, lambda) = (mu as f32, lambda as f32);
+        let yield_stress = self.material.yield_stress as f32;
+        let p_vol = clay.volume;
+        let p_mass = clay.mass;
+
+        // 1. Deformation update, plasticity and stress, per particle.
+        self.affine.resize(clay.len(), Matrix3::zeros());
+        clay.f.par_iter_mut().zip(clay.c.par_iter()).zip(self.affine.par_iter_mut()).for_each(|((f, c), a)| {
+            let trial = (Matrix3::identity() + *c * dt) * *f;
+            let svd = trial.svd(true, true);
+            let (mut u, mut v_t) = (svd.u.unwrap_or_else(Matrix3::identity), svd.v_t.unwrap_or_else(Matrix3::identity));
+            let mut sig = svd.singular_values;
+            // nalgebra returns non-negative singular values; fold reflections into U so det(U) = det(V) = 1.
+            if u.determinant() < 0.0 {
+                u.column_mut(2).neg_mut();
+                sig[2] = -sig[2];
+            }
+            if v_t.determinant() < 0.0 {
+                v_t.row_mut(2).neg_mut();
+                sig[2] = -sig[2];
+            }
+            for s in sig.iter_mut() {
+                *s = s.max(0.05);
+            }
+            if yield_stress.is_finite() {
+                let eps = sig.map(f32::ln);
+                let hat = eps - Vector3::repeat(eps.sum() / 3.0);
+                let norm = hat.norm() + 1e-8;
+                let gamma = norm - yield_stress / (2.0 * mu);
+                if gamma > 0.0 {
+                    sig = (eps - hat * (gamma / norm)).map(f32::exp);
+                }
+            }
+            let new_f = u * Matrix3::from_diagonal(&sig) * v_t;
+            let r = u * v_t;
+            let j = sig.x * sig.y * sig.z;
+            let stress = (new_f - r) * new_f.transpose() * (2.0 * mu) + Matrix3::identity() * (lambda * j * (j - 1.0));
+            *f = new_f;
+            *a = stress * (-dt * p_vol * 4.0 * inv_dx * inv_dx);
+        });
+        for (a, c) in self.affine.iter_mut().zip(&clay.c) {
+            *a += c * p_mass;
+        }
+
+        // 2. Scatter to the grid over the particles' bounding box, in fixed blocks.
+        let (mut lo, mut hi) = ([i32::MAX; 3], [i32::MIN; 3]);
+        for x in &clay.x {
+            for k in 0..3 {
+                let b = (x[k] * inv_dx - 0.5).floor() as i32;
+                lo[k] = lo[k].min(b);
+                hi[k] = hi[k].max(b + 2);
+            }
+        }
+        if clay.is_empty() {
+            return;
+        }
+        let ext = [hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1];
+        let local = (ext[0] * ext[1] * ext[2]) as usize;
+        let blocks = self.solver.scatter_blocks.min(clay.len());
+        self.block_mass.resize_with(blocks, Vec::new);
+        self.block_mom.resize_with(blocks, Vec::new);
+        let per = clay.len().div_ceil(blocks);
+        let (x, v, affine) = (&clay.x, &clay.v, &self.affine);
+        self.block_mass.par_iter_mut().zip(self.block_mom.par_iter_mut()).enumerate().for_each(|(b, (bm, bp))| {
+            bm.clear();
+            bm.resize(local, 0.0);
+            bp.clear();
+            bp.resize(local, Vector3::zeros());
+            for p in b * per..((b + 1) * per).min(x.len()) {
+                let (base, w, fx) = stencil(&x[p], inv_dx);
+                for i in 0..3 {
+                    for j in 0..3 {
+                        for k in 0..3 {
+                            let weight = w[i][0] * w[j][1] * w[k][2];
+                            let dpos = (Vector3::new(i as f32, j as f32, k as f32) - fx) * dx;
+                            let (gi, gj, gk) =
+                                (base[0] + i as i32 - lo[0], base[1] + j as i32 - lo[1], base[2] + k as i32 - lo[2]);
+                            let idx = ((gi * ext[1] + gj) * ext[2] + gk) as usize;
+                            bm[idx] += weight * p_mass;
+                            bp[idx] += (v[p] * p_mass + affine[p] * dpos) * weight;
+                        }
+                    }
+                }
+            }
+        });
+        // Sum the blocks in block order into the grid, then update velocities per node.
+        let n = self.n as i32;
+        let gravity = self.solver.gravity as f32;
+        let bound = self.solver.bound as i32;
+        let floor_mu = self.solver.floor_friction as f32;
+        let band = 0.5 * dx;
+        let colliders: Vec<(&dyn Collider, [f32; 3], [f32; 3])> = colliders
+            .iter()
+            .filter_map(|c| c.bounds().map(|(lo, hi)| (*c, lo.map(|v| v - 2.0 * dx), hi.map(|v| v + 2.0 * dx))))
+            .collect();
+        let (block_mass, block_mom) = (&self.block_mass, &self.block_mom);
+        let row_len = (ext[1] * ext[2]) as usize;
+        self.grid.clear();
+        self.grid.resize(local, (0.0, Vector3::zeros()));
+        self.grid.par_chunks_mut(row_len).enumerate().for_each(|(gi, row)| {
+            let gi = gi as i32;
+            for gj in 0..ext[1] {
+                for gk in 0..ext[2] {
+                    let idx = ((gi * ext[1] + gj) * ext[2] + gk) as usize;
+                    let mut m = 0.0f32;
+                    let mut p = Vector3::zeros();
+                    for b in 0..blocks {
+                        m += block_mass[b][idx];
+                        p += block_mom[b][idx];
+                    }
+                    if m <= 0.0 {
+                        continue;
+                    }
+                    let mut vel = p / m;
+                    vel.z -= dt * gravity;
+                    let (i, j, k) = (gi + lo[0], gj + lo[1], gk + lo[2]);
+                    let pos = Vector3::new(i as f32, j as f32, k as f32) * dx;
+                    for (c, clo, chi) in &colliders {
+                        if (0..3).any(|a| pos[a] < clo[a] || pos[a] > chi[a]) {
+                            continue;
+                        }
+                        if let Some((d, normal, vc)) = c.query(pos, band)
+                            && d < band
+                        {
+                            vel = collide(vel, vc, normal, c.friction());
+                        }
+                    }
+                    // Floor (table) with friction, walls free-slip.
+                    if k < bound && vel.z < 0.0 {
+                        vel = collide(vel, Vector3::zeros(), Vector3::z(), floor_mu);
+                    }
+                    if k > n - bound && vel.z > 0.0 {
+                        vel.z = 0.0;
+                    }
+                    for a in 0..2 {
+                        let g = [i, j][a];
+                        if (g < bound && vel[a] < 0.0) || (g > n - bound && vel[a] > 0.0) {
+                            vel[a] = 0.0;
+                        }
+                    }
+                    row[(gj * ext[2] + gk) as usize] = (m, vel);
+                }
+            }
+        });
+        self.grid_mass = self.grid.iter().map(|(m, _)| *m as f64).sum();
+
+        // 3. Gather back to the particles (velocity, affine matrix, position).
+        let grid = &self.grid;
+        let at = |gi: i32, gj: i32, gk: i32| grid[((gi * ext[1] + gj) * ext[2] + gk) as usize].1;
+        let hi_clamp = 1.0 - bound as f32 * dx;
+        let lo_clamp = bound as f32 * dx;
+        clay.x.par_iter_mut().zip(clay.v.par_iter_mut()).zip(clay.c.par_iter_mut()).for_each(|((x, v), c)| {
+            let (base, w, fx) = stencil(x, inv_dx);
+            let mut nv = Vector3::zeros();
+            let mut nc = Matrix3::zeros();
+            for i in 0..3 {
+                for j in 0..3 {
+                    for k in 0..3 {
+                        let weight = w[i][0] * w[j][1] * w[k][2];
+                        let g = at(base[0] + i as i32 - lo[0], base[1] + j as i32 - lo[1], base[2] + k as i32 - lo[2]);
+                        let dpos = Vector3::new(i as f32, j as f32, k as f32) - fx;
+                        nv += g * weight;
+                        nc += g * dpos.transpose() * (4.0 * inv_dx * weight);
+                    }
+                }
+            }
+            *v = nv;
+            *c = nc;
+            *x += nv * dt;
+            for a in 0..3 {
+                x[a] = x[a].clamp(lo_clamp, hi_clamp);
+            }
+        });
+    }
+}
+
+/// Removes the velocity into a surface of normal `n` moving at `vc`, with Coulomb friction `mu`.
+#[inline]
+fn collide(v: Vector3<f32>, vc: Vector3<f32>, n: Vector3<f32>, mu: f32) -> Vector3<f32> {
+    let rel = v - vc;
+    let vn = rel.dot(&n);
+    if vn >= 0.0 {
+        return v;
+    }
+    let vt = rel - n * vn;
+    let t = vt.norm();
+    let rel = if t <= -mu * vn { Vector3::zeros() } else { vt * (1.0 + mu * vn / t) };
+    rel + vc
+}

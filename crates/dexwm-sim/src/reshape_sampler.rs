@@ -1,0 +1,190 @@
+//! Random reshaping interactions: one of the three skills with random
+//! parameters, started from a random wrist pose over the clay.
+
+use crate::error::{Result, config_err};
+use crate::reshaping::ReshapingSetup;
+use dexwm_kin::{Finger, Skill, SkillParams, skill_targets};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the random reshaping interactions. Recorded with the data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReshapeSampler {
+    /// Model steps of the skill (the episode records `steps + 1` states).
+    pub steps: usize,
+    /// Skills to draw from, uniformly.
+    pub skills: Vec<Skill>,
+    /// Largest total wrist rotation about z (rad), drawn uniformly in ±yaw.
+    pub yaw: f64,
+    /// Range of the closing fraction of pinches.
+    pub close: [f64; 2],
+    /// Range of the press depth below the first contact (m).
+    pub depth: [f64; 2],
+    /// Largest offset of the skill's contact point from the clay centre (m).
+    pub offset: f64,
+    /// Range of the start height of the hand's lowest point above the clay top (m).
+    pub clearance: [f64; 2],
+    /// Model steps the scene settles (hand still) before the first recorded state.
+    pub settle_steps: usize,
+}
+
+impl Default for ReshapeSampler {
+    fn default() -> Self {
+        Self {
+            steps: 8,
+            skills: Skill::ALL.to_vec(),
+            yaw: 0.6,
+            close: [0.3, 0.9],
+            depth: [0.005, 0.02],
+            offset: 0.01,
+            clearance: [0.0, 0.005],
+            settle_steps: 1,
+        }
+    }
+}
+
+/// One sampled reshaping episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReshapePlan {
+    /// The skill and its parameters.
+    pub params: SkillParams,
+    /// Start configuration.
+    pub q0: Vec<f64>,
+    /// Target configuration of each step, above the table.
+    pub targets: Vec<Vec<f64>>,
+    /// Number of targets the table clamp raised.
+    pub table_clamps: usize,
+}
+
+impl ReshapeSampler {
+    /// Refuses values that make no sense.
+    pub fn validate(&self) -> Result<()> {
+        let range = |what: &str, r: [f64; 2]| {
+            if r.iter().all(|v| v.is_finite() && *v >= 0.0) && r[0] <= r[1] {
+                Ok(())
+            } else {
+                Err(config_err(what, format!("must be a range [low, high] of non-negative numbers, got {r:?}")))
+            }
+        };
+        range("sampler.close", self.close)?;
+        range("sampler.depth", self.depth)?;
+        range("sampler.clearance", self.clearance)?;
+        if self.close[1] > 1.0 {
+            return Err(config_err("sampler.close", "closing fractions are at most 1"));
+        }
+        if !(self.yaw.is_finite() && self.yaw >= 0.0 && self.offset.is_finite() && self.offset >= 0.0) {
+            return Err(config_err("sampler.yaw/offset", "must be non-negative numbers"));
+        }
+        if self.steps == 0 || self.skills.is_empty() {
+            return Err(config_err("sampler", "needs at least one step and one skill"));
+        }
+        Ok(())
+    }
+
+    /// Samples one episode.
+    pub fn plan(&self, setup: &ReshapingSetup, rng: &mut impl rand::Rng) -> Result<ReshapePlan> {
+        self.validate()?;
+        let hand = setup.hand();
+        let uniform =
+            |rng: &mut dyn rand::Rng, r: [f64; 2]| if r[1] > r[0] { rng.random_range(r[0]..r[1]) } else { r[0] };
+        let skill = self.skills[rng.random_range(0..self.skills.len())];
+        let yaw0 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let need =
+            |name: &str| hand.q_index(name).ok_or_else(|| config_err("hand", format!("reshaping needs {name} in q")));
+        let (ix, iy, iz, iyaw) = (need("mount_x")?, need("mount_y")?, need("mount_z")?, need("mount_yaw")?);
+        let mut q0 = hand.rest_q();
+        q0[ix] = 0.0;
+        q0[iy] = 0.0;
+        q0[iyaw] = yaw0;
+        // The skill's contact point: the palm for a press, between thumb and index tips for pinches.
+        let poses = hand.link_poses(&q0)?;
+        let model = hand.model();
+        let link = |name: &str| model.link_index(name).map(|l| poses[l].translation.vector);
+        let tip = |f: Finger| hand.spec().finger(f).and_then(|g| link(&g.tip));
+        let anchor = match (skill, tip(Finger::Index), tip(Finger::Thumb)) {
+            (Skill::PalmPress, _, _) | (_, None, _) | (_, _, None) => {
+                let palm = hand.spec().palm.as_deref().and_then(link);
+                let x = hand.particles(&setup.hand_particles, &q0)?;
+                palm.map(|p| [p.x, p.y]).unwrap_or_else(|| {
+                    let n = x.len() as f64;
+                    [x.iter().map(|p| p[0] as f64).sum::<f64>() / n, x.iter().map(|p| p[1] as f64).sum::<f64>() / n]
+                })
+            }
+            (_, Some(a), Some(b)) => [(a.x + b.x) / 2.0, (a.y + b.y) / 2.0],
+        };
+        let r = self.offset;
+        q0[ix] = -anchor[0] + uniform(rng, [-r, r]);
+        q0[iy] = -anchor[1] + uniform(rng, [-r, r]);
+        // Lowest hand point just above the clay top.
+        let x = hand.particles(&setup.hand_particles, &q0)?;
+        let low = x.iter().map(|p| p[2] as f64).fold(f64::INFINITY, f64::min);
+        let top = setup.config().block_size[2];
+        let clearance = uniform(rng, self.clearance);
+        q0[iz] += top + clearance - low;
+        if skill != Skill::PalmPress {
+            // Pinches start lower where the fingers straddle the clay: descend while no
+            // part of the hand comes within the clearance of the block.
+            let [bx, by, bz] = setup.config().block_size;
+            let touches = |q: &[f64]| -> Result<bool> {
+                let x = hand.particles(&setup.hand_particles, q)?;
+                Ok(x.iter().any(|p| {
+                    let (px, py, pz) = (p[0] as f64, p[1] as f64, p[2] as f64);
+                    px.abs() < bx / 2.0 + clearance && py.abs() < by / 2.0 + clearance && pz < bz + clearance
+                }))
+            };
+            let step = 0.002;
+            let mut descended = 0.0;
+            while descended + step <= bz {
+                q0[iz] -= step;
+                if touches(&q0)? {
+                    q0[iz] += step;
+                    break;
+                }
+                descended += step;
+            }
+        }
+        let yaw = uniform(rng, [-self.yaw, self.yaw]);
+        let params = match skill {
+            Skill::PalmPress => SkillParams { skill, yaw, close: 0.0, depth: clearance + uniform(rng, self.depth) },
+            _ => SkillParams { skill, yaw, close: uniform(rng, self.close), depth: 0.0 },
+        };
+        // Targets of a parameter set; fingers that would close through the table
+        // lift the wrist instead.
+        let make = |params: &SkillParams| -> Result<(Vec<Vec<f64>>, usize)> {
+            let mut targets = skill_targets(hand, &q0, params, self.steps)?;
+            let clamps = targets.iter_mut().map(|t| setup.clamp_above_table(t)).filter(|&c| c).count();
+            Ok((targets, clamps))
+        };
+        // Slow the skill down (scale its parameters) where a step would move the hand
+        // faster than the simulator allows; the travel is not linear in the parameters.
+        let limit = 0.9 * setup.max_travel_per_step();
+        let mut params = params;
+        let (mut targets, mut table_clamps) = make(&params)?;
+        for _ in 0..8 {
+            let fastest = fastest_step(setup, &q0, &targets)?;
+            if fastest <= limit {
+                break;
+            }
+            let s = 0.95 * limit / fastest;
+            params = SkillParams { yaw: params.yaw * s, close: params.close * s, depth: params.depth * s, ..params };
+            (targets, table_clamps) = make(&params)?;
+        }
+        Ok(ReshapePlan { params, q0, targets, table_clamps })
+    }
+}
+
+/// The largest displacement of any hand particle in one step of `targets` from `q0` (m).
+fn fastest_step(setup: &ReshapingSetup, q0: &[f64], targets: &[Vec<f64>]) -> Result<f64> {
+    let hand = setup.hand();
+    let mut prev = q0.to_vec();
+    let mut fastest = 0.0f64;
+    for t in targets {
+        let u: Vec<f64> = t.iter().zip(&prev).map(|(a, b)| a - b).collect();
+        let a = hand.particle_action(&setup.hand_particles, &prev, &u)?;
+        fastest =
+            fastest.max(a.iter().map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() as f64).fold(0.0, f64::max));
+        prev = t.clone();
+    }
+    Ok(fastest)
+}

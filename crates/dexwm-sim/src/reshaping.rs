@@ -1,0 +1,370 @@
+//! Plasticine Reshaping: a block of clay on the table, molded by a hand whose
+//! links act on the MPM grid as moving colliders.
+
+use crate::colliders::{TableGuard, link_colliders, to_pose};
+use crate::error::{Result, SimError, config_err};
+use crate::mpm::{Clay, Collider, Material, Mpm, Solver};
+use dexwm_kin::{Hand, ParticleSet, farthest_point_sampling};
+use nalgebra::{Isometry3, Vector3};
+use rand::SeedableRng;
+use rapier3d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Scene parameters of Plasticine Reshaping (metres unless noted). Recorded with the data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReshapingConfig {
+    /// Edge of the simulated cube (m); the table is its floor, centred on the origin in x and y.
+    pub domain_size: f64,
+    /// Clay block edge lengths (m), resting on the table at the origin.
+    pub block_size: [f64; 3],
+    /// Particles per grid cell along each axis (2: 8 per cell).
+    pub particles_per_axis: usize,
+    /// MPM substeps per model step.
+    pub substeps_per_step: usize,
+    /// Recorded object particles (chosen by FPS at the first frame, then tracked).
+    pub n_object: usize,
+    /// Hand particles (`None`: the spec's reshaping count).
+    pub n_hand: Option<usize>,
+    /// Coulomb friction between the hand and the clay.
+    pub hand_friction: f64,
+    /// Clay material.
+    pub material: Material,
+    /// Grid and time stepping.
+    pub solver: Solver,
+    /// Seed of the particle lattice jitter.
+    pub seed: u64,
+}
+
+impl Default for ReshapingConfig {
+    fn default() -> Self {
+        Self {
+            domain_size: 0.3,
+            block_size: [0.055, 0.055, 0.04],
+            particles_per_axis: 2,
+            substeps_per_step: 50,
+            n_object: 300,
+            n_hand: None,
+            hand_friction: 0.8,
+            material: Material::default(),
+            solver: Solver::default(),
+            seed: 0,
+        }
+    }
+}
+
+/// The fastest a hand surface may move, in grid cells per substep.
+pub const MAX_CELLS_PER_SUBSTEP: f64 = 0.5;
+
+/// The map between world metres and the unit simulation cube.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Domain {
+    /// World position of the cube's corner (0, 0, 0).
+    pub origin: Vector3<f64>,
+    /// Edge length (m).
+    pub size: f64,
+}
+
+impl Domain {
+    /// World → unit cube.
+    pub fn to_unit(&self, p: &Vector3<f64>) -> Vector3<f32> {
+        ((p - self.origin) / self.size).cast::<f32>()
+    }
+
+    /// Unit cube → world.
+    pub fn to_world(&self, p: &Vector3<f32>) -> Vector3<f64> {
+        self.origin + p.cast::<f64>() * self.size
+    }
+}
+
+/// One link moving from `from` to `to` during a substep, as an MPM collider.
+struct LinkCollider<'a> {
+    shapes: &'a [(Pose, SharedShape)],
+    from: Isometry3<f64>,
+    to: Isometry3<f64>,
+    to_pose: Pose,
+    domain: Domain,
+    /// World seconds per substep cancel out: velocities are unit-cube lengths per substep time.
+    dt: f64,
+    friction: f32,
+    bounds: Option<([f32; 3], [f32; 3])>,
+}
+
+impl<'a> LinkCollider<'a> {
+    fn new(
+        shapes: &'a [(Pose, SharedShape)],
+        from: Isometry3<f64>,
+        to: Isometry3<f64>,
+        domain: Domain,
+        dt: f64,
+        friction: f32,
+    ) -> Self {
+        let target_pose = to_pose(&to);
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for iso in [&from, &to] {
+            let pose = to_pose(iso);
+            for (local, shape) in shapes {
+                let aabb = shape.compute_aabb(&(pose * *local));
+                for k in 0..3 {
+                    let (a, b) = (aabb.mins[k] as f64, aabb.maxs[k] as f64);
+                    let o = domain.origin[k];
+                    lo[k] = lo[k].min(((a - o) / domain.size) as f32);
+                    hi[k] = hi[k].max(((b - o) / domain.size) as f32);
+                }
+            }
+        }
+        let inside = (0..3).all(|k| hi[k] >= 0.0 && lo[k] <= 1.0);
+        Self { shapes, from, to, to_pose: target_pose, domain, dt, friction, bounds: inside.then_some((lo, hi)) }
+    }
+}
+
+impl Collider for LinkCollider<'_> {
+    fn bounds(&self) -> Option<([f32; 3], [f32; 3])> {
+        self.bounds
+    }
+
+    fn query(&self, p: Vector3<f32>, band: f32) -> Option<(f32, Vector3<f32>, Vector3<f32>)> {
+        let w = self.domain.to_world(&p);
+        let pw = Vector::new(w.x as f32, w.y as f32, w.z as f32);
+        let mut best: Option<(f32, Vector3<f32>)> = None;
+        for (local, shape) in self.shapes {
+            let proj = shape.project_point(&(self.to_pose * *local), pw, false);
+            let delta = pw - proj.point;
+            let dist = delta.length();
+            let (d, n) = if proj.is_inside { (-dist, -delta) } else { (dist, delta) };
+            let d_unit = d / self.domain.size as f32;
+            if best.is_none_or(|(bd, _)| d_unit < bd) && dist > 1e-9 {
+                best = Some((d_unit, Vector3::new(n.x, n.y, n.z) / dist));
+            }
+        }
+        let (d, n) = best?;
+        if d > band {
+            return None;
+        }
+        // The velocity of the point carried by the link's rigid motion over the substep.
+        let point = nalgebra::Point3::from(w);
+        let before = self.from * self.to.inverse_transform_point(&point);
+        let vc = ((point - before) / (self.domain.size * self.dt)).cast::<f32>();
+        Some((d, n, vc))
+    }
+
+    fn friction(&self) -> f32 {
+        self.friction
+    }
+}
+
+/// A hand prepared for reshaping: its particles and link shapes.
+pub struct ReshapingSetup {
+    hand: Hand,
+    config: ReshapingConfig,
+    /// Recorded hand particles.
+    pub hand_particles: ParticleSet,
+    links: Vec<(usize, Vec<(Pose, SharedShape)>)>,
+    domain: Domain,
+    guard: TableGuard,
+}
+
+impl ReshapingSetup {
+    /// Checks the configuration (including MPM stability) and prepares `hand`.
+    pub fn new(hand: &Hand, config: ReshapingConfig) -> Result<Self> {
+        config.solver.check(&config.material)?;
+        let positive = |what: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(config_err(what, format!("must be a positive number, got {v}")))
+            }
+        };
+        positive("reshaping.domain_size", config.domain_size)?;
+        for (k, v) in config.block_size.iter().enumerate() {
+            positive(&format!("reshaping.block_size[{k}]"), *v)?;
+        }
+        let usable = config.domain_size * (1.0 - 2.0 * (config.solver.bound + 1) as f64 / config.solver.grid as f64);
+        if config.block_size.iter().any(|&b| b > usable) {
+            return Err(config_err(
+                "reshaping.block_size",
+                format!("{:?} m does not fit the {usable:.3} m usable domain", config.block_size),
+            ));
+        }
+        if config.substeps_per_step == 0 || config.n_object == 0 || config.particles_per_axis == 0 {
+            return Err(config_err(
+                "reshaping",
+                "substeps_per_step, n_object and particles_per_axis must be at least 1",
+            ));
+        }
+        if !(config.hand_friction.is_finite() && config.hand_friction >= 0.0) {
+            return Err(config_err("reshaping.hand_friction", "must be a non-negative number"));
+        }
+        let n_hand = config.n_hand.unwrap_or(hand.spec().particles.reshaping);
+        let hand_particles = ParticleSet::sample(hand, n_hand)?;
+        let links = link_colliders(hand);
+        let guard = TableGuard::new(hand, 400, 0.002)?.ok_or_else(|| SimError::Hand {
+            hand: hand.name().into(),
+            reason: "reshaping needs the mount's z coordinate in q".into(),
+        })?;
+        if links.is_empty() {
+            return Err(SimError::Hand { hand: hand.name().into(), reason: "no link has collision geometry".into() });
+        }
+        let bound_z = config.solver.bound as f64 / config.solver.grid as f64 * config.domain_size;
+        let domain = Domain {
+            origin: Vector3::new(-config.domain_size / 2.0, -config.domain_size / 2.0, -bound_z),
+            size: config.domain_size,
+        };
+        Ok(Self { hand: hand.clone(), config, hand_particles, links, domain, guard })
+    }
+
+    /// The hand.
+    pub fn hand(&self) -> &Hand {
+        &self.hand
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ReshapingConfig {
+        &self.config
+    }
+
+    /// Raises the wrist so the hand stays above the table; returns whether `q` changed.
+    pub fn clamp_above_table(&self, q: &mut [f64]) -> bool {
+        let mut scratch = self.hand.scratch();
+        self.guard.lift(&self.hand, q, &mut scratch)
+    }
+
+    /// The farthest a hand surface point may move in one model step (m).
+    pub fn max_travel_per_step(&self) -> f64 {
+        MAX_CELLS_PER_SUBSTEP * self.domain.size / self.config.solver.grid as f64 * self.config.substeps_per_step as f64
+    }
+
+    /// World ↔ unit cube.
+    pub fn domain(&self) -> Domain {
+        self.domain
+    }
+
+    /// A fresh scene: the clay block at rest on the table, the hand at `q`.
+    pub fn scene(&self, q: &[f64]) -> Result<ReshapingScene<'_>> {
+        self.hand.check_q(q, "q")?;
+        let c = &self.config;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(c.seed);
+        let half = [c.block_size[0] / 2.0, c.block_size[1] / 2.0];
+        let lo = self.domain.to_unit(&Vector3::new(-half[0], -half[1], 0.0)).cast::<f64>();
+        let hi = self.domain.to_unit(&Vector3::new(half[0], half[1], c.block_size[2])).cast::<f64>();
+        let clay =
+            Clay::block([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z], &c.solver, &c.material, c.particles_per_axis, &mut rng);
+        let world: Vec<[f32; 3]> = clay.x.iter().map(|p| self.domain.to_world(p).cast::<f32>().into()).collect();
+        let tracked = farthest_point_sampling(&world, c.n_object, 0);
+        Ok(ReshapingScene {
+            setup: self,
+            mpm: Mpm::new(c.solver.clone(), c.material.clone())?,
+            clay,
+            tracked,
+            q: q.to_vec(),
+            substeps: 0,
+        })
+    }
+}
+
+/// One reshaping scene.
+pub struct ReshapingScene<'a> {
+    setup: &'a ReshapingSetup,
+    mpm: Mpm,
+    /// The clay particles.
+    pub clay: Clay,
+    tracked: Vec<usize>,
+    q: Vec<f64>,
+    substeps: u64,
+}
+
+impl ReshapingScene<'_> {
+    /// The hand's configuration.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// MPM substeps run so far.
+    pub fn substeps(&self) -> u64 {
+        self.substeps
+    }
+
+    /// Total mass the grid carried in the last substep.
+    pub fn grid_mass(&self) -> f64 {
+        self.mpm.grid_mass()
+    }
+
+    /// Moves the hand linearly from its configuration to `target` over one
+    /// model step, evaluating the link poses at every substep. Refuses a
+    /// target that would move any hand particle more than half a grid cell
+    /// per substep (the hand would tunnel through the clay).
+    pub fn step_to(&mut self, target: &[f64]) -> Result<()> {
+        let n = self.setup.config.substeps_per_step;
+        let hand = &self.setup.hand;
+        hand.check_q(target, "target")?;
+        let u: Vec<f64> = target.iter().zip(&self.q).map(|(b, a)| b - a).collect();
+        let travel = hand
+            .particle_action(&self.setup.hand_particles, &self.q, &u)
+            .map(|a| a.iter().map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()).fold(0.0f32, f32::max))?
+            as f64;
+        let limit = self.setup.max_travel_per_step();
+        if travel > limit {
+            return Err(config_err(
+                "reshaping target",
+                format!(
+                    "moves the hand {:.1} mm in one step; at most {:.1} mm ({MAX_CELLS_PER_SUBSTEP} cells per substep)",
+                    travel * 1e3,
+                    limit * 1e3
+                ),
+            ));
+        }
+        let mut scratch = hand.scratch();
+        let start = self.q.clone();
+        let lerp = |s: f64| -> Vec<f64> { start.iter().zip(target).map(|(a, b)| a + (b - a) * s).collect() };
+        let mut prev = hand.fk_into(&start, &mut scratch).to_vec();
+        for k in 1..=n {
+            let next = hand.fk_into(&lerp(k as f64 / n as f64), &mut scratch).to_vec();
+            let colliders: Vec<LinkCollider<'_>> = self
+                .setup
+                .links
+                .iter()
+                .map(|(l, shapes)| {
+                    LinkCollider::new(
+                        shapes,
+                        prev[*l],
+                        next[*l],
+                        self.setup.domain,
+                        self.setup.config.solver.dt,
+                        self.setup.config.hand_friction as f32,
+                    )
+                })
+                .filter(|c| c.bounds.is_some())
+                .collect();
+            let refs: Vec<&dyn Collider> = colliders.iter().map(|c| c as &dyn Collider).collect();
+            self.mpm.substep(&mut self.clay, &refs);
+            self.substeps += 1;
+            prev = next;
+        }
+        self.q = target.to_vec();
+        Ok(())
+    }
+
+    /// Runs `steps` model steps with the hand still.
+    pub fn settle(&mut self, steps: usize) -> Result<()> {
+        let q = self.q.clone();
+        for _ in 0..steps {
+            self.step_to(&q)?;
+        }
+        Ok(())
+    }
+
+    /// The recorded object particles in world coordinates (tracked by index).
+    pub fn object_particles(&self) -> Vec<[f32; 3]> {
+        self.tracked.iter().map(|&i| self.setup.domain.to_world(&self.clay.x[i]).cast::<f32>().into()).collect()
+    }
+
+    /// Every clay particle in world coordinates.
+    pub fn clay_world(&self) -> Vec<[f32; 3]> {
+        self.clay.x.iter().map(|p| self.setup.domain.to_world(p).cast::<f32>().into()).collect()
+    }
+
+    /// Hand particles at the current configuration.
+    pub fn hand_particles(&self) -> Result<Vec<[f32; 3]>> {
+        Ok(self.setup.hand.particles(&self.setup.hand_particles, &self.q)?)
+    }
+}

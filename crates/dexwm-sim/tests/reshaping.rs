@@ -1,0 +1,190 @@
+//! Physics of the plasticine simulator: conservation, rest, plasticity,
+//! elasticity, contact, stability and determinism.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_kin::{BUILTIN_HANDS, Hand, ParticleSet, builtin_hand};
+use dexwm_sim::mpm::Material;
+use dexwm_sim::{ReshapeSampler, ReshapingConfig, ReshapingScene, ReshapingSetup, reshaping_episode};
+
+/// A smaller block than the default, so the tests run in seconds.
+fn small() -> ReshapingConfig {
+    ReshapingConfig { block_size: [0.04, 0.04, 0.03], ..ReshapingConfig::default() }
+}
+
+/// The rest pose with the palm-down hand's lowest point `gap` above the clay top, the palm over the clay.
+fn above_clay(hand: &Hand, config: &ReshapingConfig, gap: f64) -> Vec<f64> {
+    let mut q = hand.rest_q();
+    q[hand.q_index("mount_x").unwrap()] = -0.04;
+    let set = ParticleSet::sample(hand, 800).unwrap();
+    let low = hand.particles(&set, &q).unwrap().iter().map(|p| p[2]).fold(f32::INFINITY, f32::min) as f64;
+    q[hand.q_index("mount_z").unwrap()] += config.block_size[2] + gap - low;
+    q
+}
+
+fn top(scene: &ReshapingScene<'_>) -> f32 {
+    // The 99th percentile of heights: robust to a stray particle.
+    let mut z: Vec<f32> = scene.clay_world().iter().map(|p| p[2]).collect();
+    z.sort_by(f32::total_cmp);
+    z[z.len() * 99 / 100]
+}
+
+/// Clay volume from the elastic deformation (plastic flow is volume-preserving).
+fn volume(scene: &ReshapingScene<'_>) -> f64 {
+    scene.clay.f.iter().map(|f| f.determinant() as f64).sum::<f64>() * scene.clay.volume as f64
+}
+
+fn press_and_lift(scene: &mut ReshapingScene<'_>, hand: &Hand, depth: f64, steps: usize) {
+    let iz = hand.q_index("mount_z").unwrap();
+    for _ in 0..steps {
+        let mut q = scene.q().to_vec();
+        q[iz] -= depth / steps as f64;
+        scene.step_to(&q).unwrap();
+    }
+    for _ in 0..4 {
+        let mut q = scene.q().to_vec();
+        q[iz] += 0.01;
+        scene.step_to(&q).unwrap();
+    }
+    scene.settle(4).unwrap();
+}
+
+#[test]
+fn grid_mass_equals_clay_mass_and_a_resting_block_keeps_its_shape() {
+    let hand = builtin_hand("leap").unwrap();
+    let config = small();
+    let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
+    let mut scene = setup.scene(&above_clay(&hand, &config, 0.05)).unwrap();
+    let start = scene.clay_world();
+    scene.settle(20).unwrap(); // 1000 substeps
+    let clay_mass = scene.clay.mass as f64 * scene.clay.len() as f64;
+    assert!((scene.grid_mass() - clay_mass).abs() < 1e-4 * clay_mass, "grid {} vs clay {clay_mass}", scene.grid_mass());
+    let drift = start
+        .iter()
+        .zip(scene.clay_world())
+        .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt())
+        .fold(0.0f32, f32::max);
+    assert!(drift < 1e-3, "a resting block moved {drift} m");
+}
+
+#[test]
+fn palm_press_leaves_a_dent_keeps_volume_and_does_not_penetrate() {
+    let hand = builtin_hand("leap").unwrap();
+    let config = small();
+    let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
+    let mut scene = setup.scene(&above_clay(&hand, &config, 0.002)).unwrap();
+    let (h0, v0) = (top(&scene), volume(&scene));
+    // PalmPress: 1.4 cm down (1.2 cm into the 3 cm block) while turning 0.2 rad.
+    let press = dexwm_kin::SkillParams { skill: dexwm_kin::Skill::PalmPress, yaw: 0.2, close: 0.0, depth: 0.014 };
+    for q in dexwm_kin::skill_targets(&hand, scene.q(), &press, 6).unwrap() {
+        scene.step_to(&q).unwrap();
+    }
+    // No clay particle deeper than one grid cell inside a link.
+    let cell = config.domain_size / config.solver.grid as f64;
+    let shapes = hand.model().links();
+    let poses = hand.link_poses(scene.q()).unwrap();
+    for p in scene.clay_world() {
+        let w = nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        for (l, link) in shapes.iter().enumerate() {
+            for s in &link.shapes {
+                assert!(
+                    !s.contains(&poses[l].inverse_transform_point(&w), cell),
+                    "clay particle {w:?} is inside link {} by more than a cell",
+                    link.name
+                );
+            }
+        }
+    }
+    press_and_lift(&mut scene, &hand, 0.0, 1);
+    let (h1, v1) = (top(&scene), volume(&scene));
+    assert!(h1 < h0 - 0.006, "the dent did not remain: top {h0} -> {h1}");
+    assert!((v1 / v0 - 1.0).abs() < 0.1, "volume changed by {:.1}%", (v1 / v0 - 1.0) * 100.0);
+}
+
+#[test]
+fn elastic_clay_springs_back() {
+    let hand = builtin_hand("leap").unwrap();
+    let config =
+        ReshapingConfig { material: Material { yield_stress: f64::INFINITY, ..Material::default() }, ..small() };
+    let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
+    let mut scene = setup.scene(&above_clay(&hand, &config, 0.002)).unwrap();
+    let h0 = top(&scene);
+    press_and_lift(&mut scene, &hand, 0.012, 6);
+    scene.settle(10).unwrap();
+    let h1 = top(&scene);
+    assert!(h1 > h0 - 0.003, "elastic clay stayed dented: top {h0} -> {h1}");
+}
+
+#[test]
+fn the_fastest_allowed_motion_stays_finite_and_faster_is_refused() {
+    let hand = builtin_hand("allegro").unwrap();
+    let config = ReshapingConfig { substeps_per_step: 20, ..small() };
+    let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
+    let mut scene = setup.scene(&above_clay(&hand, &config, 0.002)).unwrap();
+    let iz = hand.q_index("mount_z").unwrap();
+    let cell = config.domain_size / config.solver.grid as f64;
+    let fastest = dexwm_sim::MAX_CELLS_PER_SUBSTEP * cell * config.substeps_per_step as f64;
+    let mut q = scene.q().to_vec();
+    q[iz] -= fastest * 1.5;
+    let e = scene.step_to(&q).unwrap_err().to_string();
+    assert!(e.contains("at most"), "{e}");
+    for _ in 0..4 {
+        let mut q = scene.q().to_vec();
+        q[iz] -= fastest * 0.999;
+        scene.step_to(&q).unwrap();
+    }
+    assert!(scene.clay.x.iter().chain(&scene.clay.v).all(|v| v.iter().all(|c| c.is_finite())));
+    assert!(scene.clay.f.iter().all(|f| f.iter().all(|c| c.is_finite())));
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let hand = builtin_hand("ability").unwrap();
+    let config = ReshapingConfig { substeps_per_step: 10, ..small() };
+    let setup = ReshapingSetup::new(&hand, config).unwrap();
+    let sampler = ReshapeSampler { steps: 3, ..ReshapeSampler::default() };
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| reshaping_episode(&setup, &sampler, 9, 2).unwrap())
+    };
+    assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn unstable_and_impossible_configs_are_refused() {
+    let hand = builtin_hand("leap").unwrap();
+    let dt = ReshapingConfig {
+        solver: dexwm_sim::mpm::Solver { dt: 1e-3, ..Default::default() },
+        ..ReshapingConfig::default()
+    };
+    let e = ReshapingSetup::new(&hand, dt).err().unwrap().to_string();
+    assert!(e.contains("solver.dt") && e.contains("unstable") && e.contains("use dt <="), "{e}");
+    let big = ReshapingConfig { block_size: [0.5, 0.05, 0.05], ..ReshapingConfig::default() };
+    let e = ReshapingSetup::new(&hand, big).err().unwrap().to_string();
+    assert!(e.contains("does not fit"), "{e}");
+    let nu = ReshapingConfig {
+        material: Material { poisson_ratio: 0.5, ..Material::default() },
+        ..ReshapingConfig::default()
+    };
+    assert!(ReshapingSetup::new(&hand, nu).err().unwrap().to_string().contains("poisson_ratio"));
+}
+
+#[test]
+fn every_builtin_hand_collects_reshaping_episodes() {
+    let config = ReshapingConfig {
+        block_size: [0.03, 0.03, 0.02],
+        substeps_per_step: 10,
+        n_object: 100,
+        ..ReshapingConfig::default()
+    };
+    let sampler = ReshapeSampler { steps: 2, settle_steps: 0, ..ReshapeSampler::default() };
+    for name in BUILTIN_HANDS {
+        let hand = builtin_hand(name).unwrap();
+        let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
+        for e in 0..3 {
+            let ep =
+                reshaping_episode(&setup, &sampler, 1, e).unwrap_or_else(|err| panic!("{name} episode {e}: {err}"));
+            assert_eq!(ep.object[0].len(), 100);
+            assert_eq!(ep.hand[0].len(), 200);
+        }
+    }
+}
