@@ -9,12 +9,14 @@ use pyo3::prelude::*;
 create_exception!(dexwm_py, DexwmError, PyException, "Base class of every dexwm error.");
 create_exception!(dexwm_py, DataError, DexwmError, "A dataset or point-cloud file is malformed or misused.");
 create_exception!(dexwm_py, KinematicsError, DexwmError, "A URDF, hand spec or joint vector is invalid.");
+create_exception!(dexwm_py, ModelError, DexwmError, "A world-model weights file is malformed or inputs do not fit it.");
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("DexwmError", py.get_type::<DexwmError>())?;
     m.add("DataError", py.get_type::<DataError>())?;
     m.add("KinematicsError", py.get_type::<KinematicsError>())?;
+    m.add("ModelError", py.get_type::<ModelError>())?;
     Ok(())
 }
 
@@ -42,5 +44,17 @@ pub fn kin_err(e: dexwm_kin::KinError) -> PyErr {
         }
         E::WrongDof { .. } => pyo3::exceptions::PyValueError::new_err(e.to_string()),
         _ => KinematicsError::new_err(e.to_string()),
+    }
+}
+
+/// Converts a dexwm-graph error.
+pub fn graph_err(e: dexwm_graph::GraphError) -> PyErr {
+    use dexwm_graph::GraphError as E;
+    match &e {
+        E::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            PyFileNotFoundError::new_err(e.to_string())
+        }
+        E::Input(_) => pyo3::exceptions::PyValueError::new_err(e.to_string()),
+        _ => ModelError::new_err(e.to_string()),
     }
 }

@@ -5,6 +5,7 @@
 mod convert;
 mod data;
 mod errors;
+mod graph;
 mod kin;
 
 use pyo3::prelude::*;
@@ -16,5 +17,6 @@ fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     data::register(m)?;
     kin::register(m)?;
+    graph::register(m)?;
     Ok(())
 }

@@ -1,0 +1,67 @@
+//! The world model's hyperparameters, stored with the weights.
+
+use serde::{Deserialize, Serialize};
+
+/// DPI-Net as the paper's authors configure it; departures are explicit options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DpiConfig {
+    /// Width of the encoders, messages and effects (150).
+    pub hidden: usize,
+    /// Linear layers per MLP (3: in → h → h → out).
+    pub mlp_layers: usize,
+    /// Propagation steps with shared weights (3).
+    pub propagation_steps: usize,
+    /// Radius of edges within a group (object–object, hand–hand), m.
+    pub radius_inner: f32,
+    /// Radius of edges between object and hand, both directions, m.
+    pub radius_outer: f32,
+    /// Keep at most this many nearest incoming edges per particle (`None`: all).
+    pub max_neighbors: Option<usize>,
+    /// Add the previous effect in the node update (the original DPI-Net; off in the authors' code).
+    pub residual: bool,
+}
+
+impl Default for DpiConfig {
+    fn default() -> Self {
+        Self::reshaping()
+    }
+}
+
+impl DpiConfig {
+    /// Plasticine reshaping: inner 0.025 m, outer 0.04 m.
+    pub fn reshaping() -> Self {
+        Self {
+            hidden: 150,
+            mlp_layers: 3,
+            propagation_steps: 3,
+            radius_inner: 0.025,
+            radius_outer: 0.04,
+            max_neighbors: None,
+            residual: false,
+        }
+    }
+
+    /// Object pushing: 0.04 m for both graphs.
+    pub fn pushing() -> Self {
+        Self { radius_inner: 0.04, ..Self::reshaping() }
+    }
+
+    /// Refuses sizes that make no model.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.hidden == 0 || self.mlp_layers < 2 || self.propagation_steps == 0 {
+            return Err(format!(
+                "hidden {} / mlp_layers {} / propagation_steps {} must be at least 1 / 2 / 1",
+                self.hidden, self.mlp_layers, self.propagation_steps
+            ));
+        }
+        if !(self.radius_inner > 0.0
+            && self.radius_outer > 0.0
+            && self.radius_inner.is_finite()
+            && self.radius_outer.is_finite())
+        {
+            return Err(format!("radii must be positive, got {} and {}", self.radius_inner, self.radius_outer));
+        }
+        Ok(())
+    }
+}

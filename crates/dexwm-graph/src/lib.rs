@@ -1,0 +1,12 @@
+#![doc = include_str!("../README.md")]
+
+mod config;
+mod error;
+mod graph;
+mod model;
+pub mod nn;
+
+pub use config::DpiConfig;
+pub use error::{GraphError, Result};
+pub use graph::{Edges, GraphScratch, radius_graph};
+pub use model::{DpiNet, EDGE_INPUTS, NODE_INPUTS, Workspace};

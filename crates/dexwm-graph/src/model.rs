@@ -1,0 +1,478 @@
+//! DPI-Net as the paper's authors use it: node and edge encoders, shared
+//! propagation steps, a per-particle displacement head. Hand particles move
+//! exactly by the action; object particles by the prediction.
+
+use crate::config::DpiConfig;
+use crate::error::{GraphError, Result};
+use crate::graph::{Edges, GraphScratch, radius_graph};
+use crate::nn::{Linear, Mlp, WeightBlock, add_bias, matmul_wt};
+use rayon::prelude::*;
+use safetensors::SafeTensors;
+use std::collections::HashMap;
+use std::path::Path;
+
+/// Width of the per-particle input: type (1), action (3), offset from the group centroid (3).
+pub const NODE_INPUTS: usize = 7;
+/// Width of the per-edge input: both endpoint inputs (14), scaled displacement (3), its norm (1).
+pub const EDGE_INPUTS: usize = 18;
+
+/// The weights, named as the PyTorch module's `state_dict`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DpiNet {
+    /// Hyperparameters.
+    pub config: DpiConfig,
+    /// `node_encoder`: 7 → h → … → h, final ReLU.
+    pub node_encoder: Mlp,
+    /// `edge_encoder`: 18 → h → … → h, final ReLU.
+    pub edge_encoder: Mlp,
+    /// `edge_propagator`: 3h → h on [edge code, target effect, source effect].
+    pub edge_propagator: Linear,
+    /// `node_propagator`: 2h → h on [node code, summed messages].
+    pub node_propagator: Linear,
+    /// `predictor`: h → h → … → 3, no final ReLU.
+    pub predictor: Mlp,
+}
+
+/// Every buffer of a forward pass; reuse one per thread so rollouts do not allocate.
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    positions: Vec<[f32; 3]>,
+    is_hand: Vec<bool>,
+    node_in: Vec<f32>,
+    edges: Edges,
+    graph: GraphScratch,
+    edge_attr: Vec<f32>,
+    node_code: Vec<f32>,
+    code_update: Vec<f32>,
+    proj_a: Vec<f32>,
+    proj_b: Vec<f32>,
+    edge_h: Vec<f32>,
+    ping: Vec<f32>,
+    pong: Vec<f32>,
+    edge_message: Vec<f32>,
+    effect: Vec<f32>,
+    recv: Vec<f32>,
+    send: Vec<f32>,
+    agg: Vec<f32>,
+    next_effect: Vec<f32>,
+    delta_a: Vec<f32>,
+    delta_b: Vec<f32>,
+}
+
+fn grow(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if v.len() < n {
+        v.resize(n, 0.0);
+    }
+    &mut v[..n]
+}
+
+fn mlp_names(prefix: &str, layers: usize) -> Vec<String> {
+    // nn.Sequential(Linear, ReLU, Linear, ReLU, ...): Linear modules at even indices.
+    (0..layers).map(|i| format!("{prefix}.layers.{}", 2 * i)).collect()
+}
+
+impl DpiNet {
+    /// Tensor names and shapes the architecture needs, in a fixed order.
+    pub fn expected_tensors(config: &DpiConfig) -> Vec<(String, Vec<usize>)> {
+        let h = config.hidden;
+        let mut out = Vec::new();
+        let mut mlp = |prefix: &str, input: usize, output: usize| {
+            let sizes: Vec<usize> = std::iter::once(input)
+                .chain(std::iter::repeat_n(h, config.mlp_layers - 1))
+                .chain(std::iter::once(output))
+                .collect();
+            for (i, name) in mlp_names(prefix, config.mlp_layers).into_iter().enumerate() {
+                out.push((format!("{name}.weight"), vec![sizes[i + 1], sizes[i]]));
+                out.push((format!("{name}.bias"), vec![sizes[i + 1]]));
+            }
+        };
+        mlp("node_encoder", NODE_INPUTS, h);
+        mlp("edge_encoder", EDGE_INPUTS, h);
+        mlp("predictor", h, 3);
+        out.push(("edge_propagator.weight".into(), vec![h, 3 * h]));
+        out.push(("edge_propagator.bias".into(), vec![h]));
+        out.push(("node_propagator.weight".into(), vec![h, 2 * h]));
+        out.push(("node_propagator.bias".into(), vec![h]));
+        out
+    }
+
+    /// Loads weights and config (metadata key `dexwm_config`, JSON) from a safetensors file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|e| GraphError::Io { path: path.to_path_buf(), source: e })?;
+        Self::from_safetensors(&bytes, path)
+    }
+
+    /// Parses safetensors bytes; `path` names them in errors.
+    pub fn from_safetensors(bytes: &[u8], path: &Path) -> Result<Self> {
+        let format = |reason: String| GraphError::Format { path: path.to_path_buf(), reason };
+        let (_, meta) =
+            SafeTensors::read_metadata(bytes).map_err(|e| format(format!("not a safetensors file: {e}")))?;
+        let config_json = meta
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get("dexwm_config"))
+            .ok_or_else(|| format("no `dexwm_config` metadata (save with dexwm_py.model.save)".into()))?;
+        let config: DpiConfig = serde_json::from_str(config_json).map_err(|e| format(format!("dexwm_config: {e}")))?;
+        config.validate().map_err(format)?;
+        let tensors = SafeTensors::deserialize(bytes).map_err(|e| format(format!("not a safetensors file: {e}")))?;
+        let expected = Self::expected_tensors(&config);
+        for name in tensors.names() {
+            if !expected.iter().any(|(n, _)| n == name) {
+                return Err(GraphError::ExtraTensor { path: path.to_path_buf(), name: name.to_string() });
+            }
+        }
+        let mut values: HashMap<String, Vec<f32>> = HashMap::new();
+        for (name, shape) in &expected {
+            let t = tensors
+                .tensor(name)
+                .map_err(|_| GraphError::MissingTensor { path: path.to_path_buf(), name: name.clone() })?;
+            if t.dtype() != safetensors::Dtype::F32 || t.shape() != shape.as_slice() {
+                return Err(GraphError::TensorShape {
+                    path: path.to_path_buf(),
+                    name: name.clone(),
+                    expected: shape.clone(),
+                    found: t.shape().to_vec(),
+                    dtype: format!("{:?}", t.dtype()),
+                });
+            }
+            let data: Vec<f32> =
+                t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+            if data.iter().any(|v| !v.is_finite()) {
+                return Err(format(format!("tensor {name:?} has non-finite values")));
+            }
+            values.insert(name.clone(), data);
+        }
+        Ok(Self::from_named(config, &mut values))
+    }
+
+    /// Builds the network from named tensors (the state_dict), taking them out of `values`.
+    fn from_named(config: DpiConfig, values: &mut HashMap<String, Vec<f32>>) -> Self {
+        let h = config.hidden;
+        let mut take = |name: &str| values.remove(name).unwrap_or_default();
+        let mut linear = |name: &str, inputs: usize, outputs: usize| Linear {
+            weight: take(&format!("{name}.weight")),
+            bias: take(&format!("{name}.bias")),
+            inputs,
+            outputs,
+        };
+        let mut mlp = |prefix: &str, input: usize, output: usize, final_relu: bool| {
+            let sizes: Vec<usize> = std::iter::once(input)
+                .chain(std::iter::repeat_n(h, config.mlp_layers - 1))
+                .chain(std::iter::once(output))
+                .collect();
+            let layers = mlp_names(prefix, config.mlp_layers)
+                .iter()
+                .enumerate()
+                .map(|(i, n)| linear(n, sizes[i], sizes[i + 1]))
+                .collect();
+            Mlp { layers, final_relu }
+        };
+        let node_encoder = mlp("node_encoder", NODE_INPUTS, h, true);
+        let edge_encoder = mlp("edge_encoder", EDGE_INPUTS, h, true);
+        let predictor = mlp("predictor", h, 3, false);
+        let edge_propagator = linear("edge_propagator", 3 * h, h);
+        let node_propagator = linear("node_propagator", 2 * h, h);
+        Self { config, node_encoder, edge_encoder, edge_propagator, node_propagator, predictor }
+    }
+
+    /// A network with deterministic pseudo-random weights (uniform ±1/√fan_in), for tests and benchmarks.
+    pub fn random(config: DpiConfig, seed: u64) -> Self {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        let mut values = HashMap::new();
+        for (name, shape) in Self::expected_tensors(&config) {
+            let fan_in = if shape.len() == 2 { shape[1] } else { config.hidden } as f32;
+            let n: usize = shape.iter().product();
+            values.insert(name, (0..n).map(|_| next() / fan_in.sqrt()).collect());
+        }
+        Self::from_named(config, &mut values)
+    }
+
+    /// Multiply-adds of one forward pass with `nodes` particles and `edges` edges.
+    pub fn multiply_adds(&self, nodes: usize, edges: usize) -> u64 {
+        let (n, e, h) = (nodes as u64, edges as u64, self.config.hidden as u64);
+        let mlp = |m: &Mlp, rows: u64| m.layers.iter().map(|l| rows * (l.inputs * l.outputs) as u64).sum::<u64>();
+        let edge_first = self.edge_encoder.layers[0].outputs as u64;
+        let edge_rest: u64 = self.edge_encoder.layers.iter().skip(1).map(|l| e * (l.inputs * l.outputs) as u64).sum();
+        mlp(&self.node_encoder, n)
+            + 2 * n * NODE_INPUTS as u64 * edge_first
+            + e * 4 * edge_first
+            + edge_rest
+            + e * h * h
+            + n * h * h
+            + self.config.propagation_steps as u64 * (2 * n * h * h + n * h * h)
+            + mlp(&self.predictor, n)
+    }
+
+    /// Edges of the last [`Self::step_into`] on `ws`.
+    pub fn last_edges<'w>(&self, ws: &'w Workspace) -> &'w Edges {
+        &ws.edges
+    }
+
+    /// One model step: the object's next positions given object and hand
+    /// particles and the hand's displacement (`hand_action`, one per hand particle).
+    pub fn step(&self, object: &[[f32; 3]], hand: &[[f32; 3]], hand_action: &[[f32; 3]]) -> Result<Vec<[f32; 3]>> {
+        let mut ws = Workspace::default();
+        let mut out = vec![[0.0; 3]; object.len()];
+        self.check_inputs(object, hand, hand_action)?;
+        self.step_into(object, hand, hand_action, &mut ws, &mut out);
+        Ok(out)
+    }
+
+    fn check_inputs(&self, object: &[[f32; 3]], hand: &[[f32; 3]], hand_action: &[[f32; 3]]) -> Result<()> {
+        if hand.len() != hand_action.len() {
+            return Err(GraphError::Input(format!(
+                "{} hand particles but {} hand displacements",
+                hand.len(),
+                hand_action.len()
+            )));
+        }
+        for (what, v) in [("object", object), ("hand", hand), ("hand action", hand_action)] {
+            if let Some(i) = v.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+                return Err(GraphError::Input(format!("{what} particle {i} is not finite: {:?}", v[i])));
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Self::step`] into caller-owned buffers (inputs assumed checked).
+    pub fn step_into(
+        &self,
+        object: &[[f32; 3]],
+        hand: &[[f32; 3]],
+        hand_action: &[[f32; 3]],
+        ws: &mut Workspace,
+        out: &mut [[f32; 3]],
+    ) {
+        let h = self.config.hidden;
+        let (no, nh) = (object.len(), hand.len());
+        let n = no + nh;
+        ws.positions.clear();
+        ws.positions.extend_from_slice(object);
+        ws.positions.extend_from_slice(hand);
+        ws.is_hand.clear();
+        ws.is_hand.extend((0..n).map(|i| i >= no));
+        // Node inputs: type, action, offset from the own group's centroid.
+        let centroid = |pts: &[[f32; 3]]| {
+            let mut c = [0.0f32; 3];
+            for p in pts {
+                for k in 0..3 {
+                    c[k] += p[k];
+                }
+            }
+            c.map(|v| if pts.is_empty() { 0.0 } else { v / pts.len() as f32 })
+        };
+        let (co, ch) = (centroid(object), centroid(hand));
+        let node_in = grow(&mut ws.node_in, n * NODE_INPUTS);
+        for i in 0..n {
+            let row = &mut node_in[i * NODE_INPUTS..(i + 1) * NODE_INPUTS];
+            let (p, c) = (ws.positions[i], if i < no { co } else { ch });
+            let a = if i < no { [0.0; 3] } else { hand_action[i - no] };
+            row.copy_from_slice(&[
+                if i < no { 0.0 } else { 1.0 },
+                a[0],
+                a[1],
+                a[2],
+                p[0] - c[0],
+                p[1] - c[1],
+                p[2] - c[2],
+            ]);
+        }
+        radius_graph(
+            &ws.positions,
+            &ws.is_hand,
+            self.config.radius_inner,
+            self.config.radius_outer,
+            self.config.max_neighbors,
+            &mut ws.graph,
+            &mut ws.edges,
+        );
+        let e = ws.edges.len();
+
+        // Node encoder.
+        let code = self.node_encoder.forward_from(0, &ws.node_in[..n * NODE_INPUTS], n, &mut ws.ping, &mut ws.pong);
+        grow(&mut ws.node_code, n * h).copy_from_slice(code);
+
+        // Edge encoder, first layer split over [source input, target input, attributes]:
+        // per-node products gathered per edge, then the rest of the MLP per edge.
+        let first = &self.edge_encoder.layers[0];
+        let w1 = first.outputs;
+        matmul_wt(grow(&mut ws.proj_a, n * w1), &ws.node_in, n, WeightBlock::of(first, 0, NODE_INPUTS), false);
+        matmul_wt(
+            grow(&mut ws.proj_b, n * w1),
+            &ws.node_in,
+            n,
+            WeightBlock::of(first, NODE_INPUTS, NODE_INPUTS),
+            false,
+        );
+        let attr = grow(&mut ws.edge_attr, e * 4);
+        for k in 0..e {
+            let (s, t) = (ws.edges.source[k] as usize, ws.edges.target[k] as usize);
+            let r = ws.edges.radius[k];
+            let (ps, pt) = (ws.positions[s], ws.positions[t]);
+            let d = [(pt[0] - ps[0]) / r, (pt[1] - ps[1]) / r, (pt[2] - ps[2]) / r];
+            attr[k * 4..k * 4 + 4].copy_from_slice(&[
+                d[0],
+                d[1],
+                d[2],
+                (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
+            ]);
+        }
+        matmul_wt(grow(&mut ws.edge_h, e * w1), &ws.edge_attr, e, WeightBlock::of(first, 2 * NODE_INPUTS, 4), false);
+        {
+            let edge_h = &mut ws.edge_h[..e * w1];
+            for k in 0..e {
+                let (s, t) = (ws.edges.source[k] as usize, ws.edges.target[k] as usize);
+                let row = &mut edge_h[k * w1..(k + 1) * w1];
+                let (a, b) = (&ws.proj_a[s * w1..(s + 1) * w1], &ws.proj_b[t * w1..(t + 1) * w1]);
+                for j in 0..w1 {
+                    let v = row[j] + a[j] + b[j] + first.bias[j];
+                    row[j] = if v < 0.0 && (self.edge_encoder.layers.len() > 1 || self.edge_encoder.final_relu) {
+                        0.0
+                    } else {
+                        v
+                    };
+                }
+            }
+        }
+        let edge_code = self.edge_encoder.forward_from(1, &ws.edge_h[..e * w1], e, &mut ws.ping, &mut ws.pong);
+        // The edge-code part of every message is the same at each propagation step: once.
+        let wm = &self.edge_propagator;
+        matmul_wt(grow(&mut ws.edge_message, e * h), edge_code, e, WeightBlock::of(wm, 0, h), false);
+        // Likewise the node-code part of the node update.
+        let wu = &self.node_propagator;
+        matmul_wt(grow(&mut ws.code_update, n * h), &ws.node_code, n, WeightBlock::of(wu, 0, h), false);
+
+        let effect = grow(&mut ws.effect, n * h);
+        effect.fill(0.0);
+        for step in 0..self.config.propagation_steps {
+            let recv = grow(&mut ws.recv, n * h);
+            let send = grow(&mut ws.send, n * h);
+            if step == 0 {
+                recv.fill(0.0);
+                send.fill(0.0);
+            } else {
+                matmul_wt(recv, &ws.effect, n, WeightBlock::of(wm, h, h), false);
+                matmul_wt(send, &ws.effect, n, WeightBlock::of(wm, 2 * h, h), false);
+            }
+            let agg = grow(&mut ws.agg, n * h);
+            agg.fill(0.0);
+            for k in 0..e {
+                let (s, t) = (ws.edges.source[k] as usize, ws.edges.target[k] as usize);
+                let m = &ws.edge_message[k * h..(k + 1) * h];
+                let (r, sd) = (&ws.recv[t * h..(t + 1) * h], &ws.send[s * h..(s + 1) * h]);
+                let dst = &mut agg[t * h..(t + 1) * h];
+                for j in 0..h {
+                    let v = m[j] + r[j] + sd[j] + wm.bias[j];
+                    if v > 0.0 {
+                        dst[j] += v;
+                    }
+                }
+            }
+            let next = grow(&mut ws.next_effect, n * h);
+            next.copy_from_slice(&ws.code_update[..n * h]);
+            matmul_wt(next, &ws.agg, n, WeightBlock::of(wu, h, h), true);
+            add_bias(next, &wu.bias, !self.config.residual);
+            if self.config.residual {
+                for (v, prev) in next.iter_mut().zip(&ws.effect[..n * h]) {
+                    *v = (*v + prev).max(0.0);
+                }
+            }
+            std::mem::swap(&mut ws.effect, &mut ws.next_effect);
+        }
+        // Displacement head on the object particles only (they are the first rows).
+        let delta = self.predictor.forward_from(0, &ws.effect[..no * h], no, &mut ws.delta_a, &mut ws.delta_b);
+        for i in 0..no {
+            out[i] = [object[i][0] + delta[i * 3], object[i][1] + delta[i * 3 + 1], object[i][2] + delta[i * 3 + 2]];
+        }
+    }
+
+    /// Rolls out `steps` model steps from (object, hand) with one hand
+    /// displacement field per step (`actions`: `steps × hand.len()` points).
+    /// Returns the object particles after every step (`steps × object.len()`).
+    pub fn rollout(
+        &self,
+        object: &[[f32; 3]],
+        hand: &[[f32; 3]],
+        actions: &[[f32; 3]],
+        steps: usize,
+    ) -> Result<Vec<[f32; 3]>> {
+        if actions.len() != steps * hand.len() {
+            return Err(GraphError::Input(format!(
+                "actions hold {} points; {steps} steps of {} hand particles need {}",
+                actions.len(),
+                hand.len(),
+                steps * hand.len()
+            )));
+        }
+        self.check_inputs(object, hand, &actions[..hand.len().min(actions.len())])?;
+        let mut ws = Workspace::default();
+        let mut out = vec![[0.0; 3]; steps * object.len()];
+        self.rollout_into(object, hand, actions, steps, &mut ws, &mut out);
+        Ok(out)
+    }
+
+    fn rollout_into(
+        &self,
+        object: &[[f32; 3]],
+        hand: &[[f32; 3]],
+        actions: &[[f32; 3]],
+        steps: usize,
+        ws: &mut Workspace,
+        out: &mut [[f32; 3]],
+    ) {
+        let (no, nh) = (object.len(), hand.len());
+        let mut obj = object.to_vec();
+        let mut hnd = hand.to_vec();
+        for t in 0..steps {
+            let a = &actions[t * nh..(t + 1) * nh];
+            let dst = &mut out[t * no..(t + 1) * no];
+            self.step_into(&obj, &hnd, a, ws, dst);
+            obj.copy_from_slice(dst);
+            for (p, d) in hnd.iter_mut().zip(a) {
+                for k in 0..3 {
+                    p[k] += d[k];
+                }
+            }
+        }
+    }
+
+    /// Many rollouts from one start state, in parallel: `actions` holds
+    /// `batch × steps × hand.len()` points; returns `batch × steps × object.len()`.
+    /// Each rollout equals [`Self::rollout`] of its actions, whatever the thread count.
+    pub fn rollout_batch(
+        &self,
+        object: &[[f32; 3]],
+        hand: &[[f32; 3]],
+        actions: &[[f32; 3]],
+        steps: usize,
+    ) -> Result<Vec<[f32; 3]>> {
+        let per = steps * hand.len();
+        if per == 0 || !actions.len().is_multiple_of(per) {
+            return Err(GraphError::Input(format!(
+                "actions hold {} points, not a multiple of {steps} steps × {} hand particles",
+                actions.len(),
+                hand.len()
+            )));
+        }
+        if let Some(i) = actions.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+            return Err(GraphError::Input(format!("action point {i} is not finite")));
+        }
+        self.check_inputs(object, hand, &actions[..hand.len()])?;
+        let batch = actions.len() / per;
+        let mut out = vec![[0.0; 3]; batch * steps * object.len()];
+        out.par_chunks_mut(steps * object.len()).zip(actions.par_chunks(per)).for_each_init(
+            Workspace::default,
+            |ws, (dst, a)| {
+                self.rollout_into(object, hand, a, steps, ws, dst);
+            },
+        );
+        Ok(out)
+    }
+}

@@ -1,0 +1,137 @@
+//! Hand-written dense layers over contiguous row-major f32 buffers, with
+//! faer's matmul writing into caller-owned outputs.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+/// `y = x Wᵀ + b` with `W` stored as PyTorch does (`outputs × inputs`, row-major).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linear {
+    /// Weights, `outputs × inputs`.
+    pub weight: Vec<f32>,
+    /// Bias, `outputs`.
+    pub bias: Vec<f32>,
+    /// Input width.
+    pub inputs: usize,
+    /// Output width.
+    pub outputs: usize,
+}
+
+/// A block of columns `[col0, col0 + width)` of a linear layer's weight matrix:
+/// the part of the layer that acts on one slice of a concatenated input.
+#[derive(Debug, Clone, Copy)]
+pub struct WeightBlock<'a> {
+    weight: &'a [f32],
+    inputs: usize,
+    outputs: usize,
+    col0: usize,
+    width: usize,
+}
+
+impl<'a> WeightBlock<'a> {
+    /// Columns `[col0, col0 + width)` of `layer`.
+    pub fn of(layer: &'a Linear, col0: usize, width: usize) -> Self {
+        Self { weight: &layer.weight, inputs: layer.inputs, outputs: layer.outputs, col0, width }
+    }
+}
+
+/// `out = x · blockᵀ` (or `out += …` when `accumulate`), for `rows` rows of `x`
+/// (`rows × block.width`) into `out` (`rows × block.outputs`).
+#[inline]
+pub fn matmul_wt(out: &mut [f32], x: &[f32], rows: usize, block: WeightBlock<'_>, accumulate: bool) {
+    if rows == 0 {
+        return;
+    }
+    let lhs = MatRef::from_row_major_slice(&x[..rows * block.width], rows, block.width);
+    let w = MatRef::from_row_major_slice(block.weight, block.outputs, block.inputs)
+        .subcols(block.col0, block.width)
+        .transpose();
+    let dst = MatMut::from_row_major_slice_mut(&mut out[..rows * block.outputs], rows, block.outputs);
+    let accum = if accumulate { Accum::Add } else { Accum::Replace };
+    matmul(dst, accum, lhs, w, 1.0f32, Par::Seq);
+}
+
+impl Linear {
+    /// `out = x Wᵀ + b` for `rows` rows, then ReLU if `relu`.
+    pub fn forward(&self, x: &[f32], rows: usize, out: &mut [f32], relu: bool) {
+        matmul_wt(out, x, rows, WeightBlock::of(self, 0, self.inputs), false);
+        add_bias(&mut out[..rows * self.outputs], &self.bias, relu);
+    }
+}
+
+/// Adds `bias` to every row of `out` (row width = bias length), then ReLU if `relu`.
+#[inline]
+pub fn add_bias(out: &mut [f32], bias: &[f32], relu: bool) {
+    for row in out.chunks_exact_mut(bias.len()) {
+        for (v, b) in row.iter_mut().zip(bias) {
+            *v += b;
+            if relu && *v < 0.0 {
+                *v = 0.0;
+            }
+        }
+    }
+}
+
+/// A stack of linear layers with ReLU between them (and after the last if `final_relu`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    /// The layers, input first.
+    pub layers: Vec<Linear>,
+    /// Whether the last layer is followed by ReLU.
+    pub final_relu: bool,
+}
+
+impl Mlp {
+    /// Output width.
+    pub fn outputs(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.outputs)
+    }
+
+    /// Widest layer output, for sizing buffers.
+    pub fn widest(&self) -> usize {
+        self.layers.iter().map(|l| l.outputs).max().unwrap_or(0)
+    }
+
+    /// Runs layers `from..` on `x` (`rows` rows of `layers[from].inputs`), using
+    /// `a` and `b` as ping-pong buffers; returns the buffer holding the output.
+    pub fn forward_from<'a>(
+        &self,
+        from: usize,
+        x: &[f32],
+        rows: usize,
+        a: &'a mut Vec<f32>,
+        b: &'a mut Vec<f32>,
+    ) -> &'a [f32] {
+        let need = rows * self.widest();
+        if a.len() < need {
+            a.resize(need, 0.0);
+        }
+        if b.len() < need {
+            b.resize(need, 0.0);
+        }
+        let last = self.layers.len() - 1;
+        let mut src_is_x = true;
+        let mut in_a = false;
+        for (i, layer) in self.layers.iter().enumerate().skip(from) {
+            let relu = i < last || self.final_relu;
+            if src_is_x {
+                layer.forward(x, rows, a, relu);
+                src_is_x = false;
+                in_a = true;
+            } else if in_a {
+                layer.forward(a, rows, b, relu);
+                in_a = false;
+            } else {
+                layer.forward(b, rows, a, relu);
+                in_a = true;
+            }
+        }
+        let width = self.outputs();
+        if src_is_x {
+            // Nothing ran: copy the input through.
+            a[..rows * width].copy_from_slice(&x[..rows * width]);
+            return &a[..rows * width];
+        }
+        if in_a { &a[..rows * width] } else { &b[..rows * width] }
+    }
+}

@@ -1,0 +1,108 @@
+//! Radius graphs against brute force, and properties of the DPI-Net forward pass.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_graph::{DpiConfig, DpiNet, Edges, GraphError, GraphScratch, radius_graph};
+use rand::{RngExt, SeedableRng};
+
+fn scene(seed: u64, no: usize, nh: usize) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut pick = |n: usize, lo: [f32; 3], size: [f32; 3]| -> Vec<[f32; 3]> {
+        (0..n)
+            .map(|_| {
+                [
+                    lo[0] + rng.random::<f32>() * size[0],
+                    lo[1] + rng.random::<f32>() * size[1],
+                    lo[2] + rng.random::<f32>() * size[2],
+                ]
+            })
+            .collect()
+    };
+    (pick(no, [-0.025, -0.025, 0.0], [0.05, 0.05, 0.04]), pick(nh, [-0.06, -0.04, 0.042], [0.12, 0.08, 0.02]))
+}
+
+#[test]
+fn radius_graph_matches_brute_force() {
+    let (o, h) = scene(1, 300, 200);
+    let pts: Vec<[f32; 3]> = o.iter().chain(&h).copied().collect();
+    let is_hand: Vec<bool> = (0..pts.len()).map(|i| i >= o.len()).collect();
+    let mut edges = Edges::default();
+    radius_graph(&pts, &is_hand, 0.025, 0.04, None, &mut GraphScratch::default(), &mut edges);
+    let mut brute = Vec::new();
+    for s in 0..pts.len() {
+        for t in 0..pts.len() {
+            let d2: f32 = (0..3).map(|k| (pts[s][k] - pts[t][k]).powi(2)).sum();
+            let r: f32 = if is_hand[s] == is_hand[t] { 0.025 } else { 0.04 };
+            if s != t && d2 < r * r {
+                brute.push((s as u32, t as u32, r));
+            }
+        }
+    }
+    let ours: Vec<(u32, u32, f32)> =
+        (0..edges.len()).map(|k| (edges.source[k], edges.target[k], edges.radius[k])).collect();
+    assert_eq!(ours, brute);
+    assert!(ours.iter().any(|&(s, t, _)| !is_hand[s as usize] && is_hand[t as usize]), "object→hand edges exist");
+    // A cap keeps each target's nearest sources.
+    radius_graph(&pts, &is_hand, 0.025, 0.04, Some(5), &mut GraphScratch::default(), &mut edges);
+    let mut per_target = vec![0; pts.len()];
+    for &t in &edges.target {
+        per_target[t as usize] += 1;
+    }
+    assert!(per_target.iter().all(|&c| c <= 5));
+}
+
+#[test]
+fn hand_moves_by_its_action_and_the_model_is_translation_invariant() {
+    let net = DpiNet::random(DpiConfig::reshaping(), 3);
+    let (o, h) = scene(2, 120, 80);
+    let a: Vec<[f32; 3]> = (0..h.len()).map(|i| [0.001 * (i % 3) as f32, 0.0, -0.002]).collect();
+    let next = net.step(&o, &h, &a).unwrap();
+    assert_eq!(next.len(), o.len());
+    let shift = [0.5f32, -0.25, 0.125];
+    let mv = |v: &[[f32; 3]]| v.iter().map(|p| [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]]).collect::<Vec<_>>();
+    let moved = net.step(&mv(&o), &mv(&h), &a).unwrap();
+    for (p, q) in next.iter().zip(&moved) {
+        for k in 0..3 {
+            // Same prediction up to the shift (and f32 rounding of the inputs).
+            assert!((p[k] + shift[k] - q[k]).abs() < 1e-3 * (1.0 + p[k].abs()), "{p:?} vs {q:?}");
+        }
+    }
+}
+
+#[test]
+fn batched_rollouts_equal_single_rollouts() {
+    let net = DpiNet::random(DpiConfig::pushing(), 4);
+    let (o, h) = scene(3, 60, 40);
+    let steps = 3;
+    let actions: Vec<[f32; 3]> =
+        (0..5 * steps * h.len()).map(|i| [0.0005 * ((i % 7) as f32 - 3.0), 0.0, -0.0005]).collect();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let batch = pool.install(|| net.rollout_batch(&o, &h, &actions, steps).unwrap());
+    for b in 0..5 {
+        let a = &actions[b * steps * h.len()..(b + 1) * steps * h.len()];
+        let single = net.rollout(&o, &h, a, steps).unwrap();
+        assert_eq!(&batch[b * steps * o.len()..(b + 1) * steps * o.len()], single.as_slice(), "rollout {b}");
+    }
+    let e = net.rollout_batch(&o, &h, &actions[1..], steps).unwrap_err();
+    assert!(matches!(e, GraphError::Input(_)), "{e}");
+    let mut bad = h.clone();
+    bad[3][1] = f32::NAN;
+    assert!(net.step(&o, &bad, &vec![[0.0; 3]; h.len()]).unwrap_err().to_string().contains("hand particle 3"));
+}
+
+#[test]
+fn multiply_adds_count_the_dense_layers() {
+    let net = DpiNet::random(DpiConfig::reshaping(), 5);
+    // 500 nodes and 10k edges: dominated by the per-edge 150×150 products (3 of them).
+    let macs = net.multiply_adds(500, 10_000);
+    assert!(macs > 3 * 10_000 * 150 * 150 && macs < 4 * 10_000 * 150 * 150, "{macs}");
+}
+
+#[test]
+fn weight_files_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = DpiNet::load(dir.path().join("none.safetensors")).unwrap_err();
+    assert!(matches!(e, GraphError::Io { .. }));
+    std::fs::write(dir.path().join("junk.safetensors"), b"12345678").unwrap();
+    let e = DpiNet::load(dir.path().join("junk.safetensors")).unwrap_err().to_string();
+    assert!(e.contains("junk.safetensors") && e.contains("not a safetensors file"), "{e}");
+}

@@ -1,0 +1,127 @@
+"""DPI-Net in PyTorch, with the same tensor names as the Rust inference
+(`dexwm_py.WorldModel`, crate dexwm-graph), so weights trained here run there.
+
+Graphs come from `dexwm_py.radius_graph`, the Rust function the inference uses,
+so both sides connect exactly the same particles. Requires the `train` extra
+(`pip install 'dexwm_py[train]'`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from dexwm_py._dexwm import radius_graph
+
+
+@dataclass
+class DpiConfig:
+    """Hyperparameters; the defaults are the authors' reshaping model."""
+
+    hidden: int = 150
+    mlp_layers: int = 3
+    propagation_steps: int = 3
+    radius_inner: float = 0.025
+    radius_outer: float = 0.04
+    max_neighbors: int | None = None
+    residual: bool = False
+
+    @staticmethod
+    def pushing() -> DpiConfig:
+        return DpiConfig(radius_inner=0.04)
+
+
+class Mlp(nn.Module):
+    """Linear layers with ReLU between them (and after the last if `final_relu`)."""
+
+    def __init__(self, sizes: list[int], final_relu: bool) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        for i in range(len(sizes) - 1):
+            layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+            if i < len(sizes) - 2 or final_relu:
+                layers.append(nn.ReLU())
+        self.layers = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x)
+
+
+class DPINet(nn.Module):
+    """f(X_t, a_t) -> X_{t+1} for the object particles; hand particles move by the action."""
+
+    def __init__(self, config: DpiConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or DpiConfig()
+        c = self.config
+        h, mid = c.hidden, [c.hidden] * (c.mlp_layers - 1)
+        self.node_encoder = Mlp([7, *mid, h], final_relu=True)
+        self.edge_encoder = Mlp([18, *mid, h], final_relu=True)
+        self.edge_propagator = nn.Linear(3 * h, h)
+        self.node_propagator = nn.Linear(2 * h, h)
+        self.predictor = Mlp([h, *mid, 3], final_relu=False)
+
+    def edges(self, obj: torch.Tensor, hand: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        pos = torch.cat([obj, hand]).detach().cpu().numpy().astype(np.float32)
+        is_hand = [False] * len(obj) + [True] * len(hand)
+        c = self.config
+        src, tgt, r = radius_graph(pos, is_hand, c.radius_inner, c.radius_outer, c.max_neighbors)
+        return torch.from_numpy(src), torch.from_numpy(tgt), torch.from_numpy(r)
+
+    def forward(self, obj: torch.Tensor, hand: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Next object positions `(No, 3)` from object `(No, 3)`, hand `(Nh, 3)`, hand displacement `(Nh, 3)`."""
+        no, nh = obj.shape[0], hand.shape[0]
+        pos = torch.cat([obj, hand])
+        types = torch.cat([obj.new_zeros(no, 1), obj.new_ones(nh, 1)])
+        act = torch.cat([torch.zeros_like(obj), action])
+        offset = torch.cat([obj - obj.mean(0, keepdim=True), hand - hand.mean(0, keepdim=True)])
+        node_in = torch.cat([types, act, offset], dim=1)
+        src, tgt, r = self.edges(obj, hand)
+        d = (pos[tgt] - pos[src]) / r[:, None]
+        edge_in = torch.cat([node_in[src], node_in[tgt], d, d.norm(dim=1, keepdim=True)], dim=1)
+        node_code = self.node_encoder(node_in)
+        edge_code = self.edge_encoder(edge_in)
+        effect = torch.zeros_like(node_code)
+        for _ in range(self.config.propagation_steps):
+            message = torch.relu(self.edge_propagator(torch.cat([edge_code, effect[tgt], effect[src]], dim=1)))
+            agg = torch.zeros_like(effect).index_add_(0, tgt, message)
+            update = self.node_propagator(torch.cat([node_code, agg], dim=1))
+            effect = torch.relu(update + effect) if self.config.residual else torch.relu(update)
+        return obj + self.predictor(effect[:no])
+
+    def rollout(self, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Object positions after each of `actions` `(H, Nh, 3)`: `(H, No, 3)`; edges rebuilt every step."""
+        out = []
+        for a in actions:
+            obj = self(obj, hand, a)
+            hand = hand + a
+            out.append(obj)
+        return torch.stack(out)
+
+
+def save(model: DPINet, path: str | Path, extra: dict[str, Any] | None = None) -> None:
+    """Writes the weights as safetensors with the config in the `dexwm_config` metadata."""
+    from safetensors.torch import save_file
+
+    metadata = {"dexwm_config": json.dumps(asdict(model.config))}
+    if extra:
+        metadata.update({k: json.dumps(v) for k, v in extra.items()})
+    save_file({k: v.detach().contiguous().float() for k, v in model.state_dict().items()}, str(path), metadata=metadata)
+
+
+def load(path: str | Path) -> DPINet:
+    """Reads a model written by `save`."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file
+
+    with safe_open(str(path), framework="pt") as f:
+        meta = f.metadata() or {}
+    model = DPINet(DpiConfig(**json.loads(meta["dexwm_config"])))
+    model.load_state_dict(load_file(str(path)))
+    return model

@@ -1,0 +1,133 @@
+//! dexwm-graph from Python: `WorldModel` (DPI-Net inference) and `radius_graph`.
+
+use crate::convert::{f32_array, points};
+use crate::errors::graph_err;
+use dexwm_graph as graph;
+use numpy::IntoPyArray;
+use numpy::ndarray::{Array1, Array2, Array3, Array4};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use std::path::PathBuf;
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<WorldModel>()?;
+    m.add_function(wrap_pyfunction!(radius_graph, m)?)?;
+    Ok(())
+}
+
+/// The edges of `positions` `(N, 3)` with groups `is_hand` `(N,)` bool: within a group
+/// closer than `radius_inner`, between groups closer than `radius_outer` (both
+/// directions), no self-loops, sorted by (source, target). Returns
+/// `(source, target, radius)` as int64, int64, float32 arrays.
+#[pyfunction]
+#[pyo3(signature = (positions, is_hand, radius_inner, radius_outer, max_neighbors = None))]
+fn radius_graph<'py>(
+    py: Python<'py>,
+    positions: &Bound<'py, PyAny>,
+    is_hand: Vec<bool>,
+    radius_inner: f32,
+    radius_outer: f32,
+    max_neighbors: Option<usize>,
+) -> PyResult<(Py<PyAny>, Py<PyAny>, Py<PyAny>)> {
+    let pts = points(positions, "positions", None)?;
+    if is_hand.len() != pts.len() {
+        return Err(PyValueError::new_err(format!(
+            "is_hand: expected shape ({},), got ({},)",
+            pts.len(),
+            is_hand.len()
+        )));
+    }
+    let mut edges = graph::Edges::default();
+    py.detach(|| {
+        graph::radius_graph(
+            &pts,
+            &is_hand,
+            radius_inner,
+            radius_outer,
+            max_neighbors,
+            &mut graph::GraphScratch::default(),
+            &mut edges,
+        )
+    });
+    let to_i64 = |v: &[u32]| Array1::from_iter(v.iter().map(|&i| i as i64)).into_pyarray(py).into_any().unbind();
+    Ok((to_i64(&edges.source), to_i64(&edges.target), edges.radius.into_pyarray(py).into_any().unbind()))
+}
+
+/// A trained DPI-Net world model loaded from safetensors (written by `dexwm_py.model.save`).
+#[pyclass(module = "dexwm_py", frozen)]
+pub struct WorldModel {
+    inner: graph::DpiNet,
+}
+
+fn out3(py: Python<'_>, rows: usize, v: Vec<[f32; 3]>) -> PyResult<Py<PyAny>> {
+    let a = Array2::from_shape_vec((rows, 3), v.into_flattened()).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(a.into_pyarray(py).into_any().unbind())
+}
+
+#[pymethods]
+impl WorldModel {
+    /// Loads weights and config.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        Ok(Self { inner: py.detach(|| graph::DpiNet::load(&path)).map_err(graph_err)? })
+    }
+
+    /// The hyperparameters as a dict.
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Py<PyAny>> {
+        crate::convert::from_json(py, &serde_json::to_value(&self.inner.config).unwrap_or_default())
+    }
+
+    /// One step: next object positions `(No, 3)` from object `(No, 3)`, hand `(Nh, 3)`, hand displacement `(Nh, 3)`.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        object: &Bound<'py, PyAny>,
+        hand: &Bound<'py, PyAny>,
+        hand_action: &Bound<'py, PyAny>,
+    ) -> PyResult<Py<PyAny>> {
+        let (o, h) = (points(object, "object", None)?, points(hand, "hand", None)?);
+        let a = points(hand_action, "hand_action", Some(h.len()))?;
+        let next = py.detach(|| self.inner.step(&o, &h, &a)).map_err(graph_err)?;
+        out3(py, o.len(), next)
+    }
+
+    /// A rollout: `actions` `(H, Nh, 3)`; returns object positions after each step `(H, No, 3)`.
+    fn rollout<'py>(
+        &self,
+        py: Python<'py>,
+        object: &Bound<'py, PyAny>,
+        hand: &Bound<'py, PyAny>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Py<PyAny>> {
+        let (o, h) = (points(object, "object", None)?, points(hand, "hand", None)?);
+        let (shape, a) = f32_array(actions, "actions", &[None, Some(h.len()), Some(3)])?;
+        let acts = a.as_chunks::<3>().0.to_vec();
+        let out = py.detach(|| self.inner.rollout(&o, &h, &acts, shape[0])).map_err(graph_err)?;
+        let arr = Array3::from_shape_vec((shape[0], o.len(), 3), out.into_flattened())
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(arr.into_pyarray(py).into_any().unbind())
+    }
+
+    /// Many rollouts in parallel: `actions` `(B, H, Nh, 3)`; returns `(B, H, No, 3)`.
+    fn rollout_batch<'py>(
+        &self,
+        py: Python<'py>,
+        object: &Bound<'py, PyAny>,
+        hand: &Bound<'py, PyAny>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Py<PyAny>> {
+        let (o, h) = (points(object, "object", None)?, points(hand, "hand", None)?);
+        let (shape, a) = f32_array(actions, "actions", &[None, None, Some(h.len()), Some(3)])?;
+        let acts = a.as_chunks::<3>().0.to_vec();
+        let out = py.detach(|| self.inner.rollout_batch(&o, &h, &acts, shape[1])).map_err(graph_err)?;
+        let arr = Array4::from_shape_vec((shape[0], shape[1], o.len(), 3), out.into_flattened())
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(arr.into_pyarray(py).into_any().unbind())
+    }
+
+    /// Multiply-adds of one forward pass with this many particles and edges.
+    fn multiply_adds(&self, nodes: usize, edges: usize) -> u64 {
+        self.inner.multiply_adds(nodes, edges)
+    }
+}

@@ -1,0 +1,92 @@
+"""The PyTorch DPI-Net and the Rust inference agree on the same weights, states and actions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dexwm_py
+
+torch = pytest.importorskip("torch")
+from dexwm_py import model as dm  # noqa: E402
+
+
+def clay_and_hand(rng: np.random.Generator, config: dm.DpiConfig) -> tuple[np.ndarray, np.ndarray]:
+    """A 300-particle block and a 200-particle hand just above it, with no pair within 1e-6 m of a radius."""
+    while True:
+        obj = (rng.random((300, 3)) * [0.05, 0.05, 0.04] - [0.025, 0.025, 0.0]).astype(np.float32)
+        hand = (rng.random((200, 3)) * [0.12, 0.08, 0.02] + [-0.06, -0.04, 0.042]).astype(np.float32)
+        pts = np.concatenate([obj, hand]).astype(np.float64)
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        if min(np.abs(d - r).min() for r in (config.radius_inner, config.radius_outer)) > 1e-6:
+            return obj, hand
+
+
+@pytest.mark.parametrize("config", [dm.DpiConfig(), dm.DpiConfig.pushing()], ids=["reshaping", "pushing"])
+def test_rust_matches_pytorch(tmp_path: Path, config: dm.DpiConfig) -> None:
+    torch.manual_seed(0)
+    net = dm.DPINet(config)
+    # Random weights sum messages over ~100 neighbours into effects of order 1e2; a trained
+    # head maps them to millimetre displacements. Scale the head likewise, so the comparison
+    # is at the magnitude of real predictions.
+    with torch.no_grad():
+        net.predictor.layers[-1].weight.mul_(1e-4)
+        net.predictor.layers[-1].bias.mul_(1e-4)
+    path = tmp_path / "m.safetensors"
+    dm.save(net, path)
+    rust = dexwm_py.WorldModel.load(path)
+    assert rust.config["radius_inner"] == pytest.approx(config.radius_inner)
+    rng = np.random.default_rng(1)
+    obj, hand = clay_and_hand(rng, config)
+    actions = (rng.standard_normal((10, 200, 3)) * [0.001, 0.001, 0.002] - [0, 0, 0.001]).astype(np.float32)
+
+    # Both sides build the same edges.
+    src, tgt, _ = dexwm_py.radius_graph(np.concatenate([obj, hand]), [False] * 300 + [True] * 200, config.radius_inner, config.radius_outer)
+    assert len(src) > 1000 and ((src < 300) & (tgt >= 300)).any(), "the scene has object and contact edges"
+
+    with torch.no_grad():
+        one = net(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions[0])).numpy()
+        roll = net.rollout(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions)).numpy()
+    np.testing.assert_allclose(rust.step(obj, hand, actions[0]), one, atol=1e-5, rtol=0)
+    np.testing.assert_allclose(rust.rollout(obj, hand, actions), roll, atol=1e-4, rtol=0)
+    short = actions[:3]
+    batch = rust.rollout_batch(obj, hand, np.stack([short, short[::-1]]))
+    np.testing.assert_array_equal(batch[0], rust.rollout(obj, hand, short))
+    np.testing.assert_array_equal(batch[1], rust.rollout(obj, hand, short[::-1]))
+    # And the model round-trips through safetensors on the PyTorch side.
+    again = dm.load(path)
+    with torch.no_grad():
+        np.testing.assert_array_equal(again(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions[0])).numpy(), one)
+
+
+def test_bad_weight_files_are_named(tmp_path: Path) -> None:
+    from safetensors.torch import save_file
+
+    net = dm.DPINet()
+    good = {k: v.contiguous() for k, v in net.state_dict().items()}
+    meta = {"dexwm_config": '{"hidden": 150}'}
+    cases = {
+        "missing": ({k: v for k, v in good.items() if k != "predictor.layers.4.bias"}, meta, 'missing tensor "predictor.layers.4.bias"'),
+        "extra": ({**good, "rigid_predictor.weight": torch.zeros(3)}, meta, 'unexpected tensor "rigid_predictor.weight"'),
+        "shape": ({**good, "edge_propagator.weight": torch.zeros(150, 300)}, meta, r'"edge_propagator.weight" has shape \[150, 300\]'),
+        "config": (good, {}, "no `dexwm_config` metadata"),
+    }
+    for name, (tensors, metadata, message) in cases.items():
+        path = tmp_path / f"{name}.safetensors"
+        save_file(tensors, str(path), metadata=metadata)
+        with pytest.raises(dexwm_py.ModelError, match=message):
+            dexwm_py.WorldModel.load(path)
+    with pytest.raises(FileNotFoundError):
+        dexwm_py.WorldModel.load(tmp_path / "none.safetensors")
+    (tmp_path / "junk.safetensors").write_bytes(b"\x00" * 20)
+    with pytest.raises(dexwm_py.ModelError, match="junk.safetensors: not a safetensors file"):
+        dexwm_py.WorldModel.load(tmp_path / "junk.safetensors")
+    path = tmp_path / "ok.safetensors"
+    dm.save(net, path)
+    rust = dexwm_py.WorldModel.load(path)
+    with pytest.raises(ValueError, match=r"hand_action: expected shape \(5, 3\)"):
+        rust.step(np.zeros((3, 3)), np.zeros((5, 3)), np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="not finite"):
+        rust.step(np.full((3, 3), np.nan), np.zeros((5, 3)), np.zeros((5, 3)))
