@@ -20,6 +20,10 @@ pub struct DpiConfig {
     pub max_neighbors: Option<usize>,
     /// Add the previous effect in the node update (the original DPI-Net; off in the authors' code).
     pub residual: bool,
+    /// Units of the network's lengths per metre: offsets and actions are multiplied by it on the
+    /// way in and displacements divided by it on the way out (1: raw metres, as the authors; 100:
+    /// centimetres, which trains faster from scratch). Graph radii stay in metres.
+    pub length_scale: f32,
 }
 
 impl Default for DpiConfig {
@@ -39,6 +43,7 @@ impl DpiConfig {
             radius_outer: 0.04,
             max_neighbors: None,
             residual: false,
+            length_scale: 1.0,
         }
     }
 

@@ -388,8 +388,13 @@ impl DpiNet {
         }
         // Displacement head on the object particles only (they are the first rows).
         let delta = self.predictor.forward_from(0, &ws.effect[..no * h], no, &mut ws.delta_a, &mut ws.delta_b);
+        let inv = 1.0 / self.config.length_scale;
         for i in 0..no {
-            out[i] = [object[i][0] + delta[i * 3], object[i][1] + delta[i * 3 + 1], object[i][2] + delta[i * 3 + 2]];
+            out[i] = [
+                object[i][0] + delta[i * 3] * inv,
+                object[i][1] + delta[i * 3 + 1] * inv,
+                object[i][2] + delta[i * 3 + 2] * inv,
+            ];
         }
     }
 

@@ -31,6 +31,7 @@ class DpiConfig:
     radius_outer: float = 0.04
     max_neighbors: int | None = None
     residual: bool = False
+    length_scale: float = 1.0  # network length units per metre (1: the authors' raw metres)
 
     @staticmethod
     def pushing() -> DpiConfig:
@@ -66,6 +67,13 @@ class DPINet(nn.Module):
         self.edge_propagator = nn.Linear(3 * h, h)
         self.node_propagator = nn.Linear(2 * h, h)
         self.predictor = Mlp([h, *mid, 3], final_relu=False)
+        # Start close to "nothing moves": a small displacement head, so early
+        # rollouts stay near the data instead of flinging particles away.
+        with torch.no_grad():
+            last = self.predictor.layers[-1]
+            assert isinstance(last, nn.Linear)
+            last.weight.mul_(0.01)
+            last.bias.zero_()
 
     def edges(self, obj: torch.Tensor, hand: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         pos = torch.cat([obj, hand]).detach().cpu().numpy().astype(np.float32)
@@ -79,8 +87,9 @@ class DPINet(nn.Module):
         no, nh = obj.shape[0], hand.shape[0]
         pos = torch.cat([obj, hand])
         types = torch.cat([obj.new_zeros(no, 1), obj.new_ones(nh, 1)])
-        act = torch.cat([torch.zeros_like(obj), action])
-        offset = torch.cat([obj - obj.mean(0, keepdim=True), hand - hand.mean(0, keepdim=True)])
+        s = self.config.length_scale
+        act = torch.cat([torch.zeros_like(obj), action]) * s
+        offset = torch.cat([obj - obj.mean(0, keepdim=True), hand - hand.mean(0, keepdim=True)]) * s
         node_in = torch.cat([types, act, offset], dim=1)
         src, tgt, r = self.edges(obj, hand)
         d = (pos[tgt] - pos[src]) / r[:, None]
@@ -93,7 +102,7 @@ class DPINet(nn.Module):
             agg = torch.zeros_like(effect).index_add_(0, tgt, message)
             update = self.node_propagator(torch.cat([node_code, agg], dim=1))
             effect = torch.relu(update + effect) if self.config.residual else torch.relu(update)
-        return obj + self.predictor(effect[:no])
+        return obj + self.predictor(effect[:no]) / s
 
     def rollout(self, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Object positions after each of `actions` `(H, Nh, 3)`: `(H, No, 3)`; edges rebuilt every step."""

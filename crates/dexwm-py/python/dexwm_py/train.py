@@ -1,0 +1,184 @@
+"""Train a particle world model on dexwm datasets.
+
+    python -m dexwm_py.train --data a.mcap b.mcap --task reshaping --out model.safetensors
+
+The training follows the paper's authors: windows of `--seq` consecutive steps
+(5) are rolled out from the first state with the recorded hand displacements,
+the graph rebuilt from the predictions at every step, gradients through the
+whole rollout; the loss is MSE on object particles where they keep
+correspondence (simulation) and 0.5 CD + 0.5 EMD where they do not (real
+data); Adam (1e-4) with ReduceLROnPlateau (0.8, patience 3); validation on held-out
+episodes; the best model by validation loss is written as safetensors that
+`dexwm_py.WorldModel` and the Rust crates load. Requires the `train` extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import dexwm_py
+from dexwm_py import model as dm
+
+
+@dataclass
+class Window:
+    """`seq + 1` consecutive states of one episode."""
+
+    obj: np.ndarray  # (seq + 1, No, 3)
+    hand: np.ndarray  # (seq + 1, Nh, 3)
+    action: np.ndarray  # (seq, Nh, 3): hand displacement per step
+    correspondence: bool
+
+
+def load_windows(paths: list[Path], task: str, seq: int, val_fraction: float, seed: int) -> tuple[list[Window], list[Window], list[str]]:
+    """Windows of every episode of `task`, split into train and validation by episode."""
+    episodes: list[tuple[str, int, Path]] = []
+    for path in paths:
+        ds = dexwm_py.Dataset(path)
+        for h in ds.episodes:
+            if h["task"] == task and h["steps"] > seq:
+                episodes.append((h["hand"], h["index"], path))
+    if not episodes:
+        raise SystemExit(f"no {task} episodes with more than {seq} steps in {', '.join(map(str, paths))}")
+    rng = random.Random(seed)
+    order = list(range(len(episodes)))
+    rng.shuffle(order)
+    n_val = max(1, int(round(val_fraction * len(episodes)))) if len(episodes) > 1 else 0
+    val_ids = set(order[:n_val])
+    train: list[Window] = []
+    val: list[Window] = []
+    hands = sorted({e[0] for e in episodes})
+    cache: dict[Path, dexwm_py.Dataset] = {}
+    for k, (_, index, path) in enumerate(episodes):
+        ds = cache.setdefault(path, dexwm_py.Dataset(path))
+        e = ds.episode(index)
+        corr = bool(ds.episodes[index]["object_correspondence"])
+        steps = e["object"].shape[0]
+        for t in range(steps - seq):
+            w = Window(e["object"][t : t + seq + 1], e["hand"][t : t + seq + 1], np.diff(e["hand"][t : t + seq + 1], axis=0), corr)
+            (val if k in val_ids else train).append(w)
+    return train, val, hands
+
+
+def chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Mean nearest Euclidean distance both ways, summed (the authors' CD)."""
+    d = torch.cdist(a, b)
+    return d.min(dim=1).values.mean() + d.min(dim=0).values.mean()
+
+
+def emd(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Exact optimal one-to-one matching (equal sizes), mean matched distance; the assignment is a constant."""
+    from scipy.optimize import linear_sum_assignment
+
+    d = torch.cdist(a, b)
+    rows, cols = linear_sum_assignment(d.detach().cpu().numpy())
+    return d[torch.as_tensor(rows), torch.as_tensor(cols)].mean()
+
+
+def window_loss(net: dm.DPINet, w: Window) -> torch.Tensor:
+    obj = torch.from_numpy(w.obj[0])
+    hand = torch.from_numpy(w.hand[0])
+    total = obj.new_zeros(())
+    seq = len(w.action)
+    for t in range(seq):
+        a = torch.from_numpy(w.action[t])
+        obj = net(obj, hand, a)
+        hand = hand + a
+        target = torch.from_numpy(w.obj[t + 1])
+        if w.correspondence:
+            total = total + torch.mean((obj - target) ** 2)
+        else:
+            total = total + 0.5 * chamfer(obj, target) + 0.5 * emd(obj, target)
+    return total / seq
+
+
+def do_nothing_loss(w: Window) -> float:
+    """The loss of predicting no object motion: the baseline a model must beat."""
+    seq = len(w.action)
+    return float(np.mean([np.mean((w.obj[0] - w.obj[t + 1]) ** 2) for t in range(seq)])) if w.correspondence else float("nan")
+
+
+def evaluate(net: dm.DPINet, windows: list[Window]) -> float:
+    with torch.no_grad():
+        return float(np.mean([window_loss(net, w).item() for w in windows])) if windows else float("nan")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m dexwm_py.train", description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", type=Path, nargs="+", required=True, help="dexwm .mcap datasets")
+    p.add_argument("--task", choices=["pushing", "reshaping"], required=True)
+    p.add_argument("--out", type=Path, required=True, help="output .safetensors (best validation loss)")
+    p.add_argument("--arch", choices=["dpi"], default="dpi", help="model architecture")
+    p.add_argument("--epochs", type=int, default=200)
+    p.add_argument("--batch", type=int, default=16, help="windows per optimiser step")
+    p.add_argument("--seq", type=int, default=5, help="rollout steps per training window")
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--hidden", type=int, default=150)
+    p.add_argument("--length-scale", type=float, default=1.0, help="network length units per metre (1: the authors' metres; 100: cm)")
+    p.add_argument("--val-fraction", type=float, default=0.1)
+    p.add_argument("--max-windows", type=int, default=None, help="use at most this many training windows per epoch")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
+    p.add_argument("--log", type=Path, default=None, help="loss log, one JSON object per epoch (default: OUT.log.jsonl)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+
+    from tqdm import tqdm
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    train, val, hands = load_windows(args.data, args.task, args.seq, args.val_fraction, args.seed)
+    base = dm.DpiConfig.pushing() if args.task == "pushing" else dm.DpiConfig()
+    config = dm.DpiConfig(**{**asdict(base), "hidden": args.hidden, "length_scale": args.length_scale})
+    net = dm.DPINet(config)
+    opt = torch.optim.Adam(net.parameters(), lr=args.lr)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.8, patience=3)
+    baseline = float(np.nanmean([do_nothing_loss(w) for w in val])) if val else float("nan")
+    log_path = args.log or args.out.with_suffix(".log.jsonl")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    best = math.inf
+    rng = random.Random(args.seed)
+    with open(log_path, "w") as log:
+        bar = tqdm(range(args.epochs), desc="epochs", disable=args.quiet)
+        for epoch in bar:
+            t0 = time.time()
+            order = list(range(len(train)))
+            rng.shuffle(order)
+            if args.max_windows:
+                order = order[: args.max_windows]
+            losses = []
+            for start in range(0, len(order), args.batch):
+                opt.zero_grad()
+                batch = [train[i] for i in order[start : start + args.batch]]
+                loss = torch.stack([window_loss(net, w) for w in batch]).mean()
+                loss.backward()
+                opt.step()
+                losses.append(loss.item())
+            train_loss = float(np.mean(losses))
+            val_loss = evaluate(net, val)
+            sched.step(train_loss)
+            record = {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "do_nothing_val_loss": baseline, "lr": opt.param_groups[0]["lr"], "seconds": time.time() - t0}
+            log.write(json.dumps(record) + "\n")
+            log.flush()
+            score = val_loss if val else train_loss
+            if score < best:
+                best = score
+                dm.save(net, args.out, extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": args.arch})
+            bar.set_postfix(train=f"{train_loss:.3e}", val=f"{val_loss:.3e}", base=f"{baseline:.3e}")
+    print(f"{args.out}: best validation loss {best:.4e} (do-nothing {baseline:.4e}); {len(train)} train / {len(val)} validation windows of {', '.join(hands)}; log {log_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""The training entry point runs end to end on a dataset written here, and
+the training loss can fit data (a single window is learned)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dexwm_py
+
+torch = pytest.importorskip("torch")
+from dexwm_py import model as dm  # noqa: E402
+from dexwm_py import train as tr  # noqa: E402
+
+
+def pushing_dataset(path: Path, episodes: int = 6, steps: int = 4) -> None:
+    """Random pushes recorded by a hand-made scene: a box of 30 particles that moves with the hand when touched."""
+    rng = np.random.default_rng(0)
+    box = (rng.random((30, 3)) * 0.06 - [0.03, 0.03, 0.0]).astype(np.float32)
+    with dexwm_py.DatasetWriter(path) as w:
+        for e in range(episodes):
+            w.begin_episode(hand="toy", task="pushing", domain="sim", joint_names=["x"], n_hand=10, n_object=30, object_correspondence=True, step_dt=0.1, seed=e)
+            hand = (rng.random((10, 3)) * 0.02 + [-0.07, -0.01, 0.0]).astype(np.float32)
+            obj = box.copy()
+            v = np.array([0.008 + 0.002 * e, 0.0, 0.0], dtype=np.float32)
+            for t in range(steps + 1):
+                action = np.tile(v, (10, 1)) if t < steps else np.zeros((10, 3), np.float32)
+                w.write_step(hand, obj, np.zeros(1), np.zeros(1), action)
+                touching = hand[:, 0].max() + v[0] > obj[:, 0].min() - 0.005
+                hand = hand + action
+                if touching:
+                    obj = obj + v
+            w.end_episode()
+
+
+def test_train_cli_writes_a_model_rust_loads(tmp_path: Path) -> None:
+    data = tmp_path / "d.mcap"
+    pushing_dataset(data)
+    out = tmp_path / "m.safetensors"
+    assert tr.main(["--data", str(data), "--task", "pushing", "--out", str(out), "--epochs", "2", "--batch", "4", "--seq", "2", "--hidden", "16", "--quiet", "--val-fraction", "0.34"]) == 0
+    log = [json.loads(line) for line in out.with_suffix(".log.jsonl").read_text().splitlines()]
+    assert len(log) == 2 and {"epoch", "train_loss", "val_loss", "do_nothing_val_loss", "lr"} <= set(log[0])
+    assert all(np.isfinite(r["train_loss"]) and np.isfinite(r["val_loss"]) for r in log)
+    rust = dexwm_py.WorldModel.load(out)
+    assert rust.config["hidden"] == 16
+    torch_model = dm.load(out)
+    ds = dexwm_py.Dataset(data)
+    e = ds.episode(0)
+    with torch.no_grad():
+        ours = torch_model(torch.from_numpy(e["object"][0]), torch.from_numpy(e["hand"][0]), torch.from_numpy(e["particle_action"][0])).numpy()
+    np.testing.assert_allclose(rust.step(e["object"][0], e["hand"][0], e["particle_action"][0]), ours, atol=1e-5)
+    with pytest.raises(SystemExit, match="no reshaping episodes"):
+        tr.main(["--data", str(data), "--task", "reshaping", "--out", str(out), "--quiet"])
+
+
+def test_the_rollout_loss_learns_a_window() -> None:
+    rng = np.random.default_rng(2)
+    obj = (rng.random((30, 3)) * 0.06).astype(np.float32)
+    hand = (rng.random((10, 3)) * 0.02 + [-0.03, 0.02, 0.0]).astype(np.float32)
+    shift = np.float32([0.01, 0.0, 0.0])
+    w = tr.Window(np.stack([obj, obj + shift, obj + 2 * shift]), np.stack([hand, hand + shift, hand + 2 * shift]), np.stack([np.tile(shift, (10, 1))] * 2), True)
+    torch.manual_seed(0)
+    net = dm.DPINet(dm.DpiConfig(hidden=32, radius_inner=0.04, length_scale=100.0))
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    first = tr.window_loss(net, w).item()
+    assert first == pytest.approx(tr.do_nothing_loss(w), rel=0.05), "a new model starts near 'nothing moves'"
+    for _ in range(80):
+        opt.zero_grad()
+        loss = tr.window_loss(net, w)
+        loss.backward()
+        opt.step()
+    assert loss.item() < first / 10, (first, loss.item())
+
+
+def test_chamfer_and_emd_losses_for_unpaired_clouds() -> None:
+    a = torch.tensor([[0.0, 0, 0], [1, 0, 0]])
+    b = torch.tensor([[1.0, 0, 0], [0, 0, 0]])
+    assert tr.chamfer(a, b).item() == 0.0 and tr.emd(a, b).item() == 0.0
+    c = torch.tensor([[0.0, 0, 0], [0.0, 0, 0]])
+    assert tr.chamfer(a, c).item() == pytest.approx(0.5 + 0.0)  # a->c: (0 + 1)/2; c->a: 0
+    assert tr.emd(a, c).item() == pytest.approx(0.5)
