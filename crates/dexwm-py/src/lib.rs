@@ -7,6 +7,7 @@ mod data;
 mod errors;
 mod graph;
 mod kin;
+mod plan;
 
 use pyo3::prelude::*;
 
@@ -18,5 +19,6 @@ fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     data::register(m)?;
     kin::register(m)?;
     graph::register(m)?;
+    plan::register(m)?;
     Ok(())
 }

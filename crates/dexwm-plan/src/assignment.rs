@@ -1,0 +1,141 @@
+//! Exact linear assignment (minimum-cost perfect matching of a square cost
+//! matrix) by shortest augmenting paths with dual potentials — the
+//! Jonker–Volgenant family that scipy's `linear_sum_assignment` also uses.
+//! Every step keeps the duals feasible and matched pairs tight, so the result
+//! is optimal; a warm start reuses a previous solution's column potentials and
+//! keeps every previous pair that is still tight.
+
+use crate::error::{PlanError, Result};
+
+/// An optimal assignment with the duals that certify it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Assignment {
+    /// `row_to_col[i]` is the column matched to row `i`.
+    pub row_to_col: Vec<usize>,
+    /// Total cost of the matching.
+    pub cost: f64,
+    /// Column potentials (the dual solution), reused by warm starts.
+    pub col_potential: Vec<f64>,
+}
+
+/// Solves the `n × n` assignment problem for `cost` (row-major, finite).
+pub fn solve(cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assignment> {
+    if cost.len() != n * n {
+        return Err(PlanError::Input(format!("cost matrix has {} entries, expected {n} × {n}", cost.len())));
+    }
+    if let Some(i) = cost.iter().position(|c| !c.is_finite()) {
+        return Err(PlanError::Input(format!("cost[{}][{}] is not finite", i / n, i % n)));
+    }
+    let c = |i: usize, j: usize| cost[i * n + j];
+    let mut v = vec![0.0f64; n];
+    let mut col_to_row = vec![usize::MAX; n];
+    let mut row_to_col = vec![usize::MAX; n];
+    let mut u = vec![0.0f64; n];
+    if let Some(w) = warm.filter(|w| w.row_to_col.len() == n && w.col_potential.len() == n) {
+        v.copy_from_slice(&w.col_potential);
+        // Row potentials that keep every reduced cost non-negative.
+        for (i, ui) in u.iter_mut().enumerate() {
+            *ui = (0..n).map(|j| c(i, j) - v[j]).fold(f64::INFINITY, f64::min);
+        }
+        for (i, &j) in w.row_to_col.iter().enumerate() {
+            let tight = (c(i, j) - u[i] - v[j]).abs() <= 1e-12 * (1.0 + c(i, j).abs());
+            if j < n && tight && col_to_row[j] == usize::MAX {
+                row_to_col[i] = j;
+                col_to_row[j] = i;
+            }
+        }
+    }
+    // Shortest augmenting path from each free row (Dijkstra on reduced costs).
+    let mut dist = vec![0.0f64; n];
+    let mut pred = vec![0usize; n];
+    let mut remaining: Vec<usize> = Vec::with_capacity(n);
+    let mut scanned: Vec<usize> = Vec::with_capacity(n);
+    for start in 0..n {
+        if row_to_col[start] != usize::MAX {
+            continue;
+        }
+        remaining.clear();
+        remaining.extend(0..n);
+        scanned.clear();
+        let row = &cost[start * n..(start + 1) * n];
+        for j in 0..n {
+            dist[j] = row[j] - u[start] - v[j];
+            pred[j] = start;
+        }
+        let sink;
+        let mut min_dist;
+        let mut i = start;
+        let mut first = true;
+        loop {
+            if !first {
+                // Extend the tree through row i (matched to the last scanned column, reduced cost 0).
+                let row = &cost[i * n..(i + 1) * n];
+                let base = min_dist_of(&scanned, &dist) - u[i];
+                for &j in &remaining {
+                    let d = base + row[j] - v[j];
+                    if d < dist[j] {
+                        dist[j] = d;
+                        pred[j] = i;
+                    }
+                }
+            }
+            first = false;
+            // The unscanned column nearest to the tree; among ties a free column ends the search.
+            let mut k_best = usize::MAX;
+            min_dist = f64::INFINITY;
+            for (k, &j) in remaining.iter().enumerate() {
+                let d = dist[j];
+                if d < min_dist
+                    || (d == min_dist
+                        && col_to_row[j] == usize::MAX
+                        && k_best != usize::MAX
+                        && col_to_row[remaining[k_best]] != usize::MAX)
+                {
+                    min_dist = d;
+                    k_best = k;
+                }
+            }
+            if k_best == usize::MAX {
+                return Err(PlanError::Input("assignment problem is infeasible".into()));
+            }
+            let j_best = remaining.swap_remove(k_best);
+            scanned.push(j_best);
+            i = col_to_row[j_best];
+            if i == usize::MAX {
+                sink = j_best;
+                break;
+            }
+        }
+        // Update the potentials so that the tree's edges become tight.
+        for &j in &scanned {
+            if j == sink {
+                continue;
+            }
+            let i = col_to_row[j];
+            v[j] += dist[j] - min_dist;
+            u[i] -= dist[j] - min_dist;
+        }
+        u[start] += min_dist;
+        // Augment along the path ending at `sink`.
+        let mut j = sink;
+        loop {
+            let i = pred[j];
+            col_to_row[j] = i;
+            let prev = row_to_col[i];
+            row_to_col[i] = j;
+            if i == start {
+                break;
+            }
+            j = prev;
+        }
+    }
+    // Make the row potentials exact for the final duals (u_i = c(i, σ(i)) − v_σ(i)).
+    let total = row_to_col.iter().enumerate().map(|(i, &j)| c(i, j)).sum();
+    Ok(Assignment { row_to_col, cost: total, col_potential: v })
+}
+
+/// The tree distance of the column scanned last (the distance at which its row joined).
+#[inline]
+fn min_dist_of(scanned: &[usize], dist: &[f64]) -> f64 {
+    scanned.last().map_or(0.0, |&j| dist[j])
+}

@@ -1,0 +1,144 @@
+//! The planning cost J = CD + EMD between point clouds, as the paper's
+//! authors compute it: Chamfer is the mean nearest Euclidean distance in both
+//! directions, summed (not squared); EMD is the optimal one-to-one
+//! assignment of equal-size clouds, as the mean matched Euclidean distance.
+
+use crate::assignment::{Assignment, solve};
+use crate::error::{PlanError, Result};
+use rayon::prelude::*;
+
+fn check(what: &str, a: &[[f32; 3]]) -> Result<()> {
+    if a.is_empty() {
+        return Err(PlanError::Input(format!("{what} is empty")));
+    }
+    if let Some(i) = a.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+        return Err(PlanError::Input(format!("{what} point {i} is not finite: {:?}", a[i])));
+    }
+    Ok(())
+}
+
+#[inline]
+fn dist(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// A uniform grid over points for nearest-neighbour queries.
+struct Grid<'a> {
+    points: &'a [[f32; 3]],
+    lo: [f32; 3],
+    cell: f32,
+    dims: [usize; 3],
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl<'a> Grid<'a> {
+    fn new(points: &'a [[f32; 3]]) -> Self {
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for p in points {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max).max(1e-6);
+        // About two points per cell.
+        let per_axis = ((points.len() as f32 / 2.0).cbrt().ceil() as usize).max(1);
+        let cell = extent / per_axis as f32 * 1.0001;
+        let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell) as usize + 1).max(1));
+        let index = |p: &[f32; 3]| {
+            let c = [0, 1, 2].map(|k| (((p[k] - lo[k]) / cell) as usize).min(dims[k] - 1));
+            (c[0] * dims[1] + c[1]) * dims[2] + c[2]
+        };
+        let cells = dims[0] * dims[1] * dims[2];
+        let mut count = vec![0u32; cells + 1];
+        for p in points {
+            count[index(p) + 1] += 1;
+        }
+        for i in 0..cells {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut items = vec![0u32; points.len()];
+        for (i, p) in points.iter().enumerate() {
+            let c = index(p);
+            items[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        Self { points, lo, cell, dims, start: count, items }
+    }
+
+    /// Distance from `q` to its nearest point, searching rings of cells outward.
+    fn nearest(&self, q: &[f32; 3]) -> f32 {
+        // Start from the cell of q's projection onto the grid: distances from q to
+        // grid points are at least those from the projection, so the ring bound holds.
+        let c = [0, 1, 2].map(|k| (((q[k] - self.lo[k]) / self.cell).floor() as i64).clamp(0, self.dims[k] as i64 - 1));
+        let mut best = f32::INFINITY;
+        let max_ring = *self.dims.iter().max().unwrap_or(&1) as i64 + 1;
+        for ring in 0..=max_ring {
+            // Every point in ring r is at least (r - 1) cells away.
+            if best < (ring as f32 - 1.0) * self.cell {
+                break;
+            }
+            for dx in -ring..=ring {
+                for dy in -ring..=ring {
+                    for dz in -ring..=ring {
+                        if dx.abs().max(dy.abs()).max(dz.abs()) != ring {
+                            continue;
+                        }
+                        let (x, y, z) = (c[0] + dx, c[1] + dy, c[2] + dz);
+                        if x < 0
+                            || y < 0
+                            || z < 0
+                            || x >= self.dims[0] as i64
+                            || y >= self.dims[1] as i64
+                            || z >= self.dims[2] as i64
+                        {
+                            continue;
+                        }
+                        let cell = (x as usize * self.dims[1] + y as usize) * self.dims[2] + z as usize;
+                        for &i in &self.items[self.start[cell] as usize..self.start[cell + 1] as usize] {
+                            best = best.min(dist(q, &self.points[i as usize]));
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Chamfer distance: mean nearest distance from `a` to `b` plus from `b` to `a`.
+pub fn chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<f32> {
+    check("first cloud", a)?;
+    check("second cloud", b)?;
+    let (ga, gb) = (Grid::new(a), Grid::new(b));
+    let ab: f64 = a.iter().map(|p| gb.nearest(p) as f64).sum::<f64>() / a.len() as f64;
+    let ba: f64 = b.iter().map(|p| ga.nearest(p) as f64).sum::<f64>() / b.len() as f64;
+    Ok((ab + ba) as f32)
+}
+
+/// The Euclidean cost matrix, row-major `a.len() × b.len()`, in f64.
+pub fn cost_matrix(a: &[[f32; 3]], b: &[[f32; 3]], out: &mut Vec<f64>) {
+    out.clear();
+    out.extend(a.iter().flat_map(|p| b.iter().map(move |q| dist(p, q) as f64)));
+}
+
+/// Exact EMD of equal-size clouds and the optimal assignment (`a[i]` ↔ `b[assignment[i]]`).
+/// `warm` is a previous solution (e.g. of the last MPC iteration) to start from.
+pub fn emd(a: &[[f32; 3]], b: &[[f32; 3]], warm: Option<&Assignment>) -> Result<(f32, Assignment)> {
+    check("first cloud", a)?;
+    check("second cloud", b)?;
+    if a.len() != b.len() {
+        return Err(PlanError::Input(format!("EMD needs clouds of equal size, got {} and {}", a.len(), b.len())));
+    }
+    let mut cost = Vec::new();
+    cost_matrix(a, b, &mut cost);
+    let sol = solve(&cost, a.len(), warm)?;
+    Ok(((sol.cost / a.len() as f64) as f32, sol))
+}
+
+/// CD + EMD of many predicted clouds against one target, in parallel.
+pub fn cd_emd_batch(predictions: &[Vec<[f32; 3]>], target: &[[f32; 3]]) -> Result<Vec<f32>> {
+    predictions.par_iter().map(|p| Ok(chamfer(p, target)? + emd(p, target, None)?.0)).collect()
+}

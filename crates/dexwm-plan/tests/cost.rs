@@ -1,0 +1,85 @@
+//! Exact assignment against brute force, warm starts, Chamfer against brute force.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_plan::{chamfer, cost_matrix, emd, solve};
+use rand::{RngExt, SeedableRng};
+
+fn cloud(rng: &mut impl rand::Rng, n: usize) -> Vec<[f32; 3]> {
+    (0..n).map(|_| [rng.random::<f32>() * 0.05, rng.random::<f32>() * 0.05, rng.random::<f32>() * 0.04]).collect()
+}
+
+fn brute_force(cost: &[f64], n: usize) -> f64 {
+    fn rec(cost: &[f64], n: usize, row: usize, used: &mut Vec<bool>) -> f64 {
+        if row == n {
+            return 0.0;
+        }
+        let mut best = f64::INFINITY;
+        for j in 0..n {
+            if !used[j] {
+                used[j] = true;
+                best = best.min(cost[row * n + j] + rec(cost, n, row + 1, used));
+                used[j] = false;
+            }
+        }
+        best
+    }
+    rec(cost, n, 0, &mut vec![false; n])
+}
+
+#[test]
+fn assignment_is_optimal_on_random_tied_and_duplicate_costs() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    for trial in 0..300 {
+        let n = 1 + trial % 7;
+        let cost: Vec<f64> = match trial % 3 {
+            0 => (0..n * n).map(|_| rng.random::<f64>()).collect(),
+            1 => (0..n * n).map(|_| rng.random_range(0..3) as f64).collect(), // many ties
+            _ => (0..n * n).map(|k| ((k / n) % 2) as f64 + rng.random_range(0..2) as f64 * 0.5).collect(), // duplicate rows
+        };
+        let sol = solve(&cost, n, None).unwrap();
+        let mut cols = sol.row_to_col.clone();
+        cols.sort();
+        assert_eq!(cols, (0..n).collect::<Vec<_>>(), "a permutation");
+        assert!(
+            (sol.cost - brute_force(&cost, n)).abs() < 1e-9,
+            "trial {trial}: {} vs {}",
+            sol.cost,
+            brute_force(&cost, n)
+        );
+    }
+}
+
+#[test]
+fn warm_starts_reach_the_same_optimum() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let (a, b) = (cloud(&mut rng, 300), cloud(&mut rng, 300));
+    let (cold_cost, cold) = emd(&a, &b, None).unwrap();
+    // The next MPC iteration: the prediction moved a little.
+    let a2: Vec<[f32; 3]> =
+        a.iter().map(|p| [p[0] + rng.random::<f32>() * 1e-3, p[1], p[2] - rng.random::<f32>() * 1e-3]).collect();
+    let (fresh, _) = emd(&a2, &b, None).unwrap();
+    let (warm, _) = emd(&a2, &b, Some(&cold)).unwrap();
+    assert!((fresh - warm).abs() <= 1e-6 * fresh, "{fresh} vs {warm}");
+    // The same problem warm-started from its own solution is unchanged.
+    let (again, sol) = emd(&a, &b, Some(&cold)).unwrap();
+    assert_eq!((again, &sol.row_to_col), (cold_cost, &cold.row_to_col));
+}
+
+#[test]
+fn chamfer_matches_brute_force_and_inputs_are_checked() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    for (na, nb) in [(300, 300), (17, 250), (1, 5)] {
+        let (a, b) = (cloud(&mut rng, na), cloud(&mut rng, nb));
+        let mut c = Vec::new();
+        cost_matrix(&a, &b, &mut c);
+        let ab: f64 =
+            (0..na).map(|i| (0..nb).map(|j| c[i * nb + j]).fold(f64::INFINITY, f64::min)).sum::<f64>() / na as f64;
+        let ba: f64 =
+            (0..nb).map(|j| (0..na).map(|i| c[i * nb + j]).fold(f64::INFINITY, f64::min)).sum::<f64>() / nb as f64;
+        let ours = chamfer(&a, &b).unwrap() as f64;
+        assert!((ours - (ab + ba)).abs() < 1e-6 * (ab + ba), "{ours} vs {}", ab + ba);
+    }
+    assert!(chamfer(&[], &[[0.0; 3]]).is_err());
+    assert!(emd(&[[0.0; 3]], &[[0.0; 3], [1.0; 3]], None).unwrap_err().to_string().contains("equal size"));
+    assert!(emd(&[[f32::NAN, 0.0, 0.0]], &[[0.0; 3]], None).unwrap_err().to_string().contains("not finite"));
+}
