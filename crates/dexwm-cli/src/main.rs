@@ -4,6 +4,7 @@
 
 mod collect;
 mod error;
+mod eval;
 mod hands;
 mod inspect;
 mod render;
@@ -25,6 +26,21 @@ struct Cli {
 enum Command {
     /// Collect a random-interaction dataset in simulation.
     Collect(collect::CollectArgs),
+    /// The paper's prediction metrics (MSE, CD, EMD) of a world model on a dataset, per hand.
+    Eval {
+        /// World model weights (.safetensors from `python -m dexwm_py.train`).
+        #[arg(long)]
+        model: std::path::PathBuf,
+        /// A dexwm `.mcap` dataset.
+        #[arg(long)]
+        data: std::path::PathBuf,
+        /// Rollout horizon (the paper: 10).
+        #[arg(long, default_value_t = 10)]
+        horizon: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// List the built-in hands with DoF, joints, limits and particle counts.
     Hands {
         /// Print JSON instead of a table.
@@ -89,6 +105,7 @@ enum HandCommand {
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Collect(args) => collect::collect(&args),
+        Command::Eval { model, data, horizon, json } => eval::eval(&model, &data, horizon.max(1), json),
         Command::Hands { json } => hands::list(json),
         Command::Hand { command: HandCommand::Show(args) } => hands::show(&args),
         Command::Inspect { file, json } => inspect::inspect(&file, json),

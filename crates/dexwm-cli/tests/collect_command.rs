@@ -173,3 +173,59 @@ fn collect_reshaping_writes_tracked_clay_particles() {
     assert!(e.object_pose.is_none());
     assert!(r.episodes()[0].info.params["episode"]["skill"].is_string());
 }
+
+#[test]
+fn eval_reports_per_hand_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("d.mcap");
+    let model = dir.path().join("m.safetensors");
+    let o = dexwm(&[
+        "collect",
+        "--hand",
+        "ability",
+        "--episodes",
+        "2",
+        "--steps",
+        "4",
+        "--quiet",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let mut net =
+        dexwm_graph::DpiNet::random(dexwm_graph::DpiConfig { hidden: 16, ..dexwm_graph::DpiConfig::pushing() }, 1);
+    // A do-nothing head: predictions equal the current state, so the metrics are those of no motion.
+    for layer in net.predictor.layers.iter_mut().rev().take(1) {
+        layer.weight.iter_mut().for_each(|w| *w = 0.0);
+        layer.bias.iter_mut().for_each(|b| *b = 0.0);
+    }
+    net.save(&model).unwrap();
+    let o = dexwm(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--horizon",
+        "2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let one = &v["ability"]["one_step"];
+    assert_eq!(one["samples"], 8);
+    // The do-nothing MSE from the data itself.
+    let r = DatasetReader::open(&data).unwrap();
+    let mut mse = 0.0;
+    for e in 0..2 {
+        let ep = r.episode(e).unwrap();
+        for t in 0..4 {
+            let (a, b) = (ep.object.step(t), ep.object.step(t + 1));
+            mse += a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>() / a.len() as f64;
+        }
+    }
+    assert!((one["mse"].as_f64().unwrap() - mse / 8.0).abs() < 1e-9 + 1e-6 * mse, "{one} vs {}", mse / 8.0);
+    assert_eq!(v["ability"]["2_step"]["samples"], 4);
+    let o = dexwm(&["eval", "--model", data.to_str().unwrap(), "--data", data.to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("not a safetensors file"), "{}", text(&o));
+}

@@ -176,6 +176,43 @@ impl DpiNet {
         Self { config, node_encoder, edge_encoder, edge_propagator, node_propagator, predictor }
     }
 
+    /// The tensors by state_dict name, in [`Self::expected_tensors`] order.
+    fn named(&self) -> Vec<(String, &[f32])> {
+        let mut out: Vec<(String, &[f32])> = Vec::new();
+        for (prefix, mlp) in
+            [("node_encoder", &self.node_encoder), ("edge_encoder", &self.edge_encoder), ("predictor", &self.predictor)]
+        {
+            for (name, layer) in mlp_names(prefix, mlp.layers.len()).into_iter().zip(&mlp.layers) {
+                out.push((format!("{name}.weight"), &layer.weight));
+                out.push((format!("{name}.bias"), &layer.bias));
+            }
+        }
+        for (name, layer) in [("edge_propagator", &self.edge_propagator), ("node_propagator", &self.node_propagator)] {
+            out.push((format!("{name}.weight"), &layer.weight));
+            out.push((format!("{name}.bias"), &layer.bias));
+        }
+        out
+    }
+
+    /// Writes the weights and config as safetensors that both this crate and
+    /// `dexwm_py.model.load` read.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        let path = path.as_ref();
+        let format = |reason: String| GraphError::Format { path: path.to_path_buf(), reason };
+        let shapes: HashMap<String, Vec<usize>> = Self::expected_tensors(&self.config).into_iter().collect();
+        let bytes: Vec<(String, Vec<u8>)> =
+            self.named().into_iter().map(|(n, v)| (n, v.iter().flat_map(|x| x.to_le_bytes()).collect())).collect();
+        let mut views = Vec::with_capacity(bytes.len());
+        for (name, data) in &bytes {
+            let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shapes[name].clone(), data)
+                .map_err(|e| format(e.to_string()))?;
+            views.push((name.clone(), view));
+        }
+        let config = serde_json::to_string(&self.config).map_err(|e| format(e.to_string()))?;
+        let meta = HashMap::from([("dexwm_config".to_string(), config)]);
+        safetensors::serialize_to_file(views, Some(meta), path).map_err(|e| format(e.to_string()))
+    }
+
     /// A network with deterministic pseudo-random weights (uniform ±1/√fan_in), for tests and benchmarks.
     pub fn random(config: DpiConfig, seed: u64) -> Self {
         let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;

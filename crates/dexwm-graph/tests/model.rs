@@ -106,3 +106,12 @@ fn weight_files_are_checked() {
     let e = DpiNet::load(dir.path().join("junk.safetensors")).unwrap_err().to_string();
     assert!(e.contains("junk.safetensors") && e.contains("not a safetensors file"), "{e}");
 }
+
+#[test]
+fn save_and_load_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let net = DpiNet::random(DpiConfig { hidden: 24, ..DpiConfig::pushing() }, 9);
+    let path = dir.path().join("m.safetensors");
+    net.save(&path).unwrap();
+    assert_eq!(DpiNet::load(&path).unwrap(), net);
+}

@@ -1,0 +1,98 @@
+//! `dexwm eval`: the paper's prediction metrics of a world model on a dataset.
+
+use crate::error::CliError;
+use dexwm_data::DatasetReader;
+use dexwm_graph::DpiNet;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Per-hand sums of the metrics at one horizon.
+#[derive(Debug, Default, Clone, Copy)]
+struct Sums {
+    mse: f64,
+    cd: f64,
+    emd: f64,
+    n: usize,
+}
+
+impl Sums {
+    fn add(&mut self, pred: &[[f32; 3]], truth: &[[f32; 3]], correspondence: bool) -> Result<(), CliError> {
+        let plan_err = |e: dexwm_plan::PlanError| CliError::Usage(e.to_string());
+        let mse = if correspondence {
+            pred.iter()
+                .zip(truth)
+                .map(|(p, t)| (0..3).map(|k| ((p[k] - t[k]) as f64).powi(2)).sum::<f64>())
+                .sum::<f64>()
+                / (3 * pred.len()) as f64
+        } else {
+            f64::NAN
+        };
+        self.mse += mse;
+        self.cd += dexwm_plan::chamfer(pred, truth).map_err(plan_err)? as f64;
+        self.emd += dexwm_plan::emd(pred, truth, None).map_err(plan_err)?.0 as f64;
+        self.n += 1;
+        Ok(())
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let n = self.n.max(1) as f64;
+        serde_json::json!({"mse": self.mse / n, "cd": self.cd / n, "emd": self.emd / n, "samples": self.n})
+    }
+}
+
+/// Evaluates `model` on every episode of `data`: one-step prediction from each
+/// recorded state, and `horizon`-step rollouts from every `horizon`-th state.
+pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(), CliError> {
+    let net = DpiNet::load(model).map_err(|e| CliError::Usage(e.to_string()))?;
+    let r = DatasetReader::open(data)?;
+    let mut per_hand: BTreeMap<String, (Sums, Sums)> = BTreeMap::new();
+    for entry in r.episodes() {
+        let e = r.episode(entry.index)?;
+        let corr = e.info.object_correspondence;
+        let steps = e.steps();
+        let sums = per_hand.entry(e.info.hand.clone()).or_default();
+        let state = |t: usize| (e.object.points(t).unwrap_or_default(), e.hand.points(t).unwrap_or_default());
+        let action = |t: usize| -> Vec<[f32; 3]> {
+            let (h0, h1) = (e.hand.points(t).unwrap_or_default(), e.hand.points(t + 1).unwrap_or_default());
+            h0.iter().zip(h1).map(|(a, b)| [b[0] - a[0], b[1] - a[1], b[2] - a[2]]).collect()
+        };
+        for t in 0..steps.saturating_sub(1) {
+            let (obj, hand) = state(t);
+            let next = net.step(obj, hand, &action(t)).map_err(|e| CliError::Usage(e.to_string()))?;
+            sums.0.add(&next, state(t + 1).0, corr)?;
+        }
+        let mut t = 0;
+        while t + horizon < steps {
+            let (obj, hand) = state(t);
+            let actions: Vec<[f32; 3]> = (t..t + horizon).flat_map(action).collect();
+            let out = net.rollout(obj, hand, &actions, horizon).map_err(|e| CliError::Usage(e.to_string()))?;
+            let last = &out[(horizon - 1) * obj.len()..];
+            sums.1.add(last, state(t + horizon).0, corr)?;
+            t += horizon;
+        }
+    }
+    if json {
+        let doc: serde_json::Map<String, serde_json::Value> = per_hand
+            .iter()
+            .map(|(h, (one, roll))| {
+                (h.clone(), serde_json::json!({"one_step": one.json(), format!("{horizon}_step"): roll.json()}))
+            })
+            .collect();
+        println!("{:#}", serde_json::Value::Object(doc));
+        return Ok(());
+    }
+    println!(
+        "{}: {} on {}",
+        model.display(),
+        if per_hand.is_empty() { "no episodes" } else { "prediction error" },
+        data.display()
+    );
+    println!("{:<18} {:>9} {:>11} {:>11} {:>11}", "hand", "horizon", "MSE (m²)", "CD (m)", "EMD (m)");
+    for (hand, (one, roll)) in &per_hand {
+        for (label, s) in [("1", one), (&*horizon.to_string(), roll)] {
+            let n = s.n.max(1) as f64;
+            println!("{hand:<18} {label:>9} {:>11.3e} {:>11.3e} {:>11.3e}", s.mse / n, s.cd / n, s.emd / n);
+        }
+    }
+    Ok(())
+}
