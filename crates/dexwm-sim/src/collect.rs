@@ -32,6 +32,58 @@ pub struct EpisodeData {
 }
 
 impl EpisodeData {
+    /// An empty episode of `hand` with room for `steps` steps.
+    fn new(
+        hand: &dexwm_kin::Hand,
+        set: &dexwm_kin::ParticleSet,
+        task: Task,
+        n_object: usize,
+        step_dt: f64,
+        seed: u64,
+        steps: usize,
+    ) -> Self {
+        Self {
+            info: EpisodeInfo {
+                hand: hand.name().to_string(),
+                task,
+                domain: Domain::Sim,
+                joint_names: hand.joint_names().to_vec(),
+                n_hand: set.len(),
+                n_object,
+                object_correspondence: true,
+                step_dt,
+                seed,
+                params: serde_json::Value::Null,
+            },
+            hand: Vec::with_capacity(steps),
+            object: Vec::with_capacity(steps),
+            q: Vec::with_capacity(steps),
+            u: Vec::with_capacity(steps),
+            particle_action: Vec::with_capacity(steps),
+            object_pose: Vec::new(),
+            frames: 0,
+        }
+    }
+
+    /// Records the state at `q` (hand particles from FK, the given object
+    /// particles) and the action toward `next`; returns the action.
+    fn record(
+        &mut self,
+        hand: &dexwm_kin::Hand,
+        set: &dexwm_kin::ParticleSet,
+        q: &[f64],
+        next: &[f64],
+        object: Vec<[f32; 3]>,
+    ) -> Result<Vec<f64>> {
+        let u: Vec<f64> = next.iter().zip(q).map(|(a, b)| a - b).collect();
+        self.hand.push(hand.particles(set, q)?);
+        self.object.push(object);
+        self.q.push(q.iter().map(|&v| v as f32).collect());
+        self.u.push(u.iter().map(|&v| v as f32).collect());
+        self.particle_action.push(hand.particle_action(set, q, &u)?);
+        Ok(u)
+    }
+
     /// Writes the episode as one dataset episode.
     pub fn write(&self, w: &mut DatasetWriter) -> Result<usize> {
         w.begin_episode(self.info.clone())?;
@@ -66,27 +118,8 @@ pub fn pushing_episode(setup: &PushingSetup, sampler: &PushSampler, seed: u64, e
     let mut scene = setup.scene(&plan.q0, plan.box_xy, plan.box_yaw)?;
     let steps = plan.targets.len() + 1;
     let set = &setup.hand_particles;
-    let mut data = EpisodeData {
-        info: EpisodeInfo {
-            hand: hand.name().to_string(),
-            task: Task::Pushing,
-            domain: Domain::Sim,
-            joint_names: hand.joint_names().to_vec(),
-            n_hand: set.len(),
-            n_object: setup.config().n_object,
-            object_correspondence: true,
-            step_dt: setup.config().step_dt(),
-            seed,
-            params: serde_json::Value::Null,
-        },
-        hand: Vec::with_capacity(steps),
-        object: Vec::with_capacity(steps),
-        q: Vec::with_capacity(steps),
-        u: Vec::with_capacity(steps),
-        particle_action: Vec::with_capacity(steps),
-        object_pose: Vec::with_capacity(steps),
-        frames: 0,
-    };
+    let mut data =
+        EpisodeData::new(hand, set, Task::Pushing, setup.config().n_object, setup.config().step_dt(), seed, steps);
     // Let the box settle on the table before the first recorded state.
     let q0 = plan.q0.clone();
     for _ in 0..setup.config().frames_per_step {
@@ -95,16 +128,11 @@ pub fn pushing_episode(setup: &PushingSetup, sampler: &PushSampler, seed: u64, e
     for t in 0..steps {
         let q = scene.q().to_vec();
         let next = plan.targets.get(t).cloned().unwrap_or_else(|| q.clone());
-        let u: Vec<f64> = next.iter().zip(&q).map(|(a, b)| a - b).collect();
         let pose = scene.box_pose();
         if pose.iter().any(|v| !v.is_finite()) {
             return Err(SimError::Diverged { episode, step: t, what: "box pose".into() });
         }
-        data.hand.push(hand.particles(set, &q)?);
-        data.object.push(scene.object_particles());
-        data.q.push(q.iter().map(|&v| v as f32).collect());
-        data.u.push(u.iter().map(|&v| v as f32).collect());
-        data.particle_action.push(hand.particle_action(set, &q, &u)?);
+        data.record(hand, set, &q, &next, scene.object_particles())?;
         data.object_pose.push(pose);
         if t + 1 < steps {
             scene.step_to(&next);
@@ -240,40 +268,16 @@ pub fn reshaping_episode(
     let steps = plan.targets.len() + 1;
     let set = &setup.hand_particles;
     let c = setup.config();
-    let mut data = EpisodeData {
-        info: EpisodeInfo {
-            hand: hand.name().to_string(),
-            task: Task::Reshaping,
-            domain: Domain::Sim,
-            joint_names: hand.joint_names().to_vec(),
-            n_hand: set.len(),
-            n_object: c.n_object,
-            object_correspondence: true,
-            step_dt: c.solver.dt * c.substeps_per_step as f64,
-            seed,
-            params: serde_json::Value::Null,
-        },
-        hand: Vec::with_capacity(steps),
-        object: Vec::with_capacity(steps),
-        q: Vec::with_capacity(steps),
-        u: Vec::with_capacity(steps),
-        particle_action: Vec::with_capacity(steps),
-        object_pose: Vec::new(),
-        frames: 0,
-    };
+    let mut data =
+        EpisodeData::new(hand, set, Task::Reshaping, c.n_object, c.solver.dt * c.substeps_per_step as f64, seed, steps);
     for t in 0..steps {
         let q = scene.q().to_vec();
         let next = plan.targets.get(t).cloned().unwrap_or_else(|| q.clone());
-        let u: Vec<f64> = next.iter().zip(&q).map(|(a, b)| a - b).collect();
         let object = scene.object_particles();
         if object.iter().flatten().any(|v| !v.is_finite()) {
             return Err(SimError::Diverged { episode, step: t, what: "clay particles".into() });
         }
-        data.hand.push(hand.particles(set, &q)?);
-        data.object.push(object);
-        data.q.push(q.iter().map(|&v| v as f32).collect());
-        data.u.push(u.iter().map(|&v| v as f32).collect());
-        data.particle_action.push(hand.particle_action(set, &q, &u)?);
+        data.record(hand, set, &q, &next, object)?;
         if t + 1 < steps {
             scene.step_to(&next)?;
         }

@@ -43,3 +43,26 @@ pub type Result<T, E = SimError> = std::result::Result<T, E>;
 pub(crate) fn config_err(what: &str, reason: impl Into<String>) -> SimError {
     SimError::Config { what: what.into(), reason: reason.into() }
 }
+
+/// `v` must be a finite number above zero.
+pub(crate) fn check_positive(what: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(config_err(what, format!("must be a positive number, got {v}"))) }
+}
+
+/// `v` must be a finite number, zero or more.
+pub(crate) fn check_non_negative(what: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(config_err(what, format!("must be a non-negative number, got {v}")))
+    }
+}
+
+/// `r` must be a range `[low, high]` of non-negative numbers.
+pub(crate) fn check_range(what: &str, r: [f64; 2]) -> Result<()> {
+    if r.iter().all(|v| v.is_finite() && *v >= 0.0) && r[0] <= r[1] {
+        Ok(())
+    } else {
+        Err(config_err(what, format!("must be a range [low, high] of non-negative numbers, got {r:?}")))
+    }
+}

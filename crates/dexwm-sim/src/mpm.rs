@@ -9,7 +9,7 @@
 //! particles into blocks with private grids summed in block order, so the
 //! result does not depend on the thread count.
 
-use crate::error::{Result, config_err};
+use crate::error::{Result, check_positive, config_err};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -75,16 +75,9 @@ impl Default for Solver {
 impl Solver {
     /// Refuses grids, steps and materials that cannot be stable.
     pub fn check(&self, material: &Material) -> Result<()> {
-        let positive = |what: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(config_err(what, format!("must be a positive number, got {v}")))
-            }
-        };
-        positive("solver.dt", self.dt)?;
-        positive("material.youngs_modulus", material.youngs_modulus)?;
-        positive("material.density", material.density)?;
+        check_positive("solver.dt", self.dt)?;
+        check_positive("material.youngs_modulus", material.youngs_modulus)?;
+        check_positive("material.density", material.density)?;
         if !(material.poisson_ratio > -1.0 && material.poisson_ratio < 0.5) {
             return Err(config_err(
                 "material.poisson_ratio",

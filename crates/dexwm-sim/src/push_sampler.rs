@@ -2,7 +2,7 @@
 //! the table plane toward the box, perturbed with Gaussian noise, with a
 //! random number of fingers extended and the rest curled.
 
-use crate::error::{Result, config_err};
+use crate::error::{Result, check_non_negative, check_range, config_err};
 use crate::pushing::PushingSetup;
 use dexwm_kin::Hand;
 use rand::RngExt;
@@ -77,16 +77,9 @@ pub struct PushEpisodePlan {
 impl PushSampler {
     /// Refuses values that make no sense.
     pub fn validate(&self) -> Result<()> {
-        let range = |what: &str, r: [f64; 2]| {
-            if r.iter().all(|v| v.is_finite() && *v >= 0.0) && r[0] <= r[1] {
-                Ok(())
-            } else {
-                Err(config_err(what, format!("must be a range [low, high] of non-negative numbers, got {r:?}")))
-            }
-        };
-        range("sampler.speed", self.speed)?;
-        range("sampler.gap", self.gap)?;
-        range("sampler.height", self.height)?;
+        check_range("sampler.speed", self.speed)?;
+        check_range("sampler.gap", self.gap)?;
+        check_range("sampler.height", self.height)?;
         for (what, v) in [
             ("sampler.aim_offset", self.aim_offset),
             ("sampler.yaw_offset", self.yaw_offset),
@@ -94,9 +87,7 @@ impl PushSampler {
             ("sampler.noise_yaw", self.noise_yaw),
             ("sampler.noise_joints", self.noise_joints),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(config_err(what, format!("must be a non-negative number, got {v}")));
-            }
+            check_non_negative(what, v)?;
         }
         if !(0.0..=1.0).contains(&self.curl) {
             return Err(config_err("sampler.curl", format!("must be within [0, 1], got {}", self.curl)));

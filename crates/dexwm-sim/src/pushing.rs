@@ -8,7 +8,7 @@
 //! raised above it before they are executed, and each such clamp is counted.
 
 use crate::colliders::{TableGuard, link_colliders, to_pose};
-use crate::error::{Result, SimError, config_err};
+use crate::error::{Result, SimError, check_positive, config_err};
 use dexwm_kin::{FkScratch, Hand, ParticleSet, ShapeKind, farthest_point_sampling, sample_surface};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::SeedableRng;
@@ -72,14 +72,7 @@ impl PushingConfig {
 
     /// Refuses values that make no physical sense.
     pub fn validate(&self) -> Result<()> {
-        let positive = |what: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(config_err(what, format!("must be a positive number, got {v}")))
-            }
-        };
-        positive("pushing.dt", self.dt)?;
+        check_positive("pushing.dt", self.dt)?;
         if self.dt > 0.02 {
             return Err(config_err(
                 "pushing.dt",
@@ -87,9 +80,9 @@ impl PushingConfig {
             ));
         }
         for (k, v) in self.box_size.iter().enumerate() {
-            positive(&format!("pushing.box_size[{k}]"), *v)?;
+            check_positive(&format!("pushing.box_size[{k}]"), *v)?;
         }
-        positive("pushing.box_mass", self.box_mass)?;
+        check_positive("pushing.box_mass", self.box_mass)?;
         for (what, v) in [
             ("pushing.box_friction", self.box_friction),
             ("pushing.table_friction", self.table_friction),

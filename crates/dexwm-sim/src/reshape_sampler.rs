@@ -1,7 +1,7 @@
 //! Random reshaping interactions: one of the three skills with random
 //! parameters, started from a random wrist pose over the clay.
 
-use crate::error::{Result, config_err};
+use crate::error::{Result, check_non_negative, check_range, config_err};
 use crate::reshaping::ReshapingSetup;
 use dexwm_kin::{Finger, Skill, SkillParams, skill_targets};
 use rand::RngExt;
@@ -60,22 +60,14 @@ pub struct ReshapePlan {
 impl ReshapeSampler {
     /// Refuses values that make no sense.
     pub fn validate(&self) -> Result<()> {
-        let range = |what: &str, r: [f64; 2]| {
-            if r.iter().all(|v| v.is_finite() && *v >= 0.0) && r[0] <= r[1] {
-                Ok(())
-            } else {
-                Err(config_err(what, format!("must be a range [low, high] of non-negative numbers, got {r:?}")))
-            }
-        };
-        range("sampler.close", self.close)?;
-        range("sampler.depth", self.depth)?;
-        range("sampler.clearance", self.clearance)?;
+        check_range("sampler.close", self.close)?;
+        check_range("sampler.depth", self.depth)?;
+        check_range("sampler.clearance", self.clearance)?;
         if self.close[1] > 1.0 {
             return Err(config_err("sampler.close", "closing fractions are at most 1"));
         }
-        if !(self.yaw.is_finite() && self.yaw >= 0.0 && self.offset.is_finite() && self.offset >= 0.0) {
-            return Err(config_err("sampler.yaw/offset", "must be non-negative numbers"));
-        }
+        check_non_negative("sampler.yaw", self.yaw)?;
+        check_non_negative("sampler.offset", self.offset)?;
         if self.steps == 0 || self.skills.is_empty() {
             return Err(config_err("sampler", "needs at least one step and one skill"));
         }

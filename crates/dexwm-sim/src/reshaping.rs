@@ -2,7 +2,7 @@
 //! links act on the MPM grid as moving colliders.
 
 use crate::colliders::{TableGuard, link_colliders, to_pose};
-use crate::error::{Result, SimError, config_err};
+use crate::error::{Result, SimError, check_positive, config_err};
 use crate::mpm::{Clay, Collider, Material, Mpm, Solver};
 use dexwm_kin::{Hand, ParticleSet, farthest_point_sampling};
 use nalgebra::{Isometry3, Vector3};
@@ -168,16 +168,9 @@ impl ReshapingSetup {
     /// Checks the configuration (including MPM stability) and prepares `hand`.
     pub fn new(hand: &Hand, config: ReshapingConfig) -> Result<Self> {
         config.solver.check(&config.material)?;
-        let positive = |what: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(config_err(what, format!("must be a positive number, got {v}")))
-            }
-        };
-        positive("reshaping.domain_size", config.domain_size)?;
+        check_positive("reshaping.domain_size", config.domain_size)?;
         for (k, v) in config.block_size.iter().enumerate() {
-            positive(&format!("reshaping.block_size[{k}]"), *v)?;
+            check_positive(&format!("reshaping.block_size[{k}]"), *v)?;
         }
         let usable = config.domain_size * (1.0 - 2.0 * (config.solver.bound + 1) as f64 / config.solver.grid as f64);
         if config.block_size.iter().any(|&b| b > usable) {
