@@ -32,16 +32,22 @@ pub fn solve(cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assign
     let mut row_to_col = vec![usize::MAX; n];
     let mut u = vec![0.0f64; n];
     if let Some(w) = warm.filter(|w| w.row_to_col.len() == n && w.col_potential.len() == n) {
-        v.copy_from_slice(&w.col_potential);
-        // Row potentials that keep every reduced cost non-negative.
-        for (i, ui) in u.iter_mut().enumerate() {
-            *ui = (0..n).map(|j| c(i, j) - v[j]).fold(f64::INFINITY, f64::min);
-        }
-        for (i, &j) in w.row_to_col.iter().enumerate() {
-            let tight = (c(i, j) - u[i] - v[j]).abs() <= 1e-12 * (1.0 + c(i, j).abs());
-            if j < n && tight && col_to_row[j] == usize::MAX {
-                row_to_col[i] = j;
-                col_to_row[j] = i;
+        seed_from_previous(cost, n, w, &mut u, &mut v, &mut row_to_col, &mut col_to_row);
+    } else {
+        // Column reduction (Jonker–Volgenant): v_j = min_i c_ij keeps every reduced cost
+        // non-negative, and each column's cheapest row, if still free, takes it (tight).
+        for j in (0..n).rev() {
+            let (mut best, mut row) = (f64::INFINITY, 0);
+            for i in 0..n {
+                if c(i, j) < best {
+                    best = c(i, j);
+                    row = i;
+                }
+            }
+            v[j] = best;
+            if row_to_col[row] == usize::MAX {
+                row_to_col[row] = j;
+                col_to_row[j] = row;
             }
         }
     }
@@ -138,4 +144,31 @@ pub fn solve(cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assign
 #[inline]
 fn min_dist_of(scanned: &[usize], dist: &[f64]) -> f64 {
     scanned.last().map_or(0.0, |&j| dist[j])
+}
+
+/// Starts from a previous solution: its column potentials, row potentials that keep every
+/// reduced cost non-negative, and every previous pair that is still tight.
+fn seed_from_previous(
+    cost: &[f64],
+    n: usize,
+    w: &Assignment,
+    u: &mut [f64],
+    v: &mut [f64],
+    row_to_col: &mut [usize],
+    col_to_row: &mut [usize],
+) {
+    let c = |i: usize, j: usize| cost[i * n + j];
+    v.copy_from_slice(&w.col_potential);
+    for (i, ui) in u.iter_mut().enumerate() {
+        *ui = (0..n).map(|j| c(i, j) - v[j]).fold(f64::INFINITY, f64::min);
+    }
+    for (i, &j) in w.row_to_col.iter().enumerate() {
+        if j >= n || col_to_row[j] != usize::MAX {
+            continue;
+        }
+        if (c(i, j) - u[i] - v[j]).abs() <= 1e-12 * (1.0 + c(i, j).abs()) {
+            row_to_col[i] = j;
+            col_to_row[j] = i;
+        }
+    }
 }
