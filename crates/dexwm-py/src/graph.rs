@@ -120,7 +120,7 @@ impl WorldModel {
         let (o, h) = (points(object, "object", None)?, points(hand, "hand", None)?);
         let (shape, a) = f32_array(actions, "actions", &[None, None, Some(h.len()), Some(3)])?;
         let acts = a.as_chunks::<3>().0.to_vec();
-        let out = py.detach(|| self.inner.rollout_batch(&o, &h, &acts, shape[1])).map_err(graph_err)?;
+        let out = crate::threads::run(py, || self.inner.rollout_batch(&o, &h, &acts, shape[1]))?.map_err(graph_err)?;
         let arr = Array4::from_shape_vec((shape[0], shape[1], o.len(), 3), out.into_flattened())
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(arr.into_pyarray(py).into_any().unbind())

@@ -181,7 +181,7 @@ impl Hand {
         let n = particles.inner.len();
         let rows = qs.len() / self.inner.dof().max(1);
         let mut out = vec![[0.0f32; 3]; rows * n];
-        py.detach(|| self.inner.particles_batch(&particles.inner, &qs, &mut out)).map_err(kin_err)?;
+        crate::threads::run(py, || self.inner.particles_batch(&particles.inner, &qs, &mut out))?.map_err(kin_err)?;
         let a = Array3::from_shape_vec((rows, n, 3), out.into_flattened())
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(a.into_pyarray(py).into_any().unbind())

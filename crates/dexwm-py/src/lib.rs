@@ -8,6 +8,7 @@ mod errors;
 mod graph;
 mod kin;
 mod plan;
+mod threads;
 
 use pyo3::prelude::*;
 
@@ -16,6 +17,7 @@ use pyo3::prelude::*;
 fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     errors::register(m)?;
+    threads::register(m)?;
     data::register(m)?;
     kin::register(m)?;
     graph::register(m)?;

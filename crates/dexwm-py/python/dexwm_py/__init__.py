@@ -19,9 +19,11 @@ from dexwm_py._dexwm import (
     chamfer,
     emd,
     farthest_point_sampling,
+    get_num_threads,
     linear_sum_assignment,
     radius_graph,
     read_ply,
+    set_num_threads,
     write_ply,
 )
 
@@ -40,8 +42,10 @@ __all__ = [
     "chamfer",
     "emd",
     "farthest_point_sampling",
+    "get_num_threads",
     "linear_sum_assignment",
     "radius_graph",
     "read_ply",
+    "set_num_threads",
     "write_ply",
 ]
