@@ -89,21 +89,47 @@ impl ReshapeSampler {
         q0[ix] = 0.0;
         q0[iy] = 0.0;
         q0[iyaw] = yaw0;
-        // The skill's contact point: the palm for a press, between thumb and index tips for pinches.
-        let poses = hand.link_poses(&q0)?;
+        // The skill's parameters, drawn before the placement: pinches are placed by where
+        // their fingers meet at the end of the motion.
+        let yaw = uniform(rng, [-self.yaw, self.yaw]);
+        let close = uniform(rng, self.close);
+        let pinch_end = match skill {
+            Skill::PalmPress => None,
+            _ => skill_targets(hand, &q0, &SkillParams { skill, yaw, close, depth: 0.0 }, self.steps)?.pop(),
+        };
+        // The skill's contact point: the palm for a press; for pinches, the closing fingertips
+        // at the end of the motion (between index and thumb, or the thumb alone).
         let model = hand.model();
-        let link = |name: &str| model.link_index(name).map(|l| poses[l].translation.vector);
-        let tip = |f: Finger| hand.spec().finger(f).and_then(|g| link(&g.tip));
-        let anchor = match (skill, tip(Finger::Index), tip(Finger::Thumb)) {
-            (Skill::PalmPress, _, _) | (_, None, _) | (_, _, None) => {
-                let palm = hand.spec().palm.as_deref().and_then(link);
+        let tips_at = |q: &[f64]| -> Result<(Option<[f64; 2]>, Option<[f64; 2]>)> {
+            let poses = hand.link_poses(q)?;
+            let tip = |f: Finger| {
+                hand.spec()
+                    .finger(f)
+                    .and_then(|g| model.link_index(&g.tip))
+                    .map(|l| [poses[l].translation.x, poses[l].translation.y])
+            };
+            Ok((tip(Finger::Index), tip(Finger::Thumb)))
+        };
+        let anchor = match (skill, pinch_end) {
+            (Skill::FingersPinch, Some(end)) => match tips_at(&end)? {
+                (Some(a), Some(b)) => Some([(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0]),
+                _ => None,
+            },
+            (Skill::ThumbPinch, Some(end)) => tips_at(&end)?.1,
+            _ => None,
+        };
+        let anchor = match anchor {
+            Some(a) => a,
+            None => {
+                let poses = hand.link_poses(&q0)?;
+                let palm =
+                    hand.spec().palm.as_deref().and_then(|n| model.link_index(n)).map(|l| poses[l].translation.vector);
                 let x = hand.particles(&setup.hand_particles, &q0)?;
                 palm.map(|p| [p.x, p.y]).unwrap_or_else(|| {
                     let n = x.len() as f64;
                     [x.iter().map(|p| p[0] as f64).sum::<f64>() / n, x.iter().map(|p| p[1] as f64).sum::<f64>() / n]
                 })
             }
-            (_, Some(a), Some(b)) => [(a.x + b.x) / 2.0, (a.y + b.y) / 2.0],
         };
         let r = self.offset;
         q0[ix] = -anchor[0] + uniform(rng, [-r, r]);
@@ -136,10 +162,9 @@ impl ReshapeSampler {
                 descended += step;
             }
         }
-        let yaw = uniform(rng, [-self.yaw, self.yaw]);
         let params = match skill {
             Skill::PalmPress => SkillParams { skill, yaw, close: 0.0, depth: clearance + uniform(rng, self.depth) },
-            _ => SkillParams { skill, yaw, close: uniform(rng, self.close), depth: 0.0 },
+            _ => SkillParams { skill, yaw, close, depth: 0.0 },
         };
         // Targets of a parameter set; fingers that would close through the table
         // lift the wrist instead.
