@@ -7,6 +7,9 @@ use dexwm_kin::{Finger, Skill, SkillParams, skill_targets};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
+/// A fingertip's position in the table plane, where the hand has that finger.
+type TipXY = Option<[f64; 2]>;
+
 /// Parameters of the random reshaping interactions. Recorded with the data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -100,7 +103,7 @@ impl ReshapeSampler {
         // The skill's contact point: the palm for a press; for pinches, the closing fingertips
         // at the end of the motion (between index and thumb, or the thumb alone).
         let model = hand.model();
-        let tips_at = |q: &[f64]| -> Result<(Option<[f64; 2]>, Option<[f64; 2]>)> {
+        let tips_at = |q: &[f64]| -> Result<(TipXY, TipXY)> {
             let poses = hand.link_poses(q)?;
             let tip = |f: Finger| {
                 hand.spec()
