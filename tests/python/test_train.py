@@ -82,3 +82,37 @@ def test_chamfer_and_emd_losses_for_unpaired_clouds() -> None:
     c = torch.tensor([[0.0, 0, 0], [0.0, 0, 0]])
     assert tr.chamfer(a, c).item() == pytest.approx(0.5 + 0.0)  # a->c: (0 + 1)/2; c->a: 0
     assert tr.emd(a, c).item() == pytest.approx(0.5)
+
+
+def test_collect_from_python_matches_the_cli_format(tmp_path: Path) -> None:
+    out = tmp_path / "p.mcap"
+    assert dexwm_py.collect("ability", "pushing", 3, out, seed=2, steps=4) == 3
+    ds = dexwm_py.Dataset(out)
+    assert [h["steps"] for h in ds.episodes] == [5, 5, 5]
+    assert ds.episodes[0]["params"]["sampler"]["steps"] == 4
+    hand = dexwm_py.Hand.builtin("xhand")
+    assert dexwm_py.collect(hand, "pushing", 1, tmp_path / "x.mcap", steps=2) == 1
+    with pytest.raises(ValueError, match="unknown field"):
+        dexwm_py.collect("leap", "pushing", 1, tmp_path / "y.mcap", config={"pushing": {"colour": 1}})
+    with pytest.raises(dexwm_py.SimulationError, match="pushing.box_mass"):
+        dexwm_py.collect("leap", "pushing", 1, tmp_path / "y.mcap", config={"pushing": {"box_mass": -1.0}})
+    with pytest.raises(dexwm_py.KinematicsError, match="unknown hand"):
+        dexwm_py.collect("gripper", "pushing", 1, tmp_path / "y.mcap")
+
+
+def test_a_short_training_run_beats_doing_nothing(tmp_path: Path) -> None:
+    """PalmPress data on a small block: after 6 epochs the validation loss is well below
+    the loss of predicting no clay motion."""
+    data = tmp_path / "clay.mcap"
+    config = {
+        "reshaping": {"block_size": [0.04, 0.04, 0.03], "substeps_per_step": 30, "n_object": 100, "n_hand": 50},
+        "reshape_sampler": {"skills": ["palm_press"], "steps": 6},
+    }
+    dexwm_py.collect("leap", "reshaping", 24, data, config=config)
+    out = tmp_path / "clay.safetensors"
+    args = ["--data", str(data), "--task", "reshaping", "--out", str(out), "--epochs", "6", "--batch", "8", "--hidden", "48", "--seq", "2", "--lr", "1e-3", "--length-scale", "100", "--val-fraction", "0.25", "--quiet"]
+    assert tr.main(args) == 0
+    log = [json.loads(line) for line in out.with_suffix(".log.jsonl").read_text().splitlines()]
+    best = min(r["val_loss"] for r in log)
+    baseline = log[0]["do_nothing_val_loss"]
+    assert best < 0.75 * baseline, (best, baseline)

@@ -2,13 +2,9 @@
 
 use crate::error::CliError;
 use crate::hands::HandArgs;
-use dexwm_data::{DatasetReader, DatasetWriter, Task};
-use dexwm_sim::{
-    CollectReport, PushSampler, PushingConfig, PushingSetup, ReshapeSampler, ReshapingConfig, ReshapingSetup,
-    collect_pushing, collect_reshaping,
-};
+use dexwm_data::Task;
+use dexwm_sim::{CollectConfig, collect_file};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -47,20 +43,6 @@ pub struct CollectArgs {
     pub quiet: bool,
 }
 
-/// The `--config` file.
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CollectConfig {
-    #[serde(default)]
-    pushing: PushingConfig,
-    #[serde(default)]
-    push_sampler: PushSampler,
-    #[serde(default)]
-    reshaping: ReshapingConfig,
-    #[serde(default)]
-    reshape_sampler: ReshapeSampler,
-}
-
 fn read_config(path: Option<&Path>) -> Result<CollectConfig, CliError> {
     let Some(path) = path else { return Ok(CollectConfig::default()) };
     let text =
@@ -70,52 +52,11 @@ fn read_config(path: Option<&Path>) -> Result<CollectConfig, CliError> {
 
 pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
     let hand = args.hand.load("leap")?;
-    let mut config = read_config(args.config.as_deref())?;
-    if let Some(steps) = args.steps {
-        config.push_sampler.steps = steps;
-        config.reshape_sampler.steps = steps;
-    }
+    let config = read_config(args.config.as_deref())?.with_steps(args.steps);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
         .map_err(|e| CliError::Usage(format!("cannot start {:?} threads: {e}", args.threads)))?;
-    // Both setups check their configuration before any file is touched.
-    enum Setup {
-        Pushing(PushingSetup),
-        Reshaping(ReshapingSetup),
-    }
-    let setup = match args.task {
-        Task::Pushing => Setup::Pushing(PushingSetup::new(&hand, config.pushing.clone())?),
-        Task::Reshaping => Setup::Reshaping(ReshapingSetup::new(&hand, config.reshaping.clone())?),
-    };
-
-    // Resuming rewrites the completed episodes into a fresh file, then continues.
-    let tmp = args.out.with_extension("mcap.partial");
-    let (target, mut first) = (if args.resume { tmp.clone() } else { args.out.clone() }, 0);
-    let mut writer = DatasetWriter::create(&target)?;
-    if args.resume && args.out.exists() {
-        let old = DatasetReader::open(&args.out)?;
-        for e in old.episodes() {
-            if e.info.hand != hand.name() || e.info.task != args.task || e.info.seed != args.seed {
-                return Err(CliError::Usage(format!(
-                    "{}: episode {} is {} {} with seed {}; --resume needs the same hand, task and seed",
-                    args.out.display(),
-                    e.index,
-                    e.info.hand,
-                    e.info.task,
-                    e.info.seed
-                )));
-            }
-            writer.write_episode(&old.episode(e.index)?)?;
-        }
-        first = old.episodes().len();
-        if let Some(why) = old.recovery() {
-            eprintln!("resuming from {}: {why}", args.out.display());
-        }
-    }
-    writer.attach_hand(hand.name(), hand.urdf_text(), &hand.spec().to_toml())?;
-    let todo = args.episodes.saturating_sub(first);
-
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -126,7 +67,7 @@ pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
             }
         });
     }
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(todo as u64) };
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
     bar.set_style(
         ProgressStyle::with_template("{spinner} {pos}/{len} episodes [{elapsed_precise}<{eta_precise}] {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -138,31 +79,33 @@ pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
         bar.inc(1);
         bar.set_message(format!("{:.0} simulator steps/s", total as f64 / started.elapsed().as_secs_f64().max(1e-9)));
     };
-    let episodes = first..first + todo;
-    let report: CollectReport = pool.install(|| match &setup {
-        Setup::Pushing(s) => {
-            collect_pushing(s, &config.push_sampler, args.seed, episodes, &mut writer, &stop, &on_episode)
-        }
-        Setup::Reshaping(s) => {
-            collect_reshaping(s, &config.reshape_sampler, args.seed, episodes, &mut writer, &stop, &on_episode)
-        }
+    let on_start = |todo: usize| bar.set_length(todo as u64);
+    let report = pool.install(|| {
+        collect_file(
+            &hand,
+            args.task,
+            &config,
+            args.seed,
+            args.episodes,
+            &args.out,
+            args.resume,
+            &stop,
+            &on_start,
+            &on_episode,
+        )
     })?;
     bar.finish_and_clear();
-    let written = writer.finish()?.episodes;
-    if args.resume {
-        std::fs::rename(&tmp, &args.out)
-            .map_err(|e| CliError::Output { path: args.out.clone(), reason: e.to_string() })?;
-    }
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
-        "{}: {written} episodes of {} {} ({} new, {} simulator steps in {secs:.1} s, {:.0} steps/s){}",
+        "{}: {} episodes of {} {} ({} new, {} simulator steps in {secs:.1} s, {:.0} steps/s){}",
         args.out.display(),
+        report.written,
         hand.name(),
         args.task,
-        report.episodes,
-        report.frames,
-        report.frames as f64 / secs.max(1e-9),
-        if report.stopped { "; interrupted, completed episodes kept (continue with --resume)" } else { "" }
+        report.run.episodes,
+        report.run.frames,
+        report.run.frames as f64 / secs.max(1e-9),
+        if report.run.stopped { "; interrupted, completed episodes kept (continue with --resume)" } else { "" }
     );
     Ok(())
 }

@@ -10,6 +10,7 @@ create_exception!(dexwm_py, DexwmError, PyException, "Base class of every dexwm 
 create_exception!(dexwm_py, DataError, DexwmError, "A dataset or point-cloud file is malformed or misused.");
 create_exception!(dexwm_py, KinematicsError, DexwmError, "A URDF, hand spec or joint vector is invalid.");
 create_exception!(dexwm_py, ModelError, DexwmError, "A world-model weights file is malformed or inputs do not fit it.");
+create_exception!(dexwm_py, SimulationError, DexwmError, "A simulation was misconfigured or diverged.");
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -17,6 +18,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DataError", py.get_type::<DataError>())?;
     m.add("KinematicsError", py.get_type::<KinematicsError>())?;
     m.add("ModelError", py.get_type::<ModelError>())?;
+    m.add("SimulationError", py.get_type::<SimulationError>())?;
     Ok(())
 }
 
@@ -56,5 +58,14 @@ pub fn graph_err(e: dexwm_graph::GraphError) -> PyErr {
         }
         E::Input(_) => pyo3::exceptions::PyValueError::new_err(e.to_string()),
         _ => ModelError::new_err(e.to_string()),
+    }
+}
+
+/// Converts a dexwm-sim error (its kinematics and data causes keep their own classes).
+pub fn sim_err(e: dexwm_sim::SimError) -> PyErr {
+    match e {
+        dexwm_sim::SimError::Kin(k) => kin_err(k),
+        dexwm_sim::SimError::Data(d) => data_err(d),
+        other => SimulationError::new_err(other.to_string()),
     }
 }

@@ -92,6 +92,13 @@ pub struct Hand {
     inner: kin::Hand,
 }
 
+impl Hand {
+    /// The Rust hand.
+    pub fn inner(&self) -> &kin::Hand {
+        &self.inner
+    }
+}
+
 #[pymethods]
 impl Hand {
     /// A built-in hand by name (see `builtin_hands()`).

@@ -8,6 +8,7 @@ mod errors;
 mod graph;
 mod kin;
 mod plan;
+mod sim;
 mod threads;
 
 use pyo3::prelude::*;
@@ -22,5 +23,6 @@ fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     kin::register(m)?;
     graph::register(m)?;
     plan::register(m)?;
+    sim::register(m)?;
     Ok(())
 }

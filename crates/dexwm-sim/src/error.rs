@@ -25,6 +25,14 @@ pub enum SimError {
         /// What is missing.
         reason: String,
     },
+    /// A file to resume cannot be continued.
+    #[error("{path}: {reason}")]
+    Resume {
+        /// The dataset.
+        path: std::path::PathBuf,
+        /// Why.
+        reason: String,
+    },
     /// The simulation produced a non-finite state.
     #[error("episode {episode} step {step}: the simulation diverged ({what} is not finite)")]
     Diverged {

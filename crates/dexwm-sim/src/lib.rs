@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 mod collect;
+mod collect_file;
 mod colliders;
 mod error;
 pub mod mpm;
@@ -13,6 +14,7 @@ pub use collect::{
     CollectReport, EpisodeData, collect_episodes, collect_pushing, collect_reshaping, pushing_episode,
     reshaping_episode,
 };
+pub use collect_file::{CollectConfig, FileReport, collect_file};
 pub use error::{Result, SimError};
 pub use push_sampler::{PushEpisodePlan, PushSampler};
 pub use pushing::{PushingConfig, PushingScene, PushingSetup, point};

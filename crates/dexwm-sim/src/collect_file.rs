@@ -1,0 +1,113 @@
+//! A whole collection run into one dataset file, as `dexwm collect` and
+//! `dexwm_py.collect` do it: checked configuration, resume, attachments.
+
+use crate::collect::{CollectReport, collect_pushing, collect_reshaping};
+use crate::error::{Result, SimError};
+use crate::{PushSampler, PushingConfig, PushingSetup, ReshapeSampler, ReshapingConfig, ReshapingSetup};
+use dexwm_data::{DatasetReader, DatasetWriter, Task};
+use dexwm_kin::Hand;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// Every parameter of a collection run (the `--config` TOML of `dexwm collect`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollectConfig {
+    /// Pushing scene and physics.
+    #[serde(default)]
+    pub pushing: PushingConfig,
+    /// Random pushing motions.
+    #[serde(default)]
+    pub push_sampler: PushSampler,
+    /// Reshaping scene, material and solver.
+    #[serde(default)]
+    pub reshaping: ReshapingConfig,
+    /// Random reshaping skills.
+    #[serde(default)]
+    pub reshape_sampler: ReshapeSampler,
+}
+
+impl CollectConfig {
+    /// Sets the steps per episode of both samplers.
+    pub fn with_steps(mut self, steps: Option<usize>) -> Self {
+        if let Some(s) = steps {
+            self.push_sampler.steps = s;
+            self.reshape_sampler.steps = s;
+        }
+        self
+    }
+}
+
+/// What a run wrote.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FileReport {
+    /// Episodes in the file at the end (kept ones included).
+    pub written: usize,
+    /// What this run simulated.
+    pub run: CollectReport,
+}
+
+/// Collects `episodes` episodes of `task` with `hand` into `out` on the
+/// current rayon pool. With `resume`, the episodes already in `out` (same
+/// hand, task and seed) are kept and only the missing ones simulated; the
+/// file is replaced atomically at the end. `on_start(todo)` is called once
+/// the number of episodes to simulate is known.
+#[allow(clippy::too_many_arguments)]
+pub fn collect_file(
+    hand: &Hand,
+    task: Task,
+    config: &CollectConfig,
+    seed: u64,
+    episodes: usize,
+    out: &Path,
+    resume: bool,
+    stop: &AtomicBool,
+    on_start: &dyn Fn(usize),
+    on_episode: &(dyn Fn(u64) + Sync),
+) -> Result<FileReport> {
+    // Both setups check their configuration before any file is touched.
+    enum Setup {
+        Pushing(PushingSetup),
+        Reshaping(ReshapingSetup),
+    }
+    let setup = match task {
+        Task::Pushing => Setup::Pushing(PushingSetup::new(hand, config.pushing.clone())?),
+        Task::Reshaping => Setup::Reshaping(ReshapingSetup::new(hand, config.reshaping.clone())?),
+    };
+    let tmp: PathBuf = out.with_extension("mcap.partial");
+    let target = if resume { tmp.as_path() } else { out };
+    let mut writer = DatasetWriter::create(target)?;
+    let mut first = 0;
+    if resume && out.exists() {
+        let old = DatasetReader::open(out)?;
+        for e in old.episodes() {
+            if e.info.hand != hand.name() || e.info.task != task || e.info.seed != seed {
+                return Err(SimError::Resume {
+                    path: out.to_path_buf(),
+                    reason: format!(
+                        "episode {} is {} {} with seed {}; --resume needs the same hand, task and seed",
+                        e.index, e.info.hand, e.info.task, e.info.seed
+                    ),
+                });
+            }
+            writer.write_episode(&old.episode(e.index)?)?;
+        }
+        first = old.episodes().len();
+    }
+    writer.attach_hand(hand.name(), hand.urdf_text(), &hand.spec().to_toml())?;
+    let todo = episodes.saturating_sub(first);
+    on_start(todo);
+    let range = first..first + todo;
+    let run = match &setup {
+        Setup::Pushing(s) => collect_pushing(s, &config.push_sampler, seed, range, &mut writer, stop, on_episode)?,
+        Setup::Reshaping(s) => {
+            collect_reshaping(s, &config.reshape_sampler, seed, range, &mut writer, stop, on_episode)?
+        }
+    };
+    let written = writer.finish()?.episodes;
+    if resume {
+        std::fs::rename(&tmp, out).map_err(|e| SimError::Resume { path: out.to_path_buf(), reason: e.to_string() })?;
+    }
+    Ok(FileReport { written, run })
+}
