@@ -57,6 +57,8 @@ pub struct Workspace {
     next_effect: Vec<f32>,
     delta_a: Vec<f32>,
     delta_b: Vec<f32>,
+    roll_object: Vec<[f32; 3]>,
+    roll_hand: Vec<[f32; 3]>,
 }
 
 fn grow(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
@@ -453,11 +455,20 @@ impl DpiNet {
                 steps * hand.len()
             )));
         }
-        self.check_inputs(object, hand, &actions[..hand.len().min(actions.len())])?;
+        self.check_rollout(object, hand, actions)?;
         let mut ws = Workspace::default();
         let mut out = vec![[0.0; 3]; steps * object.len()];
         self.rollout_into(object, hand, actions, steps, &mut ws, &mut out);
         Ok(out)
+    }
+
+    /// Checks the start state and every action of a rollout (lengths checked by the caller).
+    fn check_rollout(&self, object: &[[f32; 3]], hand: &[[f32; 3]], actions: &[[f32; 3]]) -> Result<()> {
+        self.check_inputs(object, hand, &actions[..hand.len().min(actions.len())])?;
+        if let Some(i) = actions.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
+            return Err(GraphError::Input(format!("action point {i} is not finite: {:?}", actions[i])));
+        }
+        Ok(())
     }
 
     fn rollout_into(
@@ -470,8 +481,12 @@ impl DpiNet {
         out: &mut [[f32; 3]],
     ) {
         let (no, nh) = (object.len(), hand.len());
-        let mut obj = object.to_vec();
-        let mut hnd = hand.to_vec();
+        // The rolled state lives in the workspace, so batched rollouts do not allocate per rollout.
+        let (mut obj, mut hnd) = (std::mem::take(&mut ws.roll_object), std::mem::take(&mut ws.roll_hand));
+        obj.clear();
+        obj.extend_from_slice(object);
+        hnd.clear();
+        hnd.extend_from_slice(hand);
         for t in 0..steps {
             let a = &actions[t * nh..(t + 1) * nh];
             let dst = &mut out[t * no..(t + 1) * no];
@@ -483,6 +498,7 @@ impl DpiNet {
                 }
             }
         }
+        (ws.roll_object, ws.roll_hand) = (obj, hnd);
     }
 
     /// Many rollouts from one start state, in parallel: `actions` holds
@@ -503,10 +519,7 @@ impl DpiNet {
                 hand.len()
             )));
         }
-        if let Some(i) = actions.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
-            return Err(GraphError::Input(format!("action point {i} is not finite")));
-        }
-        self.check_inputs(object, hand, &actions[..hand.len()])?;
+        self.check_rollout(object, hand, actions)?;
         let batch = actions.len() / per;
         let mut out = vec![[0.0; 3]; batch * steps * object.len()];
         out.par_chunks_mut(steps * object.len()).zip(actions.par_chunks(per)).for_each_init(

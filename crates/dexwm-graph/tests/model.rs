@@ -84,6 +84,12 @@ fn batched_rollouts_equal_single_rollouts() {
     }
     let e = net.rollout_batch(&o, &h, &actions[1..], steps).unwrap_err();
     assert!(matches!(e, GraphError::Input(_)), "{e}");
+    let mut late = actions[..steps * h.len()].to_vec();
+    late[2 * h.len() + 1][0] = f32::INFINITY;
+    assert!(
+        net.rollout(&o, &h, &late, steps).unwrap_err().to_string().contains("not finite"),
+        "a bad action at any step is refused"
+    );
     let mut bad = h.clone();
     bad[3][1] = f32::NAN;
     assert!(net.step(&o, &bad, &vec![[0.0; 3]; h.len()]).unwrap_err().to_string().contains("hand particle 3"));

@@ -253,7 +253,7 @@ impl Mpm {
     }
 
     /// Advances the clay by one substep with `colliders` (positioned for this substep).
-    pub fn substep(&mut self, clay: &mut Clay, colliders: &[&dyn Collider]) {
+    pub fn substep<C: Collider>(&mut self, clay: &mut Clay, colliders: &[C]) {
         let dt = self.solver.dt as f32;
         let inv_dx = self.n as f32;
         let dx = 1.0 / inv_dx;
@@ -349,10 +349,6 @@ impl Mpm {
         let bound = self.solver.bound as i32;
         let floor_mu = self.solver.floor_friction as f32;
         let band = 0.5 * dx;
-        let colliders: Vec<(&dyn Collider, [f32; 3], [f32; 3])> = colliders
-            .iter()
-            .filter_map(|c| c.bounds().map(|(lo, hi)| (*c, lo.map(|v| v - 2.0 * dx), hi.map(|v| v + 2.0 * dx))))
-            .collect();
         let (block_mass, block_mom) = (&self.block_mass, &self.block_mom);
         let row_len = (ext[1] * ext[2]) as usize;
         self.grid.clear();
@@ -375,8 +371,10 @@ impl Mpm {
                     vel.z -= dt * gravity;
                     let (i, j, k) = (gi + lo[0], gj + lo[1], gk + lo[2]);
                     let pos = Vector3::new(i as f32, j as f32, k as f32) * dx;
-                    for (c, clo, chi) in &colliders {
-                        if (0..3).any(|a| pos[a] < clo[a] || pos[a] > chi[a]) {
+                    for c in colliders {
+                        // Only nodes within the collider's bounds (inflated by two cells) are tested.
+                        let Some((clo, chi)) = c.bounds() else { continue };
+                        if (0..3).any(|a| pos[a] < clo[a] - 2.0 * dx || pos[a] > chi[a] + 2.0 * dx) {
                             continue;
                         }
                         if let Some((d, normal, vc)) = c.query(pos, band)

@@ -306,32 +306,32 @@ impl ReshapingScene<'_> {
                 ),
             ));
         }
+        // Buffers reused across the substeps: the interpolated q, link poses before and
+        // after the substep, and the colliders between them.
         let mut scratch = hand.scratch();
         let start = self.q.clone();
-        let lerp = |s: f64| -> Vec<f64> { start.iter().zip(target).map(|(a, b)| a + (b - a) * s).collect() };
+        let mut q = start.clone();
         let mut prev = hand.fk_into(&start, &mut scratch).to_vec();
+        let mut next = prev.clone();
+        let mut colliders: Vec<LinkCollider<'_>> = Vec::with_capacity(self.setup.links.len());
+        let (domain, dt, friction) =
+            (self.setup.domain, self.setup.config.solver.dt, self.setup.config.hand_friction as f32);
         for k in 1..=n {
-            let next = hand.fk_into(&lerp(k as f64 / n as f64), &mut scratch).to_vec();
-            let colliders: Vec<LinkCollider<'_>> = self
-                .setup
-                .links
-                .iter()
-                .map(|(l, shapes)| {
-                    LinkCollider::new(
-                        shapes,
-                        prev[*l],
-                        next[*l],
-                        self.setup.domain,
-                        self.setup.config.solver.dt,
-                        self.setup.config.hand_friction as f32,
-                    )
-                })
-                .filter(|c| c.bounds.is_some())
-                .collect();
-            let refs: Vec<&dyn Collider> = colliders.iter().map(|c| c as &dyn Collider).collect();
-            self.mpm.substep(&mut self.clay, &refs);
+            let s = k as f64 / n as f64;
+            for ((v, a), b) in q.iter_mut().zip(&start).zip(target) {
+                *v = a + (b - a) * s;
+            }
+            next.copy_from_slice(hand.fk_into(&q, &mut scratch));
+            colliders.clear();
+            for (l, shapes) in &self.setup.links {
+                let c = LinkCollider::new(shapes, prev[*l], next[*l], domain, dt, friction);
+                if c.bounds.is_some() {
+                    colliders.push(c);
+                }
+            }
+            self.mpm.substep(&mut self.clay, &colliders);
             self.substeps += 1;
-            prev = next;
+            std::mem::swap(&mut prev, &mut next);
         }
         self.q = target.to_vec();
         Ok(())
