@@ -12,6 +12,12 @@ pub enum CliError {
     /// Running a simulation.
     #[error(transparent)]
     Sim(#[from] dexwm_sim::SimError),
+    /// Loading or running a world model.
+    #[error(transparent)]
+    Model(#[from] dexwm_graph::GraphError),
+    /// Planning.
+    #[error(transparent)]
+    Plan(#[from] dexwm_plan::PlanError),
     /// Arguments that parse but make no sense together.
     #[error("{0}")]
     Usage(String),

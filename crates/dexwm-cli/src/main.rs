@@ -8,6 +8,7 @@ mod eval;
 mod hands;
 mod inspect;
 mod render;
+mod target;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -40,6 +41,11 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+    },
+    /// Make target point clouds: letters of clay, or scripted skills carried out in the simulator.
+    Target {
+        #[command(subcommand)]
+        command: target::TargetCommand,
     },
     /// List the built-in hands with DoF, joints, limits and particle counts.
     Hands {
@@ -106,6 +112,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Collect(args) => collect::collect(&args),
         Command::Eval { model, data, horizon, json } => eval::eval(&model, &data, horizon.max(1), json),
+        Command::Target { command } => target::run(&command),
         Command::Hands { json } => hands::list(json),
         Command::Hand { command: HandCommand::Show(args) } => hands::show(&args),
         Command::Inspect { file, json } => inspect::inspect(&file, json),

@@ -462,6 +462,33 @@ impl DpiNet {
         Ok(out)
     }
 
+    /// [`Self::rollout`] into caller-owned buffers (`out`: `steps × object.len()` points),
+    /// reusing `ws` so that repeated rollouts (a planner's candidates) do not allocate.
+    pub fn rollout_in(
+        &self,
+        object: &[[f32; 3]],
+        hand: &[[f32; 3]],
+        actions: &[[f32; 3]],
+        steps: usize,
+        ws: &mut Workspace,
+        out: &mut [[f32; 3]],
+    ) -> Result<()> {
+        if actions.len() != steps * hand.len() || out.len() != steps * object.len() {
+            return Err(GraphError::Input(format!(
+                "{steps} steps of {} hand and {} object particles need {} action and {} output points; got {} and {}",
+                hand.len(),
+                object.len(),
+                steps * hand.len(),
+                steps * object.len(),
+                actions.len(),
+                out.len()
+            )));
+        }
+        self.check_rollout(object, hand, actions)?;
+        self.rollout_into(object, hand, actions, steps, ws, out);
+        Ok(())
+    }
+
     /// Checks the start state and every action of a rollout (lengths checked by the caller).
     fn check_rollout(&self, object: &[[f32; 3]], hand: &[[f32; 3]], actions: &[[f32; 3]]) -> Result<()> {
         self.check_inputs(object, hand, &actions[..hand.len().min(actions.len())])?;

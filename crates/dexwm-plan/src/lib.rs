@@ -1,9 +1,24 @@
 #![doc = include_str!("../README.md")]
 
 mod assignment;
+mod closed_loop;
 mod cost;
 mod error;
+mod optimizer;
+mod planner;
+mod predictor;
+mod space;
+mod targets;
 
 pub use assignment::{Assignment, solve};
+pub use closed_loop::{
+    ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, ExecutedSkill, SUCCESS_THRESHOLD, UpdateRecord,
+    closed_loop,
+};
 pub use cost::{cd_emd_batch, chamfer, cost_matrix, emd};
 pub use error::{PlanError, Result};
+pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution, refit};
+pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update};
+pub use predictor::{MAX_PLACEMENT_LIFT, ModelPredictor, ModelScratch, Predictor, SimPredictor, Timing, execute_skill};
+pub use space::{PARAMS_PER_SKILL, SkillChoice, SkillSpace, YAW0, wrap_unit};
+pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};

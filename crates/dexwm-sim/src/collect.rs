@@ -33,7 +33,7 @@ pub struct EpisodeData {
 
 impl EpisodeData {
     /// An empty episode of `hand` with room for `steps` steps.
-    fn new(
+    pub fn new(
         hand: &dexwm_kin::Hand,
         set: &dexwm_kin::ParticleSet,
         task: Task,
@@ -67,7 +67,7 @@ impl EpisodeData {
 
     /// Records the state at `q` (hand particles from FK, the given object
     /// particles) and the action toward `next`; returns the action.
-    fn record(
+    pub fn record(
         &mut self,
         hand: &dexwm_kin::Hand,
         set: &dexwm_kin::ParticleSet,

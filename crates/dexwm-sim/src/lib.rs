@@ -18,5 +18,5 @@ pub use collect_file::{CollectConfig, FileReport, collect_file};
 pub use error::{Result, SimError};
 pub use push_sampler::{PushEpisodePlan, PushSampler};
 pub use pushing::{PushingConfig, PushingScene, PushingSetup, point};
-pub use reshape_sampler::{ReshapePlan, ReshapeSampler};
-pub use reshaping::{Domain, MAX_CELLS_PER_SUBSTEP, ReshapingConfig, ReshapingScene, ReshapingSetup};
+pub use reshape_sampler::{CLOUD_CONTACT_MARGIN, Obstacle, ReshapePlan, ReshapeSampler, SkillPlacement, place_skill};
+pub use reshaping::{Domain, MAX_CELLS_PER_SUBSTEP, PLACE_LIFT_STEP, ReshapingConfig, ReshapingScene, ReshapingSetup};

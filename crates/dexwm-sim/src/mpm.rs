@@ -215,6 +215,7 @@ fn stencil(x: &Vector3<f32>, inv_dx: f32) -> ([i32; 3], [[f32; 3]; 3], Vector3<f
 }
 
 /// The background grid and the scratch buffers of one simulation.
+#[derive(Clone)]
 pub struct Mpm {
     /// Solver parameters.
     pub solver: Solver,

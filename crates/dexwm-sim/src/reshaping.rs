@@ -56,6 +56,9 @@ impl Default for ReshapingConfig {
 /// The fastest a hand surface may move, in grid cells per substep.
 pub const MAX_CELLS_PER_SUBSTEP: f64 = 0.5;
 
+/// Height step of [`ReshapingScene::place_hand_above`] (m).
+pub const PLACE_LIFT_STEP: f64 = 0.002;
+
 /// The map between world metres and the unit simulation cube.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Domain {
@@ -255,7 +258,9 @@ impl ReshapingSetup {
     }
 }
 
-/// One reshaping scene.
+/// One reshaping scene. Cloning it branches the simulation (the planner's
+/// simulator-as-model does so per candidate).
+#[derive(Clone)]
 pub struct ReshapingScene<'a> {
     setup: &'a ReshapingSetup,
     mpm: Mpm,
@@ -266,7 +271,12 @@ pub struct ReshapingScene<'a> {
     substeps: u64,
 }
 
-impl ReshapingScene<'_> {
+impl<'a> ReshapingScene<'a> {
+    /// The setup the scene was made from.
+    pub fn setup(&self) -> &'a ReshapingSetup {
+        self.setup
+    }
+
     /// The hand's configuration.
     pub fn q(&self) -> &[f64] {
         &self.q
@@ -335,6 +345,61 @@ impl ReshapingScene<'_> {
         }
         self.q = target.to_vec();
         Ok(())
+    }
+
+    /// Moves the hand to `q` through the air, outside the simulation (lift,
+    /// move, descend): the clay does not see the move. Refuses a `q` where
+    /// a link would enclose a clay particle, as that move would have to pass
+    /// through the clay.
+    pub fn place_hand(&mut self, q: &[f64]) -> Result<()> {
+        let hand = &self.setup.hand;
+        hand.check_q(q, "q")?;
+        let poses = hand.link_poses(q)?;
+        let clay = self.clay_world();
+        for (l, shapes) in &self.setup.links {
+            let pose = to_pose(&poses[*l]);
+            for (local, shape) in shapes {
+                let world = pose * *local;
+                let aabb = shape.compute_aabb(&world);
+                let inside = clay.iter().position(|p| {
+                    let v = Vector::new(p[0], p[1], p[2]);
+                    (0..3).all(|k| v[k] >= aabb.mins[k] && v[k] <= aabb.maxs[k]) && shape.contains_point(&world, v)
+                });
+                if let Some(i) = inside {
+                    return Err(SimError::Hand {
+                        hand: hand.name().into(),
+                        reason: format!(
+                            "placing the hand there puts link {} inside the clay (particle {i} at {:?})",
+                            hand.model().links()[*l].name,
+                            clay[i]
+                        ),
+                    });
+                }
+            }
+        }
+        self.q = q.to_vec();
+        Ok(())
+    }
+
+    /// [`Self::place_hand`], raising the wrist in steps of `PLACE_LIFT_STEP`
+    /// (up to `max_lift`) while a link would enclose clay; returns the lift (m).
+    pub fn place_hand_above(&mut self, q: &[f64], max_lift: f64) -> Result<f64> {
+        let iz = self.setup.hand.q_index("mount_z").ok_or_else(|| SimError::Hand {
+            hand: self.setup.hand.name().into(),
+            reason: "placing the hand needs the mount's z coordinate in q".into(),
+        })?;
+        let mut q = q.to_vec();
+        let mut lift = 0.0;
+        loop {
+            match self.place_hand(&q) {
+                Ok(()) => return Ok(lift),
+                Err(e) if lift + PLACE_LIFT_STEP > max_lift => return Err(e),
+                Err(_) => {
+                    q[iz] += PLACE_LIFT_STEP;
+                    lift += PLACE_LIFT_STEP;
+                }
+            }
+        }
     }
 
     /// Runs `steps` model steps with the hand still.

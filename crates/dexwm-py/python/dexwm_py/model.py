@@ -97,8 +97,15 @@ class DPINet(nn.Module):
         node_code = self.node_encoder(node_in)
         edge_code = self.edge_encoder(edge_in)
         effect = torch.zeros_like(node_code)
+        # edge_propagator on [edge code, receiver effect, sender effect], split by blocks of its
+        # weight: the edge-code product is computed once, the effect products per node and
+        # gathered per edge (the same function, far fewer multiplications than per edge).
+        h = self.config.hidden
+        w, b = self.edge_propagator.weight, self.edge_propagator.bias
+        edge_part = edge_code @ w[:, :h].T + b
+        w_recv, w_send = w[:, h : 2 * h], w[:, 2 * h :]
         for _ in range(self.config.propagation_steps):
-            message = torch.relu(self.edge_propagator(torch.cat([edge_code, effect[tgt], effect[src]], dim=1)))
+            message = torch.relu(edge_part + (effect @ w_recv.T)[tgt] + (effect @ w_send.T)[src])
             agg = torch.zeros_like(effect).index_add_(0, tgt, message)
             update = self.node_propagator(torch.cat([node_code, agg], dim=1))
             effect = torch.relu(update + effect) if self.config.residual else torch.relu(update)

@@ -1,0 +1,258 @@
+//! Sampling-based MPC over skill sequences: sample candidates from per-skill
+//! distributions, predict each with the model (in parallel), score the
+//! predicted object against the target with J = CD + EMD, refit (MPPI or
+//! CEM), repeat; keep the best candidate seen.
+
+use crate::assignment::Assignment;
+use crate::cost::{chamfer, emd};
+use crate::error::{PlanError, Result};
+use crate::optimizer::{Optimizer, SkillDistribution, refit};
+use crate::predictor::{Predictor, Timing};
+use crate::space::{PARAMS_PER_SKILL, SkillChoice, SkillSpace};
+use dexwm_sim::SkillPlacement;
+use rand::SeedableRng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Parameters of the planner. Recorded with every run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Candidate skill sequences per iteration.
+    pub samples: usize,
+    /// Skills per candidate (the planning horizon).
+    pub horizon: usize,
+    /// Refits per planning update.
+    pub iterations: usize,
+    /// Skills executed before replanning.
+    pub execute: usize,
+    /// How the distributions are refitted.
+    pub optimizer: Optimizer,
+    /// Initial standard deviation of each normalised parameter
+    /// (offset x, offset y, start yaw, rotation, amount).
+    pub init_std: [f64; PARAMS_PER_SKILL],
+    /// The search space.
+    pub space: SkillSpace,
+    /// Seed of the sampling; the same seed gives the same plans for any thread count.
+    pub seed: u64,
+}
+
+impl Default for PlannerConfig {
+    /// The quick preset: a closed loop finishes in minutes on two cores.
+    fn default() -> Self {
+        Self {
+            samples: 24,
+            horizon: 1,
+            iterations: 3,
+            execute: 1,
+            optimizer: Optimizer::default(),
+            init_std: [0.6, 0.6, 1.0, 0.6, 0.6],
+            space: SkillSpace::default(),
+            seed: 0,
+        }
+    }
+}
+
+impl PlannerConfig {
+    /// The paper's setting: 500 samples, horizon 4, 10 iterations, execute 2.
+    pub fn paper() -> Self {
+        Self { samples: 500, horizon: 4, iterations: 10, execute: 2, ..Self::default() }
+    }
+
+    /// A preset by name: `quick` or `paper`.
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "quick" => Some(Self::default()),
+            "paper" => Some(Self::paper()),
+            _ => None,
+        }
+    }
+
+    /// Refuses settings that cannot plan.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(PlanError::Config(m));
+        if self.samples < 2 || self.horizon == 0 || self.iterations == 0 {
+            return bad(format!(
+                "planner needs at least 2 samples, horizon 1 and 1 iteration (got {}, {}, {})",
+                self.samples, self.horizon, self.iterations
+            ));
+        }
+        if self.execute == 0 || self.execute > self.horizon {
+            return bad(format!("execute must be in 1..={} (the horizon), got {}", self.horizon, self.execute));
+        }
+        if !self.init_std.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return bad(format!("init_std must be positive: {:?}", self.init_std));
+        }
+        self.optimizer.validate().map_err(PlanError::Config)?;
+        self.space.validate().map_err(PlanError::Config)
+    }
+}
+
+/// What carries over from one planning update to the next: the
+/// distributions and best sequence after the executed skills.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WarmStart {
+    /// Distributions of the skills not yet executed.
+    pub distributions: Vec<SkillDistribution>,
+    /// The rest of the best sequence.
+    pub best: Vec<SkillChoice>,
+}
+
+/// Statistics of one iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IterationStats {
+    /// Lowest cost among the samples.
+    pub best: f64,
+    /// Mean cost of the feasible samples.
+    pub mean: f64,
+    /// Samples the predictor could carry out.
+    pub feasible: usize,
+}
+
+/// The result of one planning update.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlanUpdate {
+    /// The best skill sequence found.
+    pub choices: Vec<SkillChoice>,
+    /// The same, decoded.
+    pub placements: Vec<SkillPlacement>,
+    /// Its predicted cost J = CD + EMD against the target.
+    pub cost: f64,
+    /// Predicted cost of doing nothing (the current state against the target).
+    pub current_cost: f64,
+    /// Per iteration; `iterations[0].best` is the best of the first (random) samples.
+    pub iterations: Vec<IterationStats>,
+    /// CPU time per stage, summed over threads.
+    pub timing: Timing,
+    /// Wall-clock seconds of the update.
+    pub seconds: f64,
+}
+
+/// J = CD + EMD of `prediction` against `target`, with a previous assignment as warm start.
+pub fn cost(prediction: &[[f32; 3]], target: &[[f32; 3]], warm: Option<&Assignment>) -> Result<(f64, Assignment)> {
+    let cd = chamfer(prediction, target)?;
+    let (e, a) = emd(prediction, target, warm)?;
+    Ok((cd as f64 + e as f64, a))
+}
+
+/// One planning update toward `target` from the predictor's current state.
+/// `update` numbers the updates of a run (its own random stream), `warm` is
+/// the previous update's carry-over.
+pub fn plan_update<P: Predictor>(
+    config: &PlannerConfig,
+    predictor: &P,
+    target: &[[f32; 3]],
+    warm: Option<&WarmStart>,
+    update: u64,
+) -> Result<(PlanUpdate, WarmStart)> {
+    config.validate()?;
+    if predictor.object().len() != target.len() {
+        return Err(PlanError::Input(format!(
+            "the target has {} points and the object {}; EMD needs equal sizes (resample the target)",
+            target.len(),
+            predictor.object().len()
+        )));
+    }
+    let started = Instant::now();
+    let (h, space) = (config.horizon, &config.space);
+    let fresh = || SkillDistribution::initial(space.skills.len(), config.init_std);
+    let mut dists: Vec<SkillDistribution> = (0..h)
+        .map(|k| warm.and_then(|w| w.distributions.get(k)).filter(|d| d.probabilities.len() == space.skills.len()))
+        .map(|d| d.cloned().unwrap_or_else(fresh))
+        .collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
+    rng.set_stream(update);
+    let mut timing = Timing::default();
+    let (current_cost, _) = cost(predictor.object(), target, None)?;
+    let mut best: Option<(f64, Vec<SkillChoice>)> = None;
+    let mut iterations = Vec::with_capacity(config.iterations);
+    let mut assignments: Vec<Option<Assignment>> = vec![None; config.samples];
+    for it in 0..config.iterations {
+        // Sampled in order on this thread, so the plan does not depend on the thread count.
+        let mut samples: Vec<Vec<SkillChoice>> =
+            (0..config.samples).map(|_| dists.iter().map(|d| d.sample(&mut rng)).collect()).collect();
+        if it == 0
+            && let Some(w) = warm.filter(|w| w.best.iter().all(|c| c.skill < space.skills.len()))
+        {
+            // The previous plan's remainder competes, padded with fresh draws.
+            for (k, c) in w.best.iter().take(h).enumerate() {
+                samples[0][k] = *c;
+            }
+        }
+        let scored: Vec<Result<(f64, Option<Assignment>, Timing)>> = samples
+            .par_iter()
+            .zip(assignments.par_iter())
+            .map_init(P::Scratch::default, |scratch, (choices, warm_assignment)| {
+                let mut t = Timing::default();
+                let placements: Vec<SkillPlacement> = choices.iter().map(|c| space.decode(c)).collect();
+                let Some(prediction) = predictor.predict(&placements, space.steps, scratch, &mut t)? else {
+                    return Ok((f64::INFINITY, None, t));
+                };
+                let c0 = Instant::now();
+                let (j, a) = cost(&prediction, target, warm_assignment.as_ref())?;
+                t.cost += c0.elapsed();
+                Ok((j, Some(a), t))
+            })
+            .collect();
+        let mut costs = Vec::with_capacity(config.samples);
+        for (i, s) in scored.into_iter().enumerate() {
+            let (j, a, t) = s?;
+            timing += t;
+            costs.push(j);
+            if a.is_some() {
+                assignments[i] = a;
+            }
+        }
+        let feasible: Vec<f64> = costs.iter().copied().filter(|c| c.is_finite()).collect();
+        let it_best = feasible.iter().copied().fold(f64::INFINITY, f64::min);
+        iterations.push(IterationStats {
+            best: it_best,
+            mean: if feasible.is_empty() {
+                f64::INFINITY
+            } else {
+                feasible.iter().sum::<f64>() / feasible.len() as f64
+            },
+            feasible: feasible.len(),
+        });
+        if let Some(i) =
+            (0..costs.len()).filter(|&i| costs[i].is_finite()).min_by(|&a, &b| costs[a].total_cmp(&costs[b]))
+            && best.as_ref().is_none_or(|(b, _)| costs[i] < *b)
+        {
+            best = Some((costs[i], samples[i].clone()));
+        }
+        refit(&config.optimizer, &mut dists, &samples, &costs);
+    }
+    let Some((best_cost, choices)) = best else {
+        return Err(PlanError::Infeasible(format!(
+            "none of {} × {} candidates could be carried out",
+            config.samples, config.iterations
+        )));
+    };
+    let e = config.execute;
+    let carry = WarmStart {
+        distributions: dists[e..]
+            .iter()
+            .cloned()
+            .map(|mut d| {
+                // Reopen the spread the refits narrowed: the next state is new evidence.
+                for (s, i) in d.std.iter_mut().zip(config.init_std) {
+                    *s = s.max(i / 2.0);
+                }
+                d
+            })
+            .collect(),
+        best: choices[e..].to_vec(),
+    };
+    let placements = choices.iter().map(|c| space.decode(c)).collect();
+    let result = PlanUpdate {
+        choices,
+        placements,
+        cost: best_cost,
+        current_cost,
+        iterations,
+        timing,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    Ok((result, carry))
+}

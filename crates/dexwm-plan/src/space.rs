@@ -1,0 +1,104 @@
+//! The planner's search space: a candidate is a sequence of skills, each
+//! with five normalised continuous parameters that decode to a
+//! [`SkillPlacement`] relative to the object.
+
+use dexwm_kin::Skill;
+use dexwm_sim::SkillPlacement;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Continuous parameters per skill: contact offset x and y, start yaw,
+/// rotation during the skill, and the amount (closing fraction of a pinch or
+/// depth of a press); each normalised to [-1, 1].
+pub const PARAMS_PER_SKILL: usize = 5;
+
+/// Index of the start yaw among the parameters: it wraps around instead of clipping.
+pub const YAW0: usize = 2;
+
+/// The ranges the normalised parameters map to. Recorded with every plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SkillSpace {
+    /// Skills the planner may choose.
+    pub skills: Vec<Skill>,
+    /// Largest offset of the contact point from the object's centre, per axis (m).
+    pub offset: f64,
+    /// Largest rotation about z during a skill (rad).
+    pub yaw: f64,
+    /// Range of the closing fraction of pinches.
+    pub close: [f64; 2],
+    /// Range of the press depth below the clay top (m).
+    pub depth: [f64; 2],
+    /// Start height of the hand's lowest point above the clay (m).
+    pub clearance: f64,
+    /// Model steps per skill: match the data the model was trained on.
+    pub steps: usize,
+}
+
+impl Default for SkillSpace {
+    /// The ranges of the random data collection (`dexwm_sim::ReshapeSampler`), with
+    /// twice its contact offset so that the planner can work the clay's edges.
+    fn default() -> Self {
+        Self {
+            skills: Skill::ALL.to_vec(),
+            offset: 0.02,
+            yaw: 0.6,
+            close: [0.3, 0.9],
+            depth: [0.005, 0.02],
+            clearance: 0.002,
+            steps: 8,
+        }
+    }
+}
+
+/// One skill of a candidate: which skill and its normalised parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SkillChoice {
+    /// Index into [`SkillSpace::skills`].
+    pub skill: usize,
+    /// Normalised parameters in [-1, 1].
+    pub params: [f64; PARAMS_PER_SKILL],
+}
+
+impl SkillSpace {
+    /// Refuses empty or reversed ranges.
+    pub fn validate(&self) -> Result<(), String> {
+        let finite =
+            [self.offset, self.yaw, self.close[0], self.close[1], self.depth[0], self.depth[1], self.clearance];
+        if self.skills.is_empty() || self.steps == 0 {
+            return Err("the skill space needs at least one skill and one step".into());
+        }
+        if !finite.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return Err(format!("skill space ranges must be finite and non-negative: {self:?}"));
+        }
+        if self.close[0] > self.close[1] || self.close[1] > 1.0 || self.depth[0] > self.depth[1] {
+            return Err(format!("close must be an increasing range within [0, 1] and depth increasing: {self:?}"));
+        }
+        Ok(())
+    }
+
+    /// The placement a choice stands for.
+    pub fn decode(&self, choice: &SkillChoice) -> SkillPlacement {
+        let skill = self.skills[choice.skill.min(self.skills.len() - 1)];
+        let v = choice.params.map(|x| x.clamp(-1.0, 1.0));
+        let lerp = |r: [f64; 2], x: f64| r[0] + (r[1] - r[0]) * (x + 1.0) / 2.0;
+        let (close, depth) = match skill {
+            Skill::PalmPress => (0.0, self.clearance + lerp(self.depth, v[4])),
+            _ => (lerp(self.close, v[4]), 0.0),
+        };
+        SkillPlacement {
+            skill,
+            yaw0: PI * v[YAW0],
+            yaw: self.yaw * v[3],
+            close,
+            depth,
+            offset: [self.offset * v[0], self.offset * v[1]],
+            clearance: self.clearance,
+        }
+    }
+}
+
+/// Wraps a normalised angle into [-1, 1).
+pub fn wrap_unit(x: f64) -> f64 {
+    (x + 1.0).rem_euclid(2.0) - 1.0
+}

@@ -1,0 +1,145 @@
+//! Target shapes for reshaping: letters of clay with the volume of the
+//! initial block (the paper's X, R, T, A), and reachable targets made by
+//! carrying out scripted skills in the simulator.
+
+use crate::error::{PlanError, Result};
+use crate::predictor::execute_skill;
+use dexwm_kin::farthest_point_sampling;
+use dexwm_sim::{Obstacle, ReshapingScene, SkillPlacement, place_skill};
+use serde::{Deserialize, Serialize};
+
+/// Letters [`letter`] knows.
+pub const LETTERS: [char; 4] = ['X', 'R', 'T', 'A'];
+
+/// Shape of a letter target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LetterConfig {
+    /// Edge of the letter's square footprint (m).
+    pub size: f64,
+    /// Stroke width (m).
+    pub stroke: f64,
+    /// Volume of clay (m³): the initial block's, so the letter is reachable by moving clay.
+    pub volume: f64,
+    /// Points of the target cloud (the object particles the planner compares with).
+    pub points: usize,
+    /// Spacing of the dense lattice the points are chosen from (m).
+    pub spacing: f64,
+}
+
+impl Default for LetterConfig {
+    /// An 8 cm letter with 1.6 cm strokes of the default 5.5 × 5.5 × 4 cm block's clay.
+    fn default() -> Self {
+        Self { size: 0.08, stroke: 0.016, volume: 0.055 * 0.055 * 0.04, points: 300, spacing: 0.0015 }
+    }
+}
+
+/// Strokes of a letter in a unit square centred on the origin.
+fn strokes(c: char) -> Option<Vec<[[f64; 2]; 2]>> {
+    let polyline = |p: &[[f64; 2]]| p.windows(2).map(|w| [w[0], w[1]]).collect::<Vec<_>>();
+    Some(match c.to_ascii_uppercase() {
+        'X' => vec![[[-0.5, -0.5], [0.5, 0.5]], [[-0.5, 0.5], [0.5, -0.5]]],
+        'T' => vec![[[-0.5, 0.5], [0.5, 0.5]], [[0.0, 0.5], [0.0, -0.5]]],
+        'A' => vec![[[-0.5, -0.5], [0.0, 0.5]], [[0.0, 0.5], [0.5, -0.5]], [[-0.25, -0.05], [0.25, -0.05]]],
+        'R' => {
+            let mut s = polyline(&[
+                [-0.4, -0.5],
+                [-0.4, 0.5],
+                [0.15, 0.5],
+                [0.4, 0.3],
+                [0.4, 0.15],
+                [0.15, -0.02],
+                [-0.4, -0.02],
+            ]);
+            s.push([[0.05, -0.02], [0.45, -0.5]]);
+            s
+        }
+        _ => return None,
+    })
+}
+
+fn segment_distance(p: [f64; 2], [a, b]: [[f64; 2]; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    ((p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dy).powi(2)).sqrt()
+}
+
+/// A letter of clay standing on the table, centred on the origin: the letter's
+/// strokes (of width `stroke`, inside a `size` square) extruded to the height
+/// that gives `volume`, filled with a lattice and reduced by farthest-point
+/// sampling to `points` particles, as the simulator chooses its tracked particles.
+pub fn letter(c: char, config: &LetterConfig) -> Result<Vec<[f32; 3]>> {
+    let strokes = strokes(c).ok_or_else(|| {
+        PlanError::Input(format!("no letter target for {c:?}; known letters: {}", LETTERS.iter().collect::<String>()))
+    })?;
+    let LetterConfig { size, stroke, volume, points, spacing } = *config;
+    if !([size, stroke, volume, spacing].iter().all(|v| v.is_finite() && *v > 0.0) && stroke < size && points > 0) {
+        return Err(PlanError::Input(format!(
+            "letter needs positive sizes with stroke < size and points > 0: {config:?}"
+        )));
+    }
+    // Stroke centrelines inset so the strokes stay in the square.
+    let scale = size - stroke;
+    let half = size / 2.0;
+    let n = (size / spacing).ceil() as usize + 1;
+    let mut footprint = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let p = [-half + i as f64 * spacing, -half + j as f64 * spacing];
+            let unit = [p[0] / scale, p[1] / scale];
+            if strokes.iter().any(|s| segment_distance(unit, *s) * scale <= stroke / 2.0) {
+                footprint.push(p);
+            }
+        }
+    }
+    let area = footprint.len() as f64 * spacing * spacing;
+    let height = volume / area;
+    let layers = (height / spacing).round().max(1.0) as usize;
+    let dz = height / layers as f64;
+    let dense: Vec<[f32; 3]> = (0..=layers)
+        .flat_map(|k| footprint.iter().map(move |p| [p[0] as f32, p[1] as f32, (k as f64 * dz) as f32]))
+        .collect();
+    if dense.len() < points {
+        return Err(PlanError::Input(format!(
+            "{} lattice points cannot give {points}; lower the spacing",
+            dense.len()
+        )));
+    }
+    let chosen = farthest_point_sampling(&dense, points, 0);
+    Ok(chosen.into_iter().map(|i| dense[i]).collect())
+}
+
+/// A scripted reachable target: skills carried out one after another on the initial block.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReachableTarget {
+    /// File stem of the target.
+    pub name: String,
+    /// Built-in hand that carries out the skills.
+    pub hand: String,
+    /// The skills, placed relative to the observed clay as the planner places them.
+    pub skills: Vec<SkillPlacement>,
+    /// Model steps per skill.
+    #[serde(default = "default_steps")]
+    pub steps: usize,
+}
+
+fn default_steps() -> usize {
+    8
+}
+
+/// Carries out `target`'s skills in `scene`; returns the tracked object particles at the end.
+pub fn reachable(scene: &mut ReshapingScene<'_>, target: &ReachableTarget) -> Result<Vec<[f32; 3]>> {
+    for (k, placement) in target.skills.iter().enumerate() {
+        let observed = scene.object_particles();
+        let plan = place_skill(scene.setup(), &Obstacle::Cloud(&observed), placement, target.steps)?;
+        if execute_skill(scene, &plan, &mut |_, _| Ok(()))?.is_none() {
+            return Err(PlanError::Infeasible(format!(
+                "target {}: skill {k} ({:?}) cannot place the hand over the clay",
+                target.name, placement.skill
+            )));
+        }
+    }
+    Ok(scene.object_particles())
+}

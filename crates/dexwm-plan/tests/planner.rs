@@ -1,0 +1,146 @@
+//! The planner against known dynamics: the simulator as its own model, on a
+//! small clay block, toward a target the simulator reached with a known skill.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_kin::{Skill, builtin_hand};
+use dexwm_plan::{
+    Optimizer, PlannerConfig, Predictor, SimPredictor, SkillSpace, Timing, cost, execute_skill, plan_update,
+};
+use dexwm_sim::mpm::Solver;
+use dexwm_sim::{Obstacle, ReshapingConfig, ReshapingSetup, SkillPlacement, place_skill};
+
+fn small_setup() -> ReshapingSetup {
+    let hand = builtin_hand("ability").unwrap();
+    let config = ReshapingConfig {
+        domain_size: 0.2,
+        block_size: [0.04, 0.04, 0.03],
+        substeps_per_step: 30,
+        n_object: 100,
+        solver: Solver { grid: 32, ..Solver::default() },
+        ..ReshapingConfig::default()
+    };
+    ReshapingSetup::new(&hand, config).unwrap()
+}
+
+const STEPS: usize = 4;
+
+fn lifted_rest(setup: &ReshapingSetup) -> Vec<f64> {
+    let hand = setup.hand();
+    let mut q = hand.rest_q();
+    q[hand.q_index("mount_z").unwrap()] += 0.2;
+    q
+}
+
+fn press() -> SkillPlacement {
+    SkillPlacement {
+        skill: Skill::PalmPress,
+        yaw0: 0.4,
+        yaw: 0.2,
+        close: 0.0,
+        depth: 0.014,
+        offset: [0.0, 0.0],
+        clearance: 0.002,
+    }
+}
+
+fn config(optimizer: Optimizer) -> PlannerConfig {
+    PlannerConfig {
+        samples: 16,
+        horizon: 1,
+        iterations: 4,
+        execute: 1,
+        optimizer,
+        space: SkillSpace { steps: STEPS, ..SkillSpace::default() },
+        seed: 7,
+        ..PlannerConfig::default()
+    }
+}
+
+#[test]
+fn mppi_and_cem_halve_the_cost_of_a_reachable_target() {
+    let setup = small_setup();
+    let mut scene = setup.scene(&lifted_rest(&setup)).unwrap();
+    scene.settle(1).unwrap();
+    // The target: the clay after a known press.
+    let mut reached = scene.clone();
+    let observed = reached.object_particles();
+    let plan = place_skill(&setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
+    assert!(execute_skill(&mut reached, &plan, &mut |_, _| Ok(())).unwrap().is_some());
+    let target = reached.object_particles();
+    let predictor = SimPredictor::new(&scene);
+    let (start_cost, _) = cost(predictor.object(), &target, None).unwrap();
+    assert!(start_cost > 0.004, "the press must change the clay measurably: J0 = {start_cost}");
+    for optimizer in [Optimizer::default(), Optimizer::Cem { elite_fraction: 0.25, smoothing: 0.1 }] {
+        let (update, _) = plan_update(&config(optimizer.clone()), &predictor, &target, None, 0).unwrap();
+        let random_best = update.iterations[0].best;
+        eprintln!("{optimizer:?}: J0 {start_cost:.5}, best random {random_best:.5}, planned {:.5}", update.cost);
+        assert!((update.current_cost - start_cost).abs() < 1e-9);
+        assert!(
+            update.cost <= 0.5 * start_cost,
+            "{optimizer:?}: best {:.5} vs start {start_cost:.5} ({:?})",
+            update.cost,
+            update.iterations
+        );
+        assert!(
+            update.cost < random_best,
+            "{optimizer:?}: the refits must beat the best random sample ({:.5} vs {random_best:.5})",
+            update.cost
+        );
+        // The plan's cost is what the simulator gives when the plan is carried out.
+        let mut check = scene.clone();
+        let mut t = Timing::default();
+        let again = predictor.predict(&update.placements, STEPS, &mut (), &mut t).unwrap().unwrap();
+        let (j, _) = cost(&again, &target, None).unwrap();
+        assert!((j - update.cost).abs() < 1e-9);
+        let observed = check.object_particles();
+        let placed = place_skill(&setup, &Obstacle::Cloud(&observed), &update.placements[0], STEPS).unwrap();
+        execute_skill(&mut check, &placed, &mut |_, _| Ok(())).unwrap().unwrap();
+        let (executed, _) = cost(&check.object_particles(), &target, None).unwrap();
+        assert!((executed - update.cost).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn plans_do_not_depend_on_the_thread_count() {
+    let setup = small_setup();
+    let mut scene = setup.scene(&lifted_rest(&setup)).unwrap();
+    scene.settle(1).unwrap();
+    let target = {
+        let mut s = scene.clone();
+        let observed = s.object_particles();
+        let plan = place_skill(&setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
+        execute_skill(&mut s, &plan, &mut |_, _| Ok(())).unwrap();
+        s.object_particles()
+    };
+    let predictor = SimPredictor::new(&scene);
+    let c = PlannerConfig { samples: 4, iterations: 2, ..config(Optimizer::default()) };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| plan_update(&c, &predictor, &target, None, 3).unwrap().0)
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.choices, b.choices);
+    assert_eq!(a.cost, b.cost);
+    assert_eq!(a.iterations, b.iterations);
+}
+
+#[test]
+fn bad_settings_and_targets_are_refused() {
+    let setup = small_setup();
+    let scene = setup.scene(&lifted_rest(&setup)).unwrap();
+    let predictor = SimPredictor::new(&scene);
+    let target = predictor.object().to_vec();
+    let bad = [
+        PlannerConfig { samples: 1, ..config(Optimizer::default()) },
+        PlannerConfig { execute: 2, ..config(Optimizer::default()) },
+        config(Optimizer::Cem { elite_fraction: 0.0, smoothing: 0.1 }),
+        config(Optimizer::Mppi { temperature: f64::NAN, update_std: false }),
+        PlannerConfig { space: SkillSpace { skills: vec![], ..SkillSpace::default() }, ..config(Optimizer::default()) },
+    ];
+    for c in bad {
+        let e = plan_update(&c, &predictor, &target, None, 0).unwrap_err().to_string();
+        assert!(e.contains("planner configuration"), "{e}");
+    }
+    let e = plan_update(&config(Optimizer::default()), &predictor, &target[..50], None, 0).unwrap_err().to_string();
+    assert!(e.contains("50 points") && e.contains("100"), "{e}");
+}
