@@ -15,6 +15,9 @@ pub enum CliError {
     /// Loading or running a world model.
     #[error(transparent)]
     Model(#[from] dexwm_graph::GraphError),
+    /// Hardware.
+    #[error(transparent)]
+    Hw(#[from] dexwm_hw::HwError),
     /// Planning.
     #[error(transparent)]
     Plan(#[from] dexwm_plan::PlanError),

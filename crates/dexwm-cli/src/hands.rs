@@ -121,7 +121,7 @@ pub struct ShowArgs {
     pub mcap: Option<PathBuf>,
 }
 
-fn parse_assignment(s: &str) -> Result<(String, f64), String> {
+pub fn parse_assignment(s: &str) -> Result<(String, f64), String> {
     let (name, value) = s.split_once('=').ok_or_else(|| format!("expected NAME=VALUE, got {s:?}"))?;
     let v: f64 = value.parse().map_err(|_| format!("{value:?} is not a number"))?;
     Ok((name.to_string(), v))

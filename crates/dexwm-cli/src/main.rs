@@ -6,6 +6,7 @@ mod collect;
 mod error;
 mod eval;
 mod hands;
+mod hw;
 mod inspect;
 mod render;
 mod target;
@@ -46,6 +47,11 @@ enum Command {
     Target {
         #[command(subcommand)]
         command: target::TargetCommand,
+    },
+    /// Hardware: drive real hands over serial links (ability, leap; xhand experimental), or emulate them.
+    Hw {
+        #[command(subcommand)]
+        command: hw::HwCommand,
     },
     /// List the built-in hands with DoF, joints, limits and particle counts.
     Hands {
@@ -113,6 +119,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Collect(args) => collect::collect(&args),
         Command::Eval { model, data, horizon, json } => eval::eval(&model, &data, horizon.max(1), json),
         Command::Target { command } => target::run(&command),
+        Command::Hw { command } => hw::run(&command),
         Command::Hands { json } => hands::list(json),
         Command::Hand { command: HandCommand::Show(args) } => hands::show(&args),
         Command::Inspect { file, json } => inspect::inspect(&file, json),
