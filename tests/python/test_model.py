@@ -24,7 +24,11 @@ def clay_and_hand(rng: np.random.Generator, config: dm.DpiConfig) -> tuple[np.nd
             return obj, hand
 
 
-@pytest.mark.parametrize("config", [dm.DpiConfig(), dm.DpiConfig.pushing()], ids=["reshaping", "pushing"])
+@pytest.mark.parametrize(
+    "config",
+    [dm.DpiConfig(), dm.DpiConfig.pushing(), dm.DpiConfig(hidden=64, length_scale=100.0)],
+    ids=["reshaping", "pushing", "centimetres"],
+)
 def test_rust_matches_pytorch(tmp_path: Path, config: dm.DpiConfig) -> None:
     torch.manual_seed(0)
     net = dm.DPINet(config)
@@ -50,6 +54,10 @@ def test_rust_matches_pytorch(tmp_path: Path, config: dm.DpiConfig) -> None:
         one = net(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions[0])).numpy()
         roll = net.rollout(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions)).numpy()
     np.testing.assert_allclose(rust.step(obj, hand, actions[0]), one, atol=1e-5, rtol=0)
+    # The predicted displacements themselves agree to 0.1 % of their size (every input
+    # and option, length_scale included, is applied the same way on both sides).
+    moved = one - obj
+    np.testing.assert_allclose(rust.step(obj, hand, actions[0]) - obj, moved, atol=1e-3 * np.abs(moved).max(), rtol=0)
     np.testing.assert_allclose(rust.rollout(obj, hand, actions), roll, atol=1e-4, rtol=0)
     short = actions[:3]
     batch = rust.rollout_batch(obj, hand, np.stack([short, short[::-1]]))

@@ -8,6 +8,7 @@ mod eval;
 mod hands;
 mod hw;
 mod inspect;
+mod plan;
 mod render;
 mod target;
 
@@ -43,6 +44,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Plan and carry out skills toward a target shape (closed loop: world model plans, simulator executes).
+    Plan(plan::PlanArgs),
     /// Make target point clouds: letters of clay, or scripted skills carried out in the simulator.
     Target {
         #[command(subcommand)]
@@ -118,6 +121,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Collect(args) => collect::collect(&args),
         Command::Eval { model, data, horizon, json } => eval::eval(&model, &data, horizon.max(1), json),
+        Command::Plan(args) => plan::plan(&args),
         Command::Target { command } => target::run(&command),
         Command::Hw { command } => hw::run(&command),
         Command::Hands { json } => hands::list(json),

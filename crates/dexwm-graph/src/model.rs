@@ -308,6 +308,8 @@ impl DpiNet {
             c.map(|v| if pts.is_empty() { 0.0 } else { v / pts.len() as f32 })
         };
         let (co, ch) = (centroid(object), centroid(hand));
+        // Lengths enter the network in its own units (length_scale per metre), as in training.
+        let s = self.config.length_scale;
         let node_in = grow(&mut ws.node_in, n * NODE_INPUTS);
         for i in 0..n {
             let row = &mut node_in[i * NODE_INPUTS..(i + 1) * NODE_INPUTS];
@@ -315,12 +317,12 @@ impl DpiNet {
             let a = if i < no { [0.0; 3] } else { hand_action[i - no] };
             row.copy_from_slice(&[
                 if i < no { 0.0 } else { 1.0 },
-                a[0],
-                a[1],
-                a[2],
-                p[0] - c[0],
-                p[1] - c[1],
-                p[2] - c[2],
+                a[0] * s,
+                a[1] * s,
+                a[2] * s,
+                (p[0] - c[0]) * s,
+                (p[1] - c[1]) * s,
+                (p[2] - c[2]) * s,
             ]);
         }
         radius_graph(

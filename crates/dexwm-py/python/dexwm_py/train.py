@@ -127,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--length-scale", type=float, default=1.0, help="network length units per metre (1: the authors' metres; 100: cm)")
     p.add_argument("--val-fraction", type=float, default=0.1)
     p.add_argument("--max-windows", type=int, default=None, help="use at most this many training windows per epoch")
+    p.add_argument("--init", type=Path, default=None, help="start from these weights (a .safetensors of this trainer; its architecture is kept)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
     p.add_argument("--log", type=Path, default=None, help="loss log, one JSON object per epoch (default: OUT.log.jsonl)")
@@ -141,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     train, val, hands = load_windows(args.data, args.task, args.seq, args.val_fraction, args.seed)
     base = dm.DpiConfig.pushing() if args.task == "pushing" else dm.DpiConfig()
     config = dm.DpiConfig(**{**asdict(base), "hidden": args.hidden, "length_scale": args.length_scale})
-    net = dm.DPINet(config)
+    net = dm.load(args.init) if args.init else dm.DPINet(config)
+    config = net.config
     opt = torch.optim.Adam(net.parameters(), lr=args.lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.8, patience=3)
     baseline = float(np.nanmean([do_nothing_loss(w) for w in val])) if val else float("nan")

@@ -1,0 +1,253 @@
+//! `dexwm plan`: closed-loop reshaping toward a target point cloud with the
+//! world model as the planner's model and the simulator as the plant.
+
+use crate::error::CliError;
+use crate::hands::HandArgs;
+use crate::render::{Layer, draw_views};
+use dexwm_data::{Cloud, DatasetWriter, PlyEncoding, StepArray, Task, read_ply, write_ply};
+use dexwm_graph::DpiNet;
+use dexwm_kin::farthest_point_sampling;
+use dexwm_plan::{ClosedLoopConfig, Dynamics, Optimizer, PlannerConfig, closed_loop};
+use dexwm_sim::{ReshapingConfig, ReshapingSetup};
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::style::RGBColor;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// The default reshaping model, trained by the project's pipeline (see the README).
+const DEFAULT_RESHAPING_MODEL: &[u8] = include_bytes!("../../../models/reshaping.safetensors");
+
+/// Which model predicts for the planner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DynamicsArg {
+    /// The world model (--model, or the embedded default).
+    Model,
+    /// The simulator itself (known dynamics; slow, for reference).
+    Simulator,
+}
+
+/// Options of `dexwm plan`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlanArgs {
+    #[command(flatten)]
+    pub hand: HandArgs,
+    /// Target point cloud (PLY); resampled by FPS to the object's particle count if larger.
+    #[arg(long)]
+    pub target: PathBuf,
+    /// World model weights (default: the embedded reshaping model).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Task (only reshaping plans so far).
+    #[arg(long, default_value = "reshaping")]
+    pub task: Task,
+    /// Planner preset: quick (minutes on two cores) or paper (500 samples, horizon 4, 10 iterations, execute 2).
+    #[arg(long, default_value = "quick")]
+    pub preset: String,
+    /// TOML of a closed-loop configuration (`max_skills`, `success_threshold`, `[planner]`, `[planner.space]`,
+    /// `[planner.optimizer]`); replaces the preset.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Optimiser (overrides the preset's): mppi or cem.
+    #[arg(long)]
+    pub optimizer: Option<String>,
+    /// Candidates per iteration (overrides the preset's).
+    #[arg(long)]
+    pub samples: Option<usize>,
+    /// Iterations per planning update (overrides the preset's).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Most skills carried out.
+    #[arg(long)]
+    pub max_skills: Option<usize>,
+    /// What the planner predicts with.
+    #[arg(long, value_enum, default_value_t = DynamicsArg::Model)]
+    pub dynamics: DynamicsArg,
+    /// Seed of the planner's sampling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Output folder (default: runs/<target name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn closed_loop_config(args: &PlanArgs) -> Result<ClosedLoopConfig, CliError> {
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| CliError::Output { path: path.clone(), reason: e.to_string() })?;
+            toml::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?
+        }
+        None => {
+            let planner = PlannerConfig::preset(&args.preset)
+                .ok_or_else(|| CliError::Usage(format!("unknown preset {:?}; use quick or paper", args.preset)))?;
+            let max_skills = if args.preset == "paper" { 8 } else { ClosedLoopConfig::default().max_skills };
+            ClosedLoopConfig { planner, max_skills, ..Default::default() }
+        }
+    };
+    match args.optimizer.as_deref() {
+        None => {}
+        Some("mppi") => config.planner.optimizer = Optimizer::default(),
+        Some("cem") => config.planner.optimizer = Optimizer::Cem { elite_fraction: 0.1, smoothing: 0.1 },
+        Some(other) => return Err(CliError::Usage(format!("unknown optimizer {other:?}; use mppi or cem"))),
+    }
+    config.planner.samples = args.samples.unwrap_or(config.planner.samples);
+    config.planner.iterations = args.iterations.unwrap_or(config.planner.iterations);
+    config.max_skills = args.max_skills.unwrap_or(config.max_skills);
+    config.planner.seed = args.seed;
+    config.planner.validate()?;
+    Ok(config)
+}
+
+/// The target with `n` points: FPS where the file has more, an error where it has fewer.
+fn load_target(path: &Path, n: usize) -> Result<Vec<[f32; 3]>, CliError> {
+    let cloud = read_ply(path)?;
+    if cloud.points.len() < n {
+        return Err(CliError::Usage(format!(
+            "{}: the target has {} points; the object has {n} particles (EMD needs equal sizes)",
+            path.display(),
+            cloud.points.len()
+        )));
+    }
+    if cloud.points.len() == n {
+        return Ok(cloud.points);
+    }
+    Ok(farthest_point_sampling(&cloud.points, n, 0).into_iter().map(|i| cloud.points[i]).collect())
+}
+
+fn output(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> CliError + '_ {
+    move |e| CliError::Output { path: path.to_path_buf(), reason: e.to_string() }
+}
+
+pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
+    if args.task != Task::Reshaping {
+        return Err(CliError::Usage(
+            "dexwm plan plans reshaping only so far; pushing toward a box orientation is not built yet".into(),
+        ));
+    }
+    let hand = args.hand.load("ability")?;
+    let config = closed_loop_config(args)?;
+    let model = match &args.model {
+        Some(path) => DpiNet::load(path)?,
+        None => DpiNet::from_safetensors(DEFAULT_RESHAPING_MODEL, Path::new("<embedded default reshaping model>"))?,
+    };
+    let setup = ReshapingSetup::new(&hand, ReshapingConfig::default())?;
+    let target = load_target(&args.target, setup.config().n_object)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = args.target.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or("plan".into());
+        PathBuf::from("runs").join(stem)
+    });
+    std::fs::create_dir_all(&out).map_err(|e| output(&out)(&e))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| CliError::Usage(format!("cannot start {:?} threads: {e}", args.threads)))?;
+
+    // The hand starts well above the clay; the first skill places it.
+    let mut q0 = hand.rest_q();
+    if let Some(iz) = hand.q_index("mount_z") {
+        q0[iz] += 0.2;
+    }
+    let mut scene = setup.scene(&q0)?;
+    scene.settle(1)?;
+    let start = scene.object_particles();
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // A second Ctrl-C after the first one is ignored; the run ends after the current update.
+        let _ = ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed));
+    }
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(config.max_skills as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] skills {pos}/{len} {bar:30} {msg}")
+            .expect("static template"),
+    );
+    bar.set_message("planning the first skill");
+    let dynamics = match args.dynamics {
+        DynamicsArg::Model => Dynamics::Model(&model),
+        DynamicsArg::Simulator => Dynamics::Simulator,
+    };
+    let t0 = Instant::now();
+    let report = pool.install(|| {
+        closed_loop(&mut scene, dynamics, &target, &config, &stop, &mut |u| {
+            bar.inc(u.executed.len() as u64);
+            bar.set_message(format!(
+                "CD+EMD {:.4} (CD {:.4}, EMD {:.4}); predicted {:.4}; {:.1} s/update",
+                u.after.total, u.after.cd, u.after.emd, u.plan.cost, u.plan.seconds
+            ));
+        })
+    })?;
+    bar.finish_and_clear();
+    let seconds = t0.elapsed().as_secs_f64();
+
+    // Trajectory (one episode per skill), final state, picture and summary.
+    let mcap = out.join("trajectory.mcap");
+    let mut writer = DatasetWriter::create(&mcap)?;
+    writer.attach_hand(hand.name(), hand.urdf_text(), &hand.spec().to_toml())?;
+    let target_ply = out.join("target.ply");
+    write_ply(&target_ply, &Cloud::from_points(target.clone()), PlyEncoding::BinaryLittleEndian)?;
+    let target_bytes = std::fs::read(&target_ply).map_err(|e| output(&target_ply)(&e))?;
+    writer.attach("target.ply", "application/x-ply", &target_bytes)?;
+    for e in &report.episodes {
+        e.write(&mut writer)?;
+    }
+    writer.finish()?;
+    let end = scene.object_particles();
+    write_ply(out.join("final.ply"), &Cloud::from_points(end.clone()), PlyEncoding::BinaryLittleEndian)?;
+    let one = |p: &[[f32; 3]]| StepArray::from_vec(1, p.len(), 3, p.iter().flatten().copied().collect());
+    let (tgt, st, en) = (one(&target), one(&start), one(&end));
+    if let (Some(tgt), Some(st), Some(en)) = (tgt, st, en) {
+        let layers = [
+            Layer { points: &tgt, early: RGBColor(120, 200, 120), late: RGBColor(120, 200, 120), radius: 4 },
+            Layer { points: &st, early: RGBColor(200, 210, 230), late: RGBColor(200, 210, 230), radius: 2 },
+            Layer { points: &en, early: RGBColor(10, 50, 140), late: RGBColor(10, 50, 140), radius: 2 },
+        ];
+        draw_views(&out.join("final.png"), 1200, &layers)?;
+    }
+    let per_update: Vec<f64> = report.updates.iter().map(|u| u.plan.seconds).collect();
+    let summary = serde_json::json!({
+        "target": args.target,
+        "hand": hand.name(),
+        "model": args.model.as_ref().map(|p| p.display().to_string()).unwrap_or("embedded default".into()),
+        "dynamics": format!("{:?}", args.dynamics).to_lowercase(),
+        "start": report.start,
+        "end": report.end,
+        "cd": report.end.cd,
+        "emd": report.end.emd,
+        "success": report.success,
+        "success_threshold": config.success_threshold,
+        "skills": report.updates.iter().map(|u| u.executed.len()).sum::<usize>(),
+        "steps": report.steps,
+        "stopped": report.stopped,
+        "seconds": seconds,
+        "seconds_per_update": per_update,
+        "threads": pool.current_num_threads(),
+        "config": config,
+        "updates": report.updates,
+    });
+    let summary_path = out.join("summary.json");
+    std::fs::write(&summary_path, serde_json::to_string_pretty(&summary).map_err(|e| output(&summary_path)(&e))?)
+        .map_err(|e| output(&summary_path)(&e))?;
+    println!(
+        "{}: CD+EMD {:.4} -> {:.4} (CD {:.4}, EMD {:.4}) in {} skills, {:.0} s; {}{}",
+        out.display(),
+        report.start.total,
+        report.end.total,
+        report.end.cd,
+        report.end.emd,
+        summary["skills"],
+        seconds,
+        if report.success { "success" } else { "not reached" },
+        if report.stopped { " (stopped)" } else { "" },
+    );
+    println!("  trajectory.mcap (Foxglove), final.ply, final.png (green target, light start, dark end), summary.json");
+    Ok(())
+}

@@ -1,0 +1,78 @@
+//! `dexwm plan` on the embedded default model toward a reachable target, and
+//! `dexwm target`: outputs, the cost going down, and refusals.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_data::{DatasetReader, read_ply};
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn dexwm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn repo() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+}
+
+#[test]
+fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = repo().join("examples/targets/pinch.ply");
+    let out = dir.path().join("run");
+    let o = dexwm(&[
+        "plan",
+        "--target",
+        target.to_str().unwrap(),
+        "--max-skills",
+        "2",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (start, end) = (summary["start"]["total"].as_f64().unwrap(), summary["end"]["total"].as_f64().unwrap());
+    assert!(end < start, "CD+EMD {start} -> {end}: {}", text(&o));
+    assert_eq!(summary["model"], "embedded default");
+    // Outputs: the trajectory as a dataset (one episode per skill), the final state, a picture.
+    let r = DatasetReader::open(out.join("trajectory.mcap")).unwrap();
+    assert_eq!(r.episodes().len() as u64, summary["skills"].as_u64().unwrap());
+    assert_eq!(read_ply(out.join("final.ply")).unwrap().points.len(), 300);
+    assert!(std::fs::metadata(out.join("final.png")).unwrap().len() > 1000);
+}
+
+#[test]
+fn plan_and_target_refuse_bad_input_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let small = dir.path().join("small.ply");
+    let o = dexwm(&["target", "letter", "--letter", "T", "--points", "50", "--out", small.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    for (args, needle) in [
+        (vec!["plan", "--target", small.to_str().unwrap()], "50 points"),
+        (vec!["plan", "--target", "nope.ply"], "nope.ply"),
+        (vec!["plan", "--target", small.to_str().unwrap(), "--preset", "huge"], "unknown preset"),
+        (vec!["plan", "--target", small.to_str().unwrap(), "--task", "pushing"], "reshaping only"),
+        (vec!["target", "letter", "--letter", "Q", "--out", "q.ply"], "known letters"),
+    ] {
+        let o = dexwm(&args);
+        assert!(!o.status.success());
+        assert!(text(&o).contains(needle), "{args:?}: {}", text(&o));
+    }
+}
+
+#[test]
+fn the_committed_targets_are_what_the_generator_makes() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = dexwm(&["target", "letters", "--out-dir", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    for l in ["X", "R", "T", "A"] {
+        let made = read_ply(dir.path().join(format!("{l}.ply"))).unwrap();
+        let committed = read_ply(repo().join(format!("examples/targets/{l}.ply"))).unwrap();
+        assert_eq!(made.points, committed.points, "{l}");
+    }
+}
