@@ -7,7 +7,7 @@ use crate::render::{Layer, draw_views};
 use dexwm_data::{Cloud, DatasetWriter, PlyEncoding, StepArray, Task, read_ply, write_ply};
 use dexwm_graph::DpiNet;
 use dexwm_kin::farthest_point_sampling;
-use dexwm_plan::{ClosedLoopConfig, Dynamics, Optimizer, PlannerConfig, closed_loop};
+use dexwm_plan::{ClosedLoopConfig, Dynamics, Ending, Optimizer, PlannerConfig, closed_loop};
 use dexwm_sim::{ReshapingConfig, ReshapingSetup};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::style::RGBColor;
@@ -15,9 +15,6 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
-
-/// The default reshaping model, trained by the project's pipeline (see the README).
-const DEFAULT_RESHAPING_MODEL: &[u8] = include_bytes!("../../../models/reshaping.safetensors");
 
 /// Which model predicts for the planner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -136,7 +133,7 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
     let config = closed_loop_config(args)?;
     let model = match &args.model {
         Some(path) => DpiNet::load(path)?,
-        None => DpiNet::from_safetensors(DEFAULT_RESHAPING_MODEL, Path::new("<embedded default reshaping model>"))?,
+        None => dexwm_plan::default_reshaping_model()?,
     };
     let setup = ReshapingSetup::new(&hand, ReshapingConfig::default())?;
     let target = load_target(&args.target, setup.config().n_object)?;
@@ -227,6 +224,7 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
         "skills": report.updates.iter().map(|u| u.executed.len()).sum::<usize>(),
         "steps": report.steps,
         "stopped": report.stopped,
+        "ending": report.ending,
         "seconds": seconds,
         "seconds_per_update": per_update,
         "threads": pool.current_num_threads(),
@@ -236,8 +234,14 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
     let summary_path = out.join("summary.json");
     std::fs::write(&summary_path, serde_json::to_string_pretty(&summary).map_err(|e| output(&summary_path)(&e))?)
         .map_err(|e| output(&summary_path)(&e))?;
+    let ending = match report.ending {
+        Ending::Success => "success",
+        Ending::Budget => "not reached within the skill budget",
+        Ending::NoImprovement => "not reached: no skill was predicted to improve on doing nothing",
+        Ending::Stopped => "stopped",
+    };
     println!(
-        "{}: CD+EMD {:.4} -> {:.4} (CD {:.4}, EMD {:.4}) in {} skills, {:.0} s; {}{}",
+        "{}: CD+EMD {:.4} -> {:.4} (CD {:.4}, EMD {:.4}) in {} skills, {:.0} s; {ending}",
         out.display(),
         report.start.total,
         report.end.total,
@@ -245,8 +249,6 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
         report.end.emd,
         summary["skills"],
         seconds,
-        if report.success { "success" } else { "not reached" },
-        if report.stopped { " (stopped)" } else { "" },
     );
     println!("  trajectory.mcap (Foxglove), final.ply, final.png (green target, light start, dark end), summary.json");
     Ok(())

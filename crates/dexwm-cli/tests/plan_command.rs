@@ -21,7 +21,7 @@ fn repo() -> &'static Path {
 #[test]
 fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
     let dir = tempfile::tempdir().unwrap();
-    let target = repo().join("examples/targets/pinch.ply");
+    let target = repo().join("examples/targets/press.ply");
     let out = dir.path().join("run");
     let o = dexwm(&[
         "plan",

@@ -26,11 +26,15 @@ pub struct ClosedLoopConfig {
     pub max_skills: usize,
     /// Stop when CD + EMD against the target falls below this (m).
     pub success_threshold: f64,
+    /// A plan is carried out only if its predicted cost is below the predicted
+    /// cost of doing nothing; after this many updates in a row without such a
+    /// plan (each with fresh samples) the loop ends.
+    pub patience: usize,
 }
 
 impl Default for ClosedLoopConfig {
     fn default() -> Self {
-        Self { planner: PlannerConfig::default(), max_skills: 4, success_threshold: SUCCESS_THRESHOLD }
+        Self { planner: PlannerConfig::default(), max_skills: 4, success_threshold: SUCCESS_THRESHOLD, patience: 2 }
     }
 }
 
@@ -89,6 +93,20 @@ pub struct UpdateRecord {
     pub after: Distances,
 }
 
+/// Why a closed-loop run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ending {
+    /// CD + EMD fell below the success threshold.
+    Success,
+    /// The skill budget was spent.
+    Budget,
+    /// No plan was predicted to improve on doing nothing for `patience` updates.
+    NoImprovement,
+    /// The stop flag was set.
+    Stopped,
+}
+
 /// What a closed-loop run did.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ClosedLoopReport {
@@ -104,6 +122,8 @@ pub struct ClosedLoopReport {
     pub updates: Vec<UpdateRecord>,
     /// Whether the stop flag ended the run.
     pub stopped: bool,
+    /// Why the run ended.
+    pub ending: Ending,
     /// The executed trajectory: one episode per skill (hand and clay per step).
     #[serde(skip)]
     pub episodes: Vec<EpisodeData>,
@@ -130,11 +150,13 @@ pub fn closed_loop(
         steps: 0,
         updates: Vec::new(),
         stopped: false,
+        ending: Ending::Budget,
         episodes: Vec::new(),
     };
     let mut warm: Option<WarmStart> = None;
     let mut skills = 0;
-    while !report.success && skills < config.max_skills {
+    let mut idle = 0;
+    while !report.success && skills < config.max_skills && idle < config.patience.max(1) {
         if stop.load(Ordering::Relaxed) {
             report.stopped = true;
             break;
@@ -151,7 +173,10 @@ pub fn closed_loop(
             }
         };
         let mut executed = Vec::new();
-        let budget = config.planner.execute.min(config.max_skills - skills);
+        // Doing nothing is a candidate too: carry out only plans predicted to beat it.
+        let improves = plan.cost < plan.current_cost;
+        idle = if improves { 0 } else { idle + 1 };
+        let budget = if improves { config.planner.execute.min(config.max_skills - skills) } else { 0 };
         for placement in plan.placements.iter().take(budget) {
             let observed = scene.object_particles();
             let placed = place_skill(setup, &Obstacle::Cloud(&observed), placement, config.planner.space.steps)?;
@@ -201,5 +226,14 @@ pub fn closed_loop(
         report.updates.push(record);
         warm = Some(carry);
     }
+    report.ending = if report.stopped {
+        Ending::Stopped
+    } else if report.success {
+        Ending::Success
+    } else if idle >= config.patience.max(1) {
+        Ending::NoImprovement
+    } else {
+        Ending::Budget
+    };
     Ok(report)
 }

@@ -3,6 +3,7 @@
 mod assignment;
 mod closed_loop;
 mod cost;
+mod default_model;
 mod error;
 mod optimizer;
 mod planner;
@@ -12,10 +13,11 @@ mod targets;
 
 pub use assignment::{Assignment, solve};
 pub use closed_loop::{
-    ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, ExecutedSkill, SUCCESS_THRESHOLD, UpdateRecord,
+    ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, ExecutedSkill, SUCCESS_THRESHOLD, UpdateRecord,
     closed_loop,
 };
 pub use cost::{cd_emd_batch, chamfer, cost_matrix, emd};
+pub use default_model::{DEFAULT_RESHAPING_MODEL, default_reshaping_model};
 pub use error::{PlanError, Result};
 pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution, refit};
 pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update};

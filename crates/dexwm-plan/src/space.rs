@@ -41,7 +41,7 @@ impl Default for SkillSpace {
     fn default() -> Self {
         Self {
             skills: Skill::ALL.to_vec(),
-            offset: 0.02,
+            offset: 0.01,
             yaw: 0.6,
             close: [0.3, 0.9],
             depth: [0.005, 0.02],

@@ -102,6 +102,7 @@ fn a_closed_loop_on_known_dynamics_approaches_a_reachable_target_and_records_it(
     assert_eq!(r.episodes().len(), report.episodes.len());
     let last = r.episode(r.episodes().len() - 1).unwrap();
     assert_eq!(last.object.points(last.object.steps() - 1).unwrap(), scene.object_particles().as_slice());
+    assert!(!report.episodes.is_empty());
     // A stop request ends the run before the first update.
     let stopped =
         closed_loop(&mut fresh(), Dynamics::Simulator, &target, &config, &AtomicBool::new(true), &mut |_| {}).unwrap();

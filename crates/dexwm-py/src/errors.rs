@@ -11,6 +11,13 @@ create_exception!(dexwm_py, DataError, DexwmError, "A dataset or point-cloud fil
 create_exception!(dexwm_py, KinematicsError, DexwmError, "A URDF, hand spec or joint vector is invalid.");
 create_exception!(dexwm_py, ModelError, DexwmError, "A world-model weights file is malformed or inputs do not fit it.");
 create_exception!(dexwm_py, SimulationError, DexwmError, "A simulation was misconfigured or diverged.");
+create_exception!(
+    dexwm_py,
+    HardwareError,
+    DexwmError,
+    "A serial link or hand device failed (timeouts, corrupt replies, device errors)."
+);
+create_exception!(dexwm_py, PlanningError, DexwmError, "A planner was misconfigured or found no feasible plan.");
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -19,6 +26,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("KinematicsError", py.get_type::<KinematicsError>())?;
     m.add("ModelError", py.get_type::<ModelError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("HardwareError", py.get_type::<HardwareError>())?;
+    m.add("PlanningError", py.get_type::<PlanningError>())?;
     Ok(())
 }
 

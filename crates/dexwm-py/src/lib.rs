@@ -6,6 +6,7 @@ mod convert;
 mod data;
 mod errors;
 mod graph;
+mod hw;
 mod kin;
 mod plan;
 mod sim;
@@ -22,6 +23,7 @@ fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     data::register(m)?;
     kin::register(m)?;
     graph::register(m)?;
+    hw::register(m)?;
     plan::register(m)?;
     sim::register(m)?;
     Ok(())

@@ -11,11 +11,101 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chamfer, m)?)?;
     m.add_function(wrap_pyfunction!(emd, m)?)?;
     m.add_function(wrap_pyfunction!(linear_sum_assignment, m)?)?;
+    m.add_function(wrap_pyfunction!(letter_target, m)?)?;
+    m.add_function(wrap_pyfunction!(plan_reshaping, m)?)?;
     Ok(())
 }
 
 fn plan_err(e: plan::PlanError) -> PyErr {
     PyValueError::new_err(e.to_string())
+}
+
+/// Planner failures keep the class of their cause.
+fn closed_loop_err(e: plan::PlanError) -> PyErr {
+    match e {
+        plan::PlanError::Sim(s) => crate::errors::sim_err(s),
+        plan::PlanError::Model(g) => crate::errors::graph_err(g),
+        plan::PlanError::Kinematics(k) => crate::errors::kin_err(k),
+        plan::PlanError::Data(d) => crate::errors::data_err(d),
+        plan::PlanError::Input(m) => PyValueError::new_err(m),
+        other => crate::errors::PlanningError::new_err(other.to_string()),
+    }
+}
+
+/// A letter target (X, R, T or A) of clay with the default block's volume: `(points, 3)` float32.
+#[pyfunction]
+#[pyo3(signature = (letter, points = 300))]
+fn letter_target(py: Python<'_>, letter: char, points: usize) -> PyResult<Py<PyAny>> {
+    let cloud = plan::letter(letter, &plan::LetterConfig { points, ..Default::default() }).map_err(plan_err)?;
+    crate::convert::points_array(py, cloud)
+}
+
+/// Closed-loop reshaping toward `target` `(N, 3)`, as `dexwm plan` without its files: the
+/// world model (`model`: a path, or the embedded default) or the simulator
+/// (`dynamics="simulator"`) plans, the simulator carries out. Runs with the GIL released on
+/// dexwm_py's thread pool. Returns a dict: `start`, `end` (cd, emd, total), `success`,
+/// `ending`, `skills`, `steps`, `final` (the object particles), `updates` (every plan).
+#[pyfunction]
+#[pyo3(signature = (target, *, hand = "ability", model = None, preset = "quick", max_skills = None, samples = None, iterations = None, optimizer = None, seed = 0, dynamics = "model"))]
+#[allow(clippy::too_many_arguments)]
+fn plan_reshaping(
+    py: Python<'_>,
+    target: &Bound<'_, PyAny>,
+    hand: &str,
+    model: Option<std::path::PathBuf>,
+    preset: &str,
+    max_skills: Option<usize>,
+    samples: Option<usize>,
+    iterations: Option<usize>,
+    optimizer: Option<&str>,
+    seed: u64,
+    dynamics: &str,
+) -> PyResult<Py<PyAny>> {
+    let kin = dexwm_kin::builtin_hand(hand).map_err(crate::errors::kin_err)?;
+    let setup =
+        dexwm_sim::ReshapingSetup::new(&kin, dexwm_sim::ReshapingConfig::default()).map_err(crate::errors::sim_err)?;
+    let target = points(target, "target", Some(setup.config().n_object))?;
+    let mut planner = plan::PlannerConfig::preset(preset)
+        .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {preset:?}; use quick or paper")))?;
+    planner.samples = samples.unwrap_or(planner.samples);
+    planner.iterations = iterations.unwrap_or(planner.iterations);
+    planner.seed = seed;
+    match optimizer {
+        None | Some("mppi") => {}
+        Some("cem") => planner.optimizer = plan::Optimizer::Cem { elite_fraction: 0.1, smoothing: 0.1 },
+        Some(o) => return Err(PyValueError::new_err(format!("optimizer: unknown {o:?}; use mppi or cem"))),
+    }
+    let mut config = plan::ClosedLoopConfig { planner, ..Default::default() };
+    config.max_skills = max_skills.unwrap_or(config.max_skills);
+    let net = match (&model, dynamics) {
+        (_, "simulator") => None,
+        (Some(p), "model") => Some(dexwm_graph::DpiNet::load(p).map_err(crate::errors::graph_err)?),
+        (None, "model") => Some(plan::default_reshaping_model().map_err(closed_loop_err)?),
+        (_, d) => return Err(PyValueError::new_err(format!("dynamics: unknown {d:?}; use model or simulator"))),
+    };
+    let report = crate::threads::run(py, || -> plan::Result<(plan::ClosedLoopReport, Vec<[f32; 3]>)> {
+        let mut q0 = kin.rest_q();
+        if let Some(iz) = kin.q_index("mount_z") {
+            q0[iz] += 0.2;
+        }
+        let mut scene = setup.scene(&q0)?;
+        scene.settle(1)?;
+        let dyn_ = match &net {
+            Some(n) => plan::Dynamics::Model(n),
+            None => plan::Dynamics::Simulator,
+        };
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let r = plan::closed_loop(&mut scene, dyn_, &target, &config, &stop, &mut |_| {})?;
+        Ok((r, scene.object_particles()))
+    })?
+    .map_err(closed_loop_err)?;
+    let (report, end) = report;
+    let summary = serde_json::to_value(&report).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let out = crate::convert::from_json(py, &summary)?;
+    let d = out.bind(py);
+    d.set_item("skills", report.updates.iter().map(|u| u.executed.iter().filter(|e| e.done).count()).sum::<usize>())?;
+    d.set_item("final", crate::convert::points_array(py, end)?)?;
+    Ok(out)
 }
 
 /// Chamfer distance of `a` `(N, 3)` and `b` `(M, 3)`: mean nearest distance both ways, summed.

@@ -1,0 +1,61 @@
+"""The hardware and planning API from Python: a driver against an in-process
+emulator (safety layer included), letter targets, and a closed loop."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+import dexwm_py
+
+
+def test_driver_commands_an_emulated_leap_hand_through_the_safety_layer() -> None:
+    with dexwm_py.Emulator("leap") as emu, dexwm_py.HandDriver("leap", emu.path, max_speed=4.0) as hand:
+        assert hand.joint_names == [str(i) for i in range(16)]
+        q = [0.0] * 16
+        q[1], q[0] = 1.0, 3.0  # joint 0 beyond its 1.047 rad limit
+        t0 = time.time()
+        while time.time() - t0 < 1.0:
+            state = hand.command(q)
+        assert abs(state["position"][1] - 1.0) < 0.02 and abs(state["position"][0] - 1.047) < 0.02, state["position"]
+        assert state["velocity"] is not None and len(state["velocity"]) == 16
+        raw = emu.received()[-1]
+        assert raw[1] == round((1.0 + math.pi) * 4096 / (2 * math.pi))
+        faults = hand.faults()
+        assert faults["clamped"] > 0 and faults["rate_limited"] > 0
+        with pytest.raises(ValueError, match="joint target 2"):
+            hand.command([0.0, 0.0, float("nan")] + [0.0] * 13)
+        with pytest.raises(ValueError, match="16"):
+            hand.command([0.0] * 3)
+        hand.stop()
+    with pytest.raises(dexwm_py.HardwareError):
+        dexwm_py.HandDriver("leap", "/dev/does-not-exist")
+    with pytest.raises(dexwm_py.KinematicsError):
+        dexwm_py.HandDriver("allegro", "/dev/null")
+
+
+def test_silent_device_is_a_hardware_error_not_a_hang() -> None:
+    with dexwm_py.Emulator("ability", silent=True) as emu:
+        t0 = time.time()
+        with pytest.raises(dexwm_py.HardwareError, match="no reply"):
+            dexwm_py.HandDriver("ability", emu.path, timeout_ms=20)
+        assert time.time() - t0 < 2.0
+
+
+def test_letter_targets_and_a_known_dynamics_closed_loop() -> None:
+    x = dexwm_py.letter_target("X")
+    assert x.shape == (300, 3) and x.dtype == np.float32
+    with pytest.raises(ValueError, match="known letters"):
+        dexwm_py.letter_target("Q")
+    with pytest.raises(ValueError, match=r"\(300, 3\)"):
+        dexwm_py.plan_reshaping(x[:10])
+    # The embedded model plans one update with few samples; the result is a summary dict.
+    out = dexwm_py.plan_reshaping(x, max_skills=1, samples=4, iterations=1)
+    assert set(out) >= {"start", "end", "success", "ending", "skills", "steps", "final", "updates"}
+    assert out["final"].shape == (300, 3)
+    assert out["start"]["total"] == pytest.approx(out["start"]["cd"] + out["start"]["emd"])
+    with pytest.raises(ValueError, match="preset"):
+        dexwm_py.plan_reshaping(x, preset="huge")  # type: ignore[arg-type]
