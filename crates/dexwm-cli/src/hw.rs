@@ -48,6 +48,10 @@ pub enum HwCommand {
         /// Seconds to stream (default: until Ctrl-C).
         #[arg(long)]
         duration: Option<f64>,
+        /// Also record the stream as a dexwm dataset (one episode, domain `real`: joint states,
+        /// and hand particles by forward kinematics with the wrist at the hand's rest mount).
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
     /// Move to a pose: rest, or joint values by name (others at rest), ramped by the speed limit.
     Move {
@@ -140,8 +144,9 @@ pub fn run(command: &HwCommand) -> Result<(), CliError> {
             report(hand.as_ref());
             Ok(())
         }
-        HwCommand::Read { port, rate, duration } => {
-            let (_, mut hand) = open(port)?;
+        HwCommand::Read { port, rate, duration, record } => {
+            let (kin, mut hand) = open(port)?;
+            let mut recorded: Vec<Vec<f64>> = Vec::new();
             let stop = stop_flag();
             let period = Duration::from_secs_f64(1.0 / rate.max(0.1));
             let t0 = Instant::now();
@@ -150,10 +155,16 @@ pub fn run(command: &HwCommand) -> Result<(), CliError> {
                 let line =
                     serde_json::json!({"t": t0.elapsed().as_secs_f64(), "joints": hand.joint_names(), "state": s});
                 println!("{line}");
+                if record.is_some() {
+                    recorded.push(s.position.clone());
+                }
                 std::thread::sleep(period);
             }
             hand.stop()?;
             report(hand.as_ref());
+            if let Some(path) = record {
+                write_recording(&kin, &recorded, 1.0 / rate.max(0.1), path)?;
+            }
             Ok(())
         }
         HwCommand::Move { port, q, seconds } => {
@@ -219,6 +230,40 @@ pub fn run(command: &HwCommand) -> Result<(), CliError> {
             }
         }
     }
+}
+
+/// Writes measured joint positions as one dataset episode: q = [rest mount, joints],
+/// joint actions the differences to the next state, hand particles by FK.
+fn write_recording(
+    kin: &dexwm_kin::Hand,
+    positions: &[Vec<f64>],
+    step_dt: f64,
+    path: &PathBuf,
+) -> Result<(), CliError> {
+    let set = dexwm_kin::ParticleSet::sample(kin, kin.spec().particles.reshaping)?;
+    let m = kin.mount_dof();
+    let qs: Vec<Vec<f64>> = positions
+        .iter()
+        .map(|p| {
+            let mut q = kin.rest_q();
+            q[m..].copy_from_slice(p);
+            q
+        })
+        .collect();
+    let mut episode = dexwm_sim::EpisodeData::new(kin, &set, dexwm_data::Task::Reshaping, 0, step_dt, 0, qs.len());
+    episode.info.domain = dexwm_data::Domain::Real;
+    episode.info.object_correspondence = false;
+    for (t, q) in qs.iter().enumerate() {
+        let next = qs.get(t + 1).unwrap_or(q);
+        episode.record(kin, &set, q, next, Vec::new())?;
+    }
+    episode.info.params = serde_json::json!({"source": "dexwm hw read --record", "note": "no object observed"});
+    let mut w = dexwm_data::DatasetWriter::create(path)?;
+    w.attach_hand(kin.name(), kin.urdf_text(), &kin.spec().to_toml())?;
+    episode.write(&mut w)?;
+    w.finish()?;
+    eprintln!("{}: {} states recorded", path.display(), qs.len());
+    Ok(())
 }
 
 fn serve<D: Device>(device: D, faults: Faults, hand: &str) -> Result<(), CliError> {

@@ -3,7 +3,8 @@
 //! Jonker–Volgenant family that scipy's `linear_sum_assignment` also uses.
 //! Every step keeps the duals feasible and matched pairs tight, so the result
 //! is optimal; a warm start reuses a previous solution's column potentials and
-//! keeps every previous pair that is still tight.
+//! keeps every previous pair that is still tight. Cold starts reduce columns
+//! and then rows (augmenting row reduction) before the shortest paths.
 
 use crate::error::{PlanError, Result};
 
@@ -50,6 +51,7 @@ pub fn solve(cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assign
                 col_to_row[j] = row;
             }
         }
+        augmenting_row_reduction(cost, n, &mut u, &mut v, &mut row_to_col, &mut col_to_row);
     }
     // Shortest augmenting path from each free row (Dijkstra on reduced costs).
     let mut dist = vec![0.0f64; n];
@@ -138,6 +140,82 @@ pub fn solve(cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assign
     // Make the row potentials exact for the final duals (u_i = c(i, σ(i)) − v_σ(i)).
     let total = row_to_col.iter().enumerate().map(|(i, &j)| c(i, j)).sum();
     Ok(Assignment { row_to_col, cost: total, col_potential: v })
+}
+
+/// Jonker–Volgenant's augmenting row reduction (two passes): each free row
+/// takes the column of its smallest reduced cost c − v, lowering that
+/// column's potential to the row's second smallest, and the row it displaces
+/// becomes free. Only potentials of columns decrease, so every c − v stays
+/// non-negative; afterwards matched rows get u = c − v (tight) and free rows
+/// u = 0, the invariants the shortest-path phase needs. Most rows end matched
+/// here, cheaply.
+fn augmenting_row_reduction(
+    cost: &[f64],
+    n: usize,
+    u: &mut [f64],
+    v: &mut [f64],
+    row_to_col: &mut [usize],
+    col_to_row: &mut [usize],
+) {
+    const NONE: usize = usize::MAX;
+    let mut free: Vec<usize> = (0..n).filter(|&i| row_to_col[i] == NONE).collect();
+    for _ in 0..2 {
+        let mut next_free = Vec::with_capacity(free.len());
+        let mut k = 0;
+        // Bound the work: a row is re-queued at most a few times per pass.
+        let mut budget = 4 * n + free.len();
+        while k < free.len() && budget > 0 {
+            budget -= 1;
+            let i = free[k];
+            k += 1;
+            let row = &cost[i * n..(i + 1) * n];
+            let (mut u1, mut j1, mut u2, mut j2) = (f64::INFINITY, NONE, f64::INFINITY, NONE);
+            for (j, (&c, &vj)) in row.iter().zip(v.iter()).enumerate() {
+                let h = c - vj;
+                if h < u2 {
+                    if h >= u1 {
+                        u2 = h;
+                        j2 = j;
+                    } else {
+                        u2 = u1;
+                        j2 = j1;
+                        u1 = h;
+                        j1 = j;
+                    }
+                }
+            }
+            if j1 == NONE {
+                continue;
+            }
+            let mut i0 = col_to_row[j1];
+            let strict = u1 < u2;
+            if strict {
+                v[j1] -= u2 - u1;
+            } else if i0 != NONE && j2 != NONE {
+                // A tie: take the second column instead of displacing the first's row.
+                j1 = j2;
+                i0 = col_to_row[j1];
+            }
+            if i0 != NONE {
+                row_to_col[i0] = NONE;
+                if strict {
+                    // Process the displaced row right away.
+                    k -= 1;
+                    free[k] = i0;
+                } else {
+                    next_free.push(i0);
+                }
+            }
+            row_to_col[i] = j1;
+            col_to_row[j1] = i;
+        }
+        next_free.extend_from_slice(&free[k.min(free.len())..]);
+        free = next_free;
+    }
+    for i in 0..n {
+        let j = row_to_col[i];
+        u[i] = if j == NONE { 0.0 } else { cost[i * n + j] - v[j] };
+    }
 }
 
 /// The tree distance of the column scanned last (the distance at which its row joined).

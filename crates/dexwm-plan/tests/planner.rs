@@ -2,25 +2,14 @@
 //! small clay block, toward a target the simulator reached with a known skill.
 #![allow(clippy::unwrap_used)]
 
-use dexwm_kin::{Skill, builtin_hand};
+mod common;
+use common::small_setup;
+
+use dexwm_kin::Skill;
 use dexwm_plan::{
     Optimizer, PlannerConfig, Predictor, SimPredictor, SkillSpace, Timing, cost, execute_skill, plan_update,
 };
-use dexwm_sim::mpm::Solver;
-use dexwm_sim::{Obstacle, ReshapingConfig, ReshapingSetup, SkillPlacement, place_skill};
-
-fn small_setup() -> ReshapingSetup {
-    let hand = builtin_hand("ability").unwrap();
-    let config = ReshapingConfig {
-        domain_size: 0.2,
-        block_size: [0.04, 0.04, 0.03],
-        substeps_per_step: 30,
-        n_object: 100,
-        solver: Solver { grid: 32, ..Solver::default() },
-        ..ReshapingConfig::default()
-    };
-    ReshapingSetup::new(&hand, config).unwrap()
-}
+use dexwm_sim::{Obstacle, ReshapingSetup, SkillPlacement, place_skill};
 
 const STEPS: usize = 4;
 

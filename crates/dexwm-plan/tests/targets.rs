@@ -2,14 +2,16 @@
 //! simulator; the closed loop lowers the cost toward a reachable target.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+use common::small_setup;
+
 use dexwm_data::{DatasetReader, DatasetWriter};
-use dexwm_kin::{Skill, builtin_hand};
+use dexwm_kin::Skill;
 use dexwm_plan::{
     ClosedLoopConfig, Dynamics, LETTERS, LetterConfig, PlannerConfig, ReachableTarget, SkillSpace, closed_loop, letter,
     reachable,
 };
-use dexwm_sim::mpm::Solver;
-use dexwm_sim::{ReshapingConfig, ReshapingSetup, SkillPlacement};
+use dexwm_sim::SkillPlacement;
 use std::sync::atomic::AtomicBool;
 
 #[test]
@@ -31,19 +33,6 @@ fn letters_have_the_block_volume_and_the_requested_points() {
     let e = letter('Q', &c).unwrap_err().to_string();
     assert!(e.contains("'Q'") && e.contains("XRTA"), "{e}");
     assert!(letter('X', &LetterConfig { stroke: 1.0, ..c }).is_err());
-}
-
-fn small_setup() -> ReshapingSetup {
-    let hand = builtin_hand("ability").unwrap();
-    let config = ReshapingConfig {
-        domain_size: 0.2,
-        block_size: [0.04, 0.04, 0.03],
-        substeps_per_step: 30,
-        n_object: 100,
-        solver: Solver { grid: 32, ..Solver::default() },
-        ..ReshapingConfig::default()
-    };
-    ReshapingSetup::new(&hand, config).unwrap()
 }
 
 #[test]

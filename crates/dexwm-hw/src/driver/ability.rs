@@ -5,7 +5,7 @@
 //! and holds its grip. Its firmware also leaves API mode by itself 300 ms
 //! after the last valid frame, so a dead host never leaves it driven.
 
-use super::{DriverOptions, FaultCounts, Hand, HandState, Safety, channel_map};
+use super::{Core, DriverOptions, FaultCounts, Hand, HandState};
 use crate::codec::ppp::{Unstuffer, stuff};
 use crate::codec::psyonic::{self as ah, Mode, Reply, Variant};
 use crate::error::{HwError, Result};
@@ -21,13 +21,7 @@ pub const RAW_PER_AMP: f64 = 620.606079;
 
 /// A PSYONIC Ability Hand.
 pub struct AbilityHand {
-    link: Box<dyn Link>,
-    name: String,
-    joints: Vec<String>,
-    map: Vec<usize>,
-    safety: Safety,
-    faults: FaultCounts,
-    options: DriverOptions,
+    core: Core,
     address: u8,
     unstuffer: Unstuffer,
 }
@@ -35,21 +29,13 @@ pub struct AbilityHand {
 impl AbilityHand {
     /// Opens the hand on `link` and reads its state.
     pub fn open(link: Box<dyn Link>, hand: &dexwm_kin::Hand, options: &DriverOptions) -> Result<Self> {
-        let map = channel_map(hand, &CHANNEL_JOINTS)?;
         let mut h = Self {
-            link,
-            name: hand.name().into(),
-            joints: hand.joint_names()[hand.mount_dof()..].to_vec(),
-            map,
-            safety: Safety::new(hand, options.max_speed)?,
-            faults: FaultCounts::default(),
-            options: options.clone(),
+            core: Core::new(link, hand, &CHANNEL_JOINTS, options)?,
             address: ah::DEFAULT_ADDRESS,
             unstuffer: Unstuffer::default(),
         };
-        h.link.flush_input()?;
         let s = h.read_state()?;
-        h.safety.reset(&s.position, Instant::now());
+        h.core.safety.reset(&s.position, Instant::now());
         Ok(h)
     }
 
@@ -57,14 +43,14 @@ impl AbilityHand {
     fn transact(&mut self, frame: &[u8], what: &str) -> Result<Reply> {
         let mut wire = Vec::with_capacity(frame.len() + 4);
         stuff(frame, &mut wire);
-        for attempt in 0..=self.options.retries {
+        for attempt in 0..=self.core.options.retries {
             if attempt > 0 {
-                self.faults.retries += 1;
+                self.core.faults.retries += 1;
             }
-            self.link.write_all(&wire)?;
+            self.core.link.write_all(&wire)?;
             let mut got: Option<Reply> = None;
-            let (unstuffer, faults) = (&mut self.unstuffer, &mut self.faults);
-            read_until(self.link.as_mut(), self.options.timeout, &mut |bytes| {
+            let (unstuffer, faults) = (&mut self.unstuffer, &mut self.core.faults);
+            read_until(self.core.link.as_mut(), self.core.options.timeout, &mut |bytes| {
                 for f in unstuffer.push_all(bytes) {
                     match ah::decode_reply(&f) {
                         Ok(r) => got = Some(r),
@@ -77,21 +63,17 @@ impl AbilityHand {
             if let Some(r) = got {
                 return Ok(r);
             }
-            self.faults.timeouts += 1;
+            self.core.faults.timeouts += 1;
             // A partial frame of the lost reply must not prefix the next one.
             self.unstuffer = Unstuffer::default();
         }
-        Err(HwError::Timeout {
-            port: self.link.name().into(),
-            what: format!("the Ability Hand ({what})"),
-            ms: self.options.timeout.as_millis() as u64 * (self.options.retries as u64 + 1),
-        })
+        Err(self.core.timeout(&format!("the Ability Hand ({what})")))
     }
 
     fn state(&self, r: &Reply) -> HandState {
-        let mut position = vec![0.0; self.joints.len()];
-        let mut effort = vec![0.0; self.joints.len()];
-        for (k, &j) in self.map.iter().enumerate() {
+        let mut position = vec![0.0; self.core.joints.len()];
+        let mut effort = vec![0.0; self.core.joints.len()];
+        for (k, &j) in self.core.map.iter().enumerate() {
             position[j] = r.position_deg[k].to_radians();
             effort[j] = r.current.map(|c| c[k] as f64 / RAW_PER_AMP).unwrap_or(0.0);
         }
@@ -106,11 +88,11 @@ impl AbilityHand {
 
 impl Hand for AbilityHand {
     fn name(&self) -> &str {
-        &self.name
+        &self.core.name
     }
 
     fn joint_names(&self) -> &[String] {
-        &self.joints
+        &self.core.joints
     }
 
     fn read_state(&mut self) -> Result<HandState> {
@@ -119,8 +101,9 @@ impl Hand for AbilityHand {
     }
 
     fn command(&mut self, q: &[f64]) -> Result<HandState> {
-        let target = self.safety.filter(q, Instant::now(), &mut self.faults)?;
-        let raw: [i16; ah::CHANNELS] = std::array::from_fn(|k| ah::degrees_to_raw(target[self.map[k]].to_degrees()));
+        let target = self.core.safety.filter(q, Instant::now(), &mut self.core.faults)?;
+        let raw: [i16; ah::CHANNELS] =
+            std::array::from_fn(|k| ah::degrees_to_raw(target[self.core.map[k]].to_degrees()));
         let r =
             self.transact(&ah::control_frame(self.address, Mode::Position, Variant::V1, &raw), "position command")?;
         Ok(self.state(&r))
@@ -131,13 +114,13 @@ impl Hand for AbilityHand {
     }
 
     fn faults(&self) -> FaultCounts {
-        let mut f = self.faults;
+        let mut f = self.core.faults;
         f.skipped_bytes += self.unstuffer.overflows;
         f
     }
 
     fn last_target(&self) -> Option<&[f64]> {
-        self.safety.last()
+        self.core.safety.last()
     }
 }
 

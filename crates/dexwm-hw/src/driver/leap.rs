@@ -6,7 +6,7 @@
 //! with the current cap. If the host stops sending for longer than the bus
 //! watchdog (100 ms by default), every servo stops where it is by itself.
 
-use super::{DriverOptions, FaultCounts, Hand, HandState, Safety, channel_map};
+use super::{Core, DriverOptions, FaultCounts, Hand, HandState};
 use crate::codec::dynamixel::{self as dx, Packet, xc330 as addr};
 use crate::error::{HwError, Result};
 use crate::link::{Link, read_until};
@@ -35,31 +35,14 @@ pub fn rad_to_raw(q: f64) -> i32 {
 
 /// A LEAP Hand.
 pub struct LeapHand {
-    link: Box<dyn Link>,
-    name: String,
-    joints: Vec<String>,
-    map: Vec<usize>,
-    safety: Safety,
-    faults: FaultCounts,
-    options: DriverOptions,
+    core: Core,
     parser: dx::Parser,
 }
 
 impl LeapHand {
     /// Pings every servo, configures them and reads the state.
     pub fn open(link: Box<dyn Link>, hand: &dexwm_kin::Hand, options: &DriverOptions) -> Result<Self> {
-        let map = channel_map(hand, &NAMES)?;
-        let mut h = Self {
-            link,
-            name: hand.name().into(),
-            joints: hand.joint_names()[hand.mount_dof()..].to_vec(),
-            map,
-            safety: Safety::new(hand, options.max_speed)?,
-            faults: FaultCounts::default(),
-            options: options.clone(),
-            parser: dx::Parser::default(),
-        };
-        h.link.flush_input()?;
+        let mut h = Self { core: Core::new(link, hand, &NAMES, options)?, parser: dx::Parser::default() };
         for id in IDS {
             let p = h.transact(&dx::ping(id), 1, &format!("ping of servo {id}"))?;
             let (e, _) = p[0].status()?;
@@ -87,7 +70,7 @@ impl LeapHand {
         let goals: Vec<(u8, Vec<u8>)> = IDS
             .iter()
             .enumerate()
-            .map(|(k, &id)| (id, rad_to_raw(s.position[h.map[k]]).to_le_bytes().to_vec()))
+            .map(|(k, &id)| (id, rad_to_raw(s.position[h.core.map[k]]).to_le_bytes().to_vec()))
             .collect();
         h.sync_write(addr::GOAL_POSITION as u16, &goals)?;
         h.sync_write(addr::TORQUE_ENABLE as u16, &all(&[1]))?;
@@ -100,7 +83,7 @@ impl LeapHand {
                 reason: format!("operating mode is {} after setting 5", d[0]),
             });
         }
-        h.safety.reset(&s.position, Instant::now());
+        h.core.safety.reset(&s.position, Instant::now());
         Ok(h)
     }
 
@@ -108,7 +91,7 @@ impl LeapHand {
         if error == 0 {
             return Ok(());
         }
-        self.faults.device_errors += 1;
+        self.core.faults.device_errors += 1;
         let reason = match error & 0x7F {
             0 => "hardware alert (read Hardware Error Status, reboot to clear)".to_string(),
             n => format!("error {n}{}", if error & dx::err::ALERT != 0 { " with hardware alert" } else { "" }),
@@ -119,58 +102,54 @@ impl LeapHand {
     fn sync_write(&mut self, a: u16, items: &[(u8, Vec<u8>)]) -> Result<()> {
         let len = items.first().map(|(_, d)| d.len()).unwrap_or(0) as u16;
         let refs: Vec<(u8, &[u8])> = items.iter().map(|(id, d)| (*id, d.as_slice())).collect();
-        self.link.write_all(&dx::sync_write(a, len, &refs)?)
+        self.core.link.write_all(&dx::sync_write(a, len, &refs)?)
     }
 
     /// Sends `packet` and collects `expect` packets, with retries.
     fn transact(&mut self, packet: &[u8], expect: usize, what: &str) -> Result<Vec<Packet>> {
-        for attempt in 0..=self.options.retries {
+        for attempt in 0..=self.core.options.retries {
             if attempt > 0 {
-                self.faults.retries += 1;
+                self.core.faults.retries += 1;
             }
             let before = self.parser.stats;
-            self.link.write_all(packet)?;
+            self.core.link.write_all(packet)?;
             let mut got = Vec::new();
             let parser = &mut self.parser;
-            let done = read_until(self.link.as_mut(), self.options.timeout, &mut |bytes| {
+            let done = read_until(self.core.link.as_mut(), self.core.options.timeout, &mut |bytes| {
                 got.extend(parser.push(bytes));
                 got.len() >= expect
             })?;
-            self.faults.checksum_errors += self.parser.stats.crc_errors - before.crc_errors;
-            self.faults.skipped_bytes += self.parser.stats.skipped - before.skipped;
+            self.core.faults.checksum_errors += self.parser.stats.crc_errors - before.crc_errors;
+            self.core.faults.skipped_bytes += self.parser.stats.skipped - before.skipped;
             if done {
                 return Ok(got);
             }
-            self.faults.timeouts += 1;
+            self.core.faults.timeouts += 1;
             self.parser.reset();
         }
-        Err(HwError::Timeout {
-            port: self.link.name().into(),
-            what: what.into(),
-            ms: self.options.timeout.as_millis() as u64 * (self.options.retries as u64 + 1),
-        })
+        Err(self.core.timeout(what))
     }
 
     /// Fast Sync Read of `len` bytes at `a` from every servo.
     fn fast_read(&mut self, a: u16, len: u16) -> Result<Vec<(u8, u8, Vec<u8>)>> {
-        for attempt in 0..=self.options.retries {
+        for attempt in 0..=self.core.options.retries {
             let p = self.transact(&dx::sync_read(a, len, &IDS, true), 1, "fast sync read")?;
             match dx::fast_sync_read_entries(&p[0], len as usize) {
                 Ok(e) if e.len() == IDS.len() => return Ok(e),
                 Ok(e) => {
-                    self.faults.bad_frames += 1;
-                    if attempt == self.options.retries {
+                    self.core.faults.bad_frames += 1;
+                    if attempt == self.core.options.retries {
                         return Err(HwError::Frame(format!("fast sync read answered for {} of 16 servos", e.len())));
                     }
                 }
                 Err(e) => {
-                    self.faults.checksum_errors += 1;
-                    if attempt == self.options.retries {
+                    self.core.faults.checksum_errors += 1;
+                    if attempt == self.core.options.retries {
                         return Err(e);
                     }
                 }
             }
-            self.faults.retries += 1;
+            self.core.faults.retries += 1;
         }
         Err(HwError::Frame("fast sync read failed".into()))
     }
@@ -178,16 +157,16 @@ impl LeapHand {
 
 impl Hand for LeapHand {
     fn name(&self) -> &str {
-        &self.name
+        &self.core.name
     }
 
     fn joint_names(&self) -> &[String] {
-        &self.joints
+        &self.core.joints
     }
 
     fn read_state(&mut self) -> Result<HandState> {
         let entries = self.fast_read(addr::PRESENT_CURRENT as u16, 10)?;
-        let n = self.joints.len();
+        let n = self.core.joints.len();
         let (mut position, mut velocity, mut effort) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         for (id, error, d) in &entries {
             let k = IDS
@@ -195,9 +174,9 @@ impl Hand for LeapHand {
                 .position(|i| i == id)
                 .ok_or_else(|| HwError::Frame(format!("reply from unknown servo {id}")))?;
             if error & dx::err::ALERT != 0 {
-                self.faults.device_errors += 1;
+                self.core.faults.device_errors += 1;
             }
-            let j = self.map[k];
+            let j = self.core.map[k];
             effort[j] = i16::from_le_bytes([d[0], d[1]]) as f64 / 1000.0;
             velocity[j] = i32::from_le_bytes([d[2], d[3], d[4], d[5]]) as f64 * RAD_S_PER_UNIT;
             position[j] = raw_to_rad(i32::from_le_bytes([d[6], d[7], d[8], d[9]]));
@@ -206,11 +185,11 @@ impl Hand for LeapHand {
     }
 
     fn command(&mut self, q: &[f64]) -> Result<HandState> {
-        let target = self.safety.filter(q, Instant::now(), &mut self.faults)?;
+        let target = self.core.safety.filter(q, Instant::now(), &mut self.core.faults)?;
         let goals: Vec<(u8, Vec<u8>)> = IDS
             .iter()
             .enumerate()
-            .map(|(k, &id)| (id, rad_to_raw(target[self.map[k]]).to_le_bytes().to_vec()))
+            .map(|(k, &id)| (id, rad_to_raw(target[self.core.map[k]]).to_le_bytes().to_vec()))
             .collect();
         self.sync_write(addr::GOAL_POSITION as u16, &goals)?;
         self.read_state()
@@ -221,17 +200,17 @@ impl Hand for LeapHand {
         let goals: Vec<(u8, Vec<u8>)> = IDS
             .iter()
             .enumerate()
-            .map(|(k, &id)| (id, rad_to_raw(s.position[self.map[k]]).to_le_bytes().to_vec()))
+            .map(|(k, &id)| (id, rad_to_raw(s.position[self.core.map[k]]).to_le_bytes().to_vec()))
             .collect();
         self.sync_write(addr::GOAL_POSITION as u16, &goals)
     }
 
     fn faults(&self) -> FaultCounts {
-        self.faults
+        self.core.faults
     }
 
     fn last_target(&self) -> Option<&[f64]> {
-        self.safety.last()
+        self.core.safety.last()
     }
 }
 

@@ -85,6 +85,49 @@ pub trait Hand: Send {
     fn last_target(&self) -> Option<&[f64]>;
 }
 
+/// What every driver holds: the link, the joint mapping, the safety layer, the counters.
+pub(crate) struct Core {
+    pub link: Box<dyn crate::link::Link>,
+    pub name: String,
+    pub joints: Vec<String>,
+    /// Per device channel, its index among the hand's actuated joints.
+    pub map: Vec<usize>,
+    pub safety: Safety,
+    pub faults: FaultCounts,
+    pub options: DriverOptions,
+}
+
+impl Core {
+    /// Maps `device_joints` onto `hand` and drops stale input on the link.
+    pub fn new(
+        mut link: Box<dyn crate::link::Link>,
+        hand: &dexwm_kin::Hand,
+        device_joints: &[&str],
+        options: &DriverOptions,
+    ) -> Result<Self> {
+        let map = channel_map(hand, device_joints)?;
+        link.flush_input()?;
+        Ok(Self {
+            link,
+            name: hand.name().into(),
+            joints: hand.joint_names()[hand.mount_dof()..].to_vec(),
+            map,
+            safety: Safety::new(hand, options.max_speed)?,
+            faults: FaultCounts::default(),
+            options: options.clone(),
+        })
+    }
+
+    /// The error of a transaction that got no reply after its retries.
+    pub fn timeout(&self, what: &str) -> HwError {
+        HwError::Timeout {
+            port: self.link.name().into(),
+            what: what.into(),
+            ms: self.options.timeout.as_millis() as u64 * (self.options.retries as u64 + 1),
+        }
+    }
+}
+
 /// Joint limits, speed limit and NaN refusal, between the caller and the wire.
 #[derive(Debug, Clone)]
 pub struct Safety {

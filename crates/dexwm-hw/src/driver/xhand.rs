@@ -6,7 +6,7 @@
 //! passive (mode 0) commands, which relax the joints until the first target.
 //! Safe state: hold — position commands at the measured positions.
 
-use super::{DriverOptions, FaultCounts, Hand, HandState, Safety, channel_map};
+use super::{Core, DriverOptions, FaultCounts, Hand, HandState};
 use crate::codec::xhand::{self as xh, HeaderOrder, JOINTS, JointCommand};
 use crate::error::{HwError, Result};
 use crate::link::{Link, read_until};
@@ -30,13 +30,7 @@ pub const DEVICE_JOINTS: [&str; JOINTS] = [
 
 /// An XHand.
 pub struct XHandHand {
-    link: Box<dyn Link>,
-    name: String,
-    joints: Vec<String>,
-    map: Vec<usize>,
-    safety: Safety,
-    faults: FaultCounts,
-    options: DriverOptions,
+    core: Core,
     parser: xh::Parser,
     hand_id: u8,
     order: HeaderOrder,
@@ -45,22 +39,14 @@ pub struct XHandHand {
 impl XHandHand {
     /// Opens the hand and reads its state.
     pub fn open(link: Box<dyn Link>, hand: &dexwm_kin::Hand, options: &DriverOptions) -> Result<Self> {
-        let map = channel_map(hand, &DEVICE_JOINTS)?;
         let mut h = Self {
-            link,
-            name: hand.name().into(),
-            joints: hand.joint_names()[hand.mount_dof()..].to_vec(),
-            map,
-            safety: Safety::new(hand, options.max_speed)?,
-            faults: FaultCounts::default(),
-            options: options.clone(),
+            core: Core::new(link, hand, &DEVICE_JOINTS, options)?,
             parser: xh::Parser::default(),
             hand_id: 0,
             order: HeaderOrder::default(),
         };
-        h.link.flush_input()?;
         let s = h.read_state()?;
-        h.safety.reset(&s.position, Instant::now());
+        h.core.safety.reset(&s.position, Instant::now());
         Ok(h)
     }
 
@@ -70,16 +56,16 @@ impl XHandHand {
             c.encode(&mut data);
         }
         let frame = xh::encode(self.order, xh::HOST, xh::HAND0 | self.hand_id, xh::CMD_SET, &data);
-        for attempt in 0..=self.options.retries {
+        for attempt in 0..=self.core.options.retries {
             if attempt > 0 {
-                self.faults.retries += 1;
+                self.core.faults.retries += 1;
             }
             let before = self.parser.stats;
-            self.link.write_all(&frame)?;
+            self.core.link.write_all(&frame)?;
             let mut got = None;
             let parser = &mut self.parser;
             let mut bad = 0;
-            read_until(self.link.as_mut(), self.options.timeout, &mut |bytes| {
+            read_until(self.core.link.as_mut(), self.core.options.timeout, &mut |bytes| {
                 for f in parser.push(bytes) {
                     if f.cmd == xh::CMD_SET && f.data.len() == xh::STATE_DATA_LEN {
                         got = xh::decode_state(&f.data).ok();
@@ -89,51 +75,47 @@ impl XHandHand {
                 }
                 got.is_some()
             })?;
-            self.faults.bad_frames += bad;
-            self.faults.checksum_errors += self.parser.stats.crc_errors - before.crc_errors;
-            self.faults.skipped_bytes += self.parser.stats.skipped - before.skipped;
+            self.core.faults.bad_frames += bad;
+            self.core.faults.checksum_errors += self.parser.stats.crc_errors - before.crc_errors;
+            self.core.faults.skipped_bytes += self.parser.stats.skipped - before.skipped;
             if let Some(states) = got {
                 let mut position = vec![0.0; JOINTS];
                 let mut effort = vec![0.0; JOINTS];
                 for (k, s) in states.iter().enumerate() {
-                    position[self.map[k]] = s.position as f64;
-                    effort[self.map[k]] = s.torque as f64;
+                    position[self.core.map[k]] = s.position as f64;
+                    effort[self.core.map[k]] = s.torque as f64;
                 }
                 if let Some(i) = position.iter().position(|v| !v.is_finite()) {
-                    self.faults.bad_frames += 1;
+                    self.core.faults.bad_frames += 1;
                     return Err(HwError::Frame(format!(
                         "XHand reported a non-finite position for joint {}",
-                        self.joints[i]
+                        self.core.joints[i]
                     )));
                 }
                 return Ok(HandState { position, velocity: None, effort: Some(effort), touch: None });
             }
-            self.faults.timeouts += 1;
+            self.core.faults.timeouts += 1;
             self.parser.reset();
         }
-        Err(HwError::Timeout {
-            port: self.link.name().into(),
-            what: "the XHand".into(),
-            ms: self.options.timeout.as_millis() as u64 * (self.options.retries as u64 + 1),
-        })
+        Err(self.core.timeout("the XHand"))
     }
 
     fn position_commands(&self, q: &[f64]) -> [JointCommand; JOINTS] {
-        std::array::from_fn(|k| JointCommand::position(k as u16, q[self.map[k]] as f32))
+        std::array::from_fn(|k| JointCommand::position(k as u16, q[self.core.map[k]] as f32))
     }
 }
 
 impl Hand for XHandHand {
     fn name(&self) -> &str {
-        &self.name
+        &self.core.name
     }
 
     fn joint_names(&self) -> &[String] {
-        &self.joints
+        &self.core.joints
     }
 
     fn read_state(&mut self) -> Result<HandState> {
-        let commands = match self.safety.last() {
+        let commands = match self.core.safety.last() {
             Some(q) => self.position_commands(q),
             None => std::array::from_fn(|k| JointCommand { mode: 0, ..JointCommand::position(k as u16, 0.0) }),
         };
@@ -141,7 +123,7 @@ impl Hand for XHandHand {
     }
 
     fn command(&mut self, q: &[f64]) -> Result<HandState> {
-        let target = self.safety.filter(q, Instant::now(), &mut self.faults)?;
+        let target = self.core.safety.filter(q, Instant::now(), &mut self.core.faults)?;
         let commands = self.position_commands(&target);
         self.exchange(&commands)
     }
@@ -153,11 +135,11 @@ impl Hand for XHandHand {
     }
 
     fn faults(&self) -> FaultCounts {
-        self.faults
+        self.core.faults
     }
 
     fn last_target(&self) -> Option<&[f64]> {
-        self.safety.last()
+        self.core.safety.last()
     }
 }
 

@@ -1,0 +1,19 @@
+//! A small clay scene shared by the planner tests: a 4 × 4 × 3 cm block on a 32³ grid.
+
+use dexwm_kin::builtin_hand;
+use dexwm_sim::mpm::Solver;
+use dexwm_sim::{ReshapingConfig, ReshapingSetup};
+
+/// The Ability Hand over a small block, 100 tracked particles, 30 substeps per step.
+pub fn small_setup() -> ReshapingSetup {
+    let hand = builtin_hand("ability").expect("built-in hand");
+    let config = ReshapingConfig {
+        domain_size: 0.2,
+        block_size: [0.04, 0.04, 0.03],
+        substeps_per_step: 30,
+        n_object: 100,
+        solver: Solver { grid: 32, ..Solver::default() },
+        ..ReshapingConfig::default()
+    };
+    ReshapingSetup::new(&hand, config).expect("valid small setup")
+}
