@@ -40,7 +40,9 @@ def test_train_cli_writes_a_model_rust_loads(tmp_path: Path) -> None:
     data = tmp_path / "d.mcap"
     pushing_dataset(data)
     out = tmp_path / "m.safetensors"
-    assert tr.main(["--data", str(data), "--task", "pushing", "--out", str(out), "--epochs", "2", "--batch", "4", "--seq", "2", "--hidden", "16", "--quiet", "--val-fraction", "0.34"]) == 0
+    assert tr.main(["--data", str(data), "--task", "pushing", "--out", str(out), "--epochs", "2", "--batch", "4", "--seq", "2", "--hidden", "16", "--quiet", "--val-fraction", "0.34", "--checkpoint-every", "1"]) == 0
+    assert out.with_suffix(".last.safetensors").exists()
+    assert [p.name for p in sorted(tmp_path.glob("m.epoch*.safetensors"))] == ["m.epoch000.safetensors", "m.epoch001.safetensors"]
     log = [json.loads(line) for line in out.with_suffix(".log.jsonl").read_text().splitlines()]
     assert len(log) == 2 and {"epoch", "train_loss", "val_loss", "do_nothing_val_loss", "lr"} <= set(log[0])
     assert all(np.isfinite(r["train_loss"]) and np.isfinite(r["val_loss"]) for r in log)
@@ -116,3 +118,21 @@ def test_a_short_training_run_beats_doing_nothing(tmp_path: Path) -> None:
     best = min(r["val_loss"] for r in log)
     baseline = log[0]["do_nothing_val_loss"]
     assert best < 0.75 * baseline, (best, baseline)
+
+
+def test_data_weights_set_each_files_share_of_an_epoch() -> None:
+    paths, weights = tr.parse_data(["a.mcap", "b.mcap:0.5", "c.mcap:2", "dir:x/d.mcap"])
+    assert [str(p) for p in paths] == ["a.mcap", "b.mcap", "c.mcap", "dir:x/d.mcap"] and weights == [1.0, 0.5, 2.0, 1.0]
+    with pytest.raises(SystemExit, match="non-negative"):
+        tr.parse_data(["a.mcap:-1"])
+    import random
+
+    sources = [0] * 10 + [1] * 10 + [2] * 4
+    order = tr.epoch_order(sources, [1.0, 0.5, 2.5], random.Random(0))
+    counts = [sum(1 for i in order if sources[i] == s) for s in range(3)]
+    assert counts == [10, 5, 10]
+    assert sorted(i for i in order if sources[i] == 0) == list(range(10)), "weight 1 is one pass over the file"
+    # Weight 1 everywhere is exactly the plain shuffle of every window.
+    plain = list(range(24))
+    random.Random(3).shuffle(plain)
+    assert tr.epoch_order(sources, [1.0, 1.0, 1.0], random.Random(3)) == plain

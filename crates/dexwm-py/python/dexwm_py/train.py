@@ -38,11 +38,13 @@ class Window:
     hand: np.ndarray  # (seq + 1, Nh, 3)
     action: np.ndarray  # (seq, Nh, 3): hand displacement per step
     correspondence: bool
+    source: int = 0  # index of the --data file it came from
 
 
 def load_windows(paths: list[Path], task: str, seq: int, val_fraction: float, seed: int) -> tuple[list[Window], list[Window], list[str]]:
     """Windows of every episode of `task`, split into train and validation by episode."""
     episodes: list[tuple[str, int, Path]] = []
+    source_of = {path: k for k, path in enumerate(paths)}
     for path in paths:
         ds = dexwm_py.Dataset(path)
         for h in ds.episodes:
@@ -65,9 +67,42 @@ def load_windows(paths: list[Path], task: str, seq: int, val_fraction: float, se
         corr = bool(ds.episodes[index]["object_correspondence"])
         steps = e["object"].shape[0]
         for t in range(steps - seq):
-            w = Window(e["object"][t : t + seq + 1], e["hand"][t : t + seq + 1], np.diff(e["hand"][t : t + seq + 1], axis=0), corr)
+            w = Window(e["object"][t : t + seq + 1], e["hand"][t : t + seq + 1], np.diff(e["hand"][t : t + seq + 1], axis=0), corr, source_of[path])
             (val if k in val_ids else train).append(w)
     return train, val, hands
+
+
+def parse_data(entries: list[str]) -> tuple[list[Path], list[float]]:
+    """`PATH` or `PATH:WEIGHT` per --data entry."""
+    paths: list[Path] = []
+    weights: list[float] = []
+    for entry in entries:
+        head, sep, tail = entry.rpartition(":")
+        try:
+            weight = float(tail) if sep else 1.0
+        except ValueError:
+            head, weight = entry, 1.0
+        if weight < 0 or not math.isfinite(weight):
+            raise SystemExit(f"--data {entry}: the weight must be a non-negative number")
+        paths.append(Path(head if sep and head else entry))
+        weights.append(weight)
+    return paths, weights
+
+
+def epoch_order(sources: list[int], weights: list[float], rng: random.Random) -> list[int]:
+    """Training windows of one epoch: from each file `round(weight × its windows)`,
+    without replacement up to all of them, the whole file repeated for larger weights,
+    shuffled together. Weight 1 everywhere is one pass over the data."""
+    by_source: dict[int, list[int]] = {}
+    for i, s in enumerate(sources):
+        by_source.setdefault(s, []).append(i)
+    order: list[int] = []
+    for s, idx in sorted(by_source.items()):
+        n = round(weights[s] * len(idx))
+        full, rest = divmod(n, len(idx))
+        order += idx * full + rng.sample(idx, rest)
+    rng.shuffle(order)
+    return order
 
 
 def chamfer(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -115,7 +150,7 @@ def evaluate(net: dm.DPINet, windows: list[Window]) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m dexwm_py.train", description=__doc__.split("\n\n")[0])
-    p.add_argument("--data", type=Path, nargs="+", required=True, help="dexwm .mcap datasets")
+    p.add_argument("--data", nargs="+", required=True, help="dexwm .mcap datasets, each PATH or PATH:WEIGHT (windows drawn per epoch: WEIGHT × the file's; default 1)")
     p.add_argument("--task", choices=["pushing", "reshaping"], required=True)
     p.add_argument("--out", type=Path, required=True, help="output .safetensors (best validation loss)")
     p.add_argument("--arch", choices=["dpi"], default="dpi", help="model architecture")
@@ -127,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--length-scale", type=float, default=1.0, help="network length units per metre (1: the authors' metres; 100: cm)")
     p.add_argument("--val-fraction", type=float, default=0.1)
     p.add_argument("--max-windows", type=int, default=None, help="use at most this many training windows per epoch")
+    p.add_argument("--checkpoint-every", type=int, default=0, help="also keep OUT.epochNNN.safetensors every N epochs (0: only the best and OUT.last)")
     p.add_argument("--init", type=Path, default=None, help="start from these weights (a .safetensors of this trainer; its architecture is kept)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
@@ -139,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    train, val, hands = load_windows(args.data, args.task, args.seq, args.val_fraction, args.seed)
+    paths, weights = parse_data(args.data)
+    train, val, hands = load_windows(paths, args.task, args.seq, args.val_fraction, args.seed)
     base = dm.DpiConfig.pushing() if args.task == "pushing" else dm.DpiConfig()
     config = dm.DpiConfig(**{**asdict(base), "hidden": args.hidden, "length_scale": args.length_scale})
     net = dm.load(args.init) if args.init else dm.DPINet(config)
@@ -155,8 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         bar = tqdm(range(args.epochs), desc="epochs", disable=args.quiet)
         for epoch in bar:
             t0 = time.time()
-            order = list(range(len(train)))
-            rng.shuffle(order)
+            order = epoch_order([w.source for w in train], weights, rng)
             if args.max_windows:
                 order = order[: args.max_windows]
             losses = []
@@ -177,6 +213,9 @@ def main(argv: list[str] | None = None) -> int:
             if score < best:
                 best = score
                 dm.save(net, args.out, extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": args.arch})
+            dm.save(net, args.out.with_suffix(".last.safetensors"), extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": args.arch})
+            if args.checkpoint_every and (epoch + 1) % args.checkpoint_every == 0:
+                dm.save(net, args.out.with_name(f"{args.out.stem}.epoch{epoch:03d}.safetensors"), extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": args.arch})
             bar.set_postfix(train=f"{train_loss:.3e}", val=f"{val_loss:.3e}", base=f"{baseline:.3e}")
     print(f"{args.out}: best validation loss {best:.4e} (do-nothing {baseline:.4e}); {len(train)} train / {len(val)} validation windows of {', '.join(hands)}; log {log_path}")
     return 0
