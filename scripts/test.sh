@@ -25,7 +25,19 @@ cargo test --workspace --locked
 
 step "Python virtualenv ($VENV) with maturin and the test dependencies"
 if [ ! -x "$VENV/bin/python" ]; then
-  "$PYTHON" -m venv "$VENV"
+  if ! "$PYTHON" -m venv "$VENV" >/dev/null 2>&1; then
+    # Debian and Ubuntu ship the venv module (ensurepip) as its own package.
+    if command -v apt-get >/dev/null 2>&1; then
+      SUDO=$([ "$(id -u)" -eq 0 ] && echo "" || echo "sudo")
+      $SUDO apt-get update -qq
+      $SUDO apt-get install -y -qq python3-venv
+      rm -rf "$VENV"
+      "$PYTHON" -m venv "$VENV"
+    else
+      echo "cannot create a virtualenv with $PYTHON: install its venv module" >&2
+      exit 1
+    fi
+  fi
 fi
 "$VENV/bin/python" -m pip install --quiet --upgrade pip
 "$VENV/bin/python" -m pip install --quiet "maturin>=1.9,<2"

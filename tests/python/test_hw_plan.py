@@ -45,7 +45,7 @@ def test_silent_device_is_a_hardware_error_not_a_hang() -> None:
         assert time.time() - t0 < 2.0
 
 
-def test_letter_targets_and_a_known_dynamics_closed_loop() -> None:
+def test_letter_targets_and_a_closed_loop_summary() -> None:
     x = dexwm_py.letter_target("X")
     assert x.shape == (300, 3) and x.dtype == np.float32
     with pytest.raises(ValueError, match="known letters"):

@@ -3,15 +3,10 @@
 #![allow(clippy::unwrap_used)]
 
 use dexwm_data::DatasetReader;
-use std::process::{Command, Output};
 
-fn dexwm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+mod common;
+use common::{dexwm, text};
+use std::process::Command;
 
 #[test]
 fn collect_writes_a_readable_dataset_identical_for_any_thread_count() {

@@ -2,15 +2,9 @@
 #![allow(clippy::unwrap_used)]
 
 use dexwm_data::read_ply;
-use std::process::{Command, Output};
 
-fn dexwm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+mod common;
+use common::{dexwm, text};
 
 #[test]
 fn hands_lists_all_seven_with_dof() {

@@ -3,15 +3,10 @@
 
 use dexwm_data::{DatasetReader, Domain};
 use std::io::{BufRead, BufReader};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 
-fn dexwm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+mod common;
+use common::{dexwm, text};
 
 #[test]
 fn hw_commands_drive_the_emulated_leap_hand() {

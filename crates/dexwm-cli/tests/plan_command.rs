@@ -4,15 +4,9 @@
 
 use dexwm_data::{DatasetReader, read_ply};
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn dexwm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+mod common;
+use common::{dexwm, text};
 
 fn repo() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))

@@ -449,18 +449,8 @@ impl DpiNet {
         actions: &[[f32; 3]],
         steps: usize,
     ) -> Result<Vec<[f32; 3]>> {
-        if actions.len() != steps * hand.len() {
-            return Err(GraphError::Input(format!(
-                "actions hold {} points; {steps} steps of {} hand particles need {}",
-                actions.len(),
-                hand.len(),
-                steps * hand.len()
-            )));
-        }
-        self.check_rollout(object, hand, actions)?;
-        let mut ws = Workspace::default();
         let mut out = vec![[0.0; 3]; steps * object.len()];
-        self.rollout_into(object, hand, actions, steps, &mut ws, &mut out);
+        self.rollout_in(object, hand, actions, steps, &mut Workspace::default(), &mut out)?;
         Ok(out)
     }
 
@@ -475,15 +465,20 @@ impl DpiNet {
         ws: &mut Workspace,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        if actions.len() != steps * hand.len() || out.len() != steps * object.len() {
+        if actions.len() != steps * hand.len() {
             return Err(GraphError::Input(format!(
-                "{steps} steps of {} hand and {} object particles need {} action and {} output points; got {} and {}",
-                hand.len(),
-                object.len(),
-                steps * hand.len(),
-                steps * object.len(),
+                "actions hold {} points; {steps} steps of {} hand particles need {}",
                 actions.len(),
-                out.len()
+                hand.len(),
+                steps * hand.len()
+            )));
+        }
+        if out.len() != steps * object.len() {
+            return Err(GraphError::Input(format!(
+                "the output holds {} points; {steps} steps of {} object particles need {}",
+                out.len(),
+                object.len(),
+                steps * object.len()
             )));
         }
         self.check_rollout(object, hand, actions)?;

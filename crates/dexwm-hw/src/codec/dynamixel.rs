@@ -342,21 +342,21 @@ pub fn fast_sync_read_entries(packet: &Packet, len: usize) -> Result<Vec<(u8, u8
     let n = (body.len() + 2) / per;
     let mut prefix = HEADER.to_vec();
     prefix.push(packet.id);
-    prefix.extend((((body.len() + 3) as u16).to_le_bytes()).iter());
+    prefix.extend(((body.len() + 3) as u16).to_le_bytes());
     prefix.push(inst::STATUS);
+    // Each entry's CRC runs over the whole packet up to its last data byte.
+    let mut crc = crc16(&prefix);
     let mut out = Vec::with_capacity(n);
     for k in 0..n {
         let e = &body[k * per..];
         let (error, id, data) = (e[0], e[1], e[2..2 + len].to_vec());
+        crc = crc16_update(crc, &e[..2 + len]);
         if k + 1 < n {
-            let upto = prefix.len() + k * per + 2 + len;
-            let mut whole = prefix.clone();
-            whole.extend_from_slice(&body[..k * per + 2 + len]);
-            debug_assert_eq!(whole.len(), upto);
-            let crc = u16::from_le_bytes([e[2 + len], e[3 + len]]);
-            if crc16(&whole) != crc {
+            let sent = u16::from_le_bytes([e[2 + len], e[3 + len]]);
+            if crc != sent {
                 return Err(HwError::Checksum(format!("fast sync read entry of ID {id}: running CRC mismatch")));
             }
+            crc = crc16_update(crc, &e[2 + len..4 + len]);
         }
         out.push((id, error, data));
     }
