@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 import sys
 import tempfile
 from pathlib import Path
@@ -29,6 +30,16 @@ def main() -> int:
         dexwm_py.write_ply(Path(tmp) / "state.ply", arrays["object"][0])
         points, properties = dexwm_py.read_ply(Path(tmp) / "state.ply")
         print(f"state.ply: {points.shape[0]} points, properties {sorted(properties)}")
+
+    # A clay scene, one planning update with the embedded model, and its first skill carried out.
+    hand = pickle.loads(pickle.dumps(dexwm_py.Hand("ability")))
+    scene = dexwm_py.ReshapingScene(hand)
+    scene.settle(1)
+    planner = dexwm_py.Planner(samples=4, iterations=1)
+    update = planner.plan(scene, dexwm_py.letter_target("T"))
+    cost: float = update["cost"]
+    lift = scene.execute_skill(update["placements"][0])
+    print(f"planned {update['placements'][0]['skill']}: predicted cost {cost:.4f}, carried out: {lift is not None}")
     return 0
 
 

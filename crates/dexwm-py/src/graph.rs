@@ -57,6 +57,8 @@ fn radius_graph<'py>(
 #[pyclass(module = "dexwm_py", frozen)]
 pub struct WorldModel {
     inner: graph::DpiNet,
+    /// The safetensors file it was read from: its pickled form.
+    bytes: Vec<u8>,
 }
 
 fn out3(py: Python<'_>, rows: usize, v: Vec<[f32; 3]>) -> PyResult<Py<PyAny>> {
@@ -64,12 +66,43 @@ fn out3(py: Python<'_>, rows: usize, v: Vec<[f32; 3]>) -> PyResult<Py<PyAny>> {
     Ok(a.into_pyarray(py).into_any().unbind())
 }
 
+impl WorldModel {
+    /// The Rust model.
+    pub fn inner(&self) -> &graph::DpiNet {
+        &self.inner
+    }
+}
+
 #[pymethods]
 impl WorldModel {
+    /// `WorldModel(path)` loads a safetensors file; `WorldModel(data=bytes)` reads its contents.
+    #[new]
+    #[pyo3(signature = (path = None, data = None))]
+    fn new(py: Python<'_>, path: Option<PathBuf>, data: Option<Vec<u8>>) -> PyResult<Self> {
+        match (path, data) {
+            (Some(path), None) => Self::load(py, path),
+            (None, Some(bytes)) => {
+                let inner =
+                    graph::DpiNet::from_safetensors(&bytes, std::path::Path::new("<bytes>")).map_err(graph_err)?;
+                Ok(Self { inner, bytes })
+            }
+            _ => Err(PyValueError::new_err("WorldModel: give either a path or data=")),
+        }
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let py = slf.py();
+        let data = pyo3::types::PyBytes::new(py, &slf.get().bytes);
+        Ok((slf.get_type().into_any(), (None::<&str>, data).into_pyobject(py)?.into_any()))
+    }
+
     /// Loads weights and config.
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        Ok(Self { inner: py.detach(|| graph::DpiNet::load(&path)).map_err(graph_err)? })
+        let bytes =
+            std::fs::read(&path).map_err(|source| graph_err(graph::GraphError::Io { path: path.clone(), source }))?;
+        let inner = py.detach(|| graph::DpiNet::from_safetensors(&bytes, &path)).map_err(graph_err)?;
+        Ok(Self { inner, bytes })
     }
 
     /// The hyperparameters as a dict.

@@ -65,6 +65,25 @@ pub struct ParticleSet {
 
 #[pymethods]
 impl ParticleSet {
+    /// A particle set from its parts: the link index of each particle and its
+    /// position in that link's frame `(N, 3)` (as `links` and `local_points` give).
+    #[new]
+    fn new(links: Vec<usize>, local_points: Vec<[f64; 3]>) -> PyResult<Self> {
+        let (nl, np) = (links.len(), local_points.len());
+        let local = local_points.into_iter().map(nalgebra::Point3::from).collect();
+        let inner = kin::ParticleSet::from_parts(links, local).ok_or_else(|| {
+            PyValueError::new_err(format!("local_points: expected shape ({nl}, 3) to match links, got ({np}, 3)"))
+        })?;
+        Ok(Self { inner })
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let inner = &slf.get().inner;
+        let local: Vec<[f64; 3]> = inner.local_points().iter().map(|p| [p.x, p.y, p.z]).collect();
+        let args = (inner.links().to_vec(), local).into_pyobject(slf.py())?.into_any();
+        Ok((slf.get_type().into_any(), args))
+    }
+
     fn __len__(&self) -> usize {
         self.inner.len()
     }
@@ -85,11 +104,22 @@ impl ParticleSet {
     }
 }
 
+/// Where a hand came from, so that it pickles (a worker process loads it again).
+#[derive(Clone)]
+enum Source {
+    Builtin(String),
+    Files { urdf: PathBuf, spec: Option<PathBuf>, package_paths: Vec<PathBuf> },
+}
+
 /// A hand: kinematic tree + spec. `q` is the mount coordinates (`mount_x`,
 /// `mount_y`, `mount_z`, `mount_yaw`) followed by the actuated joints.
+/// `Hand("leap")` is a built-in hand, `Hand(urdf=..., spec=...)` any other. A
+/// hand pickles as its name or its (absolute) file paths: the process that
+/// unpickles a URDF hand must see the same files.
 #[pyclass(module = "dexwm_py", frozen)]
 pub struct Hand {
     inner: kin::Hand,
+    source: Source,
 }
 
 impl Hand {
@@ -101,19 +131,53 @@ impl Hand {
 
 #[pymethods]
 impl Hand {
+    #[new]
+    #[pyo3(signature = (name = None, urdf = None, spec = None, package_paths = Vec::new()))]
+    fn new(
+        py: Python<'_>,
+        name: Option<&str>,
+        urdf: Option<PathBuf>,
+        spec: Option<PathBuf>,
+        package_paths: Vec<PathBuf>,
+    ) -> PyResult<Self> {
+        match (name, urdf) {
+            (Some(name), None) => Self::builtin(name),
+            (None, Some(urdf)) => Self::from_urdf(py, urdf, spec, package_paths),
+            _ => Err(PyValueError::new_err("Hand: give either a built-in name or urdf= (with an optional spec=)")),
+        }
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let py = slf.py();
+        let args = match &slf.get().source {
+            Source::Builtin(name) => (name.as_str(),).into_pyobject(py)?.into_any(),
+            Source::Files { urdf, spec, package_paths } => {
+                (None::<&str>, urdf, spec, package_paths).into_pyobject(py)?.into_any()
+            }
+        };
+        Ok((slf.get_type().into_any(), args))
+    }
+
     /// A built-in hand by name (see `builtin_hands()`).
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
-        Ok(Self { inner: kin::builtin_hand(name).map_err(kin_err)? })
+        Ok(Self { inner: kin::builtin_hand(name).map_err(kin_err)?, source: Source::Builtin(name.to_string()) })
     }
 
     /// Any hand from its URDF, with an optional hand spec (TOML) and ROS package folders.
     #[staticmethod]
     #[pyo3(signature = (urdf, spec = None, package_paths = Vec::new()))]
     fn from_urdf(py: Python<'_>, urdf: PathBuf, spec: Option<PathBuf>, package_paths: Vec<PathBuf>) -> PyResult<Self> {
-        let resolver = kin::MeshResolver { package_paths, ..Default::default() };
+        let resolver = kin::MeshResolver { package_paths: package_paths.clone(), ..Default::default() };
         let inner = py.detach(|| kin::Hand::from_files(&urdf, spec.as_deref(), &resolver)).map_err(kin_err)?;
-        Ok(Self { inner })
+        // Absolute paths, so that a worker with another working directory loads the same files.
+        let absolute = |p: &PathBuf| std::path::absolute(p).unwrap_or_else(|_| p.clone());
+        let source = Source::Files {
+            urdf: absolute(&urdf),
+            spec: spec.as_ref().map(absolute),
+            package_paths: package_paths.iter().map(absolute).collect(),
+        };
+        Ok(Self { inner, source })
     }
 
     /// Hand name.

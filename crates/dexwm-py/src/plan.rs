@@ -1,11 +1,15 @@
-//! dexwm-plan from Python: `chamfer`, `emd`, `linear_sum_assignment`.
+//! dexwm-plan from Python: `chamfer`, `emd`, `linear_sum_assignment`,
+//! `letter_target`, `Planner` (one planning update at a time) and
+//! `plan_reshaping` (the closed loop).
 
 use crate::convert::points;
+use dexwm_graph::DpiNet;
 use dexwm_plan as plan;
 use numpy::ndarray::Array1;
 use numpy::{IntoPyArray, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use std::sync::Arc;
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chamfer, m)?)?;
@@ -13,6 +17,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(linear_sum_assignment, m)?)?;
     m.add_function(wrap_pyfunction!(letter_target, m)?)?;
     m.add_function(wrap_pyfunction!(plan_reshaping, m)?)?;
+    m.add_class::<Planner>()?;
     Ok(())
 }
 
@@ -21,7 +26,7 @@ fn plan_err(e: plan::PlanError) -> PyErr {
 }
 
 /// Planner failures keep the class of their cause.
-fn closed_loop_err(e: plan::PlanError) -> PyErr {
+pub fn closed_loop_err(e: plan::PlanError) -> PyErr {
     match e {
         plan::PlanError::Sim(s) => crate::errors::sim_err(s),
         plan::PlanError::Model(g) => crate::errors::graph_err(g),
@@ -65,37 +70,23 @@ fn plan_reshaping(
     let setup =
         dexwm_sim::ReshapingSetup::new(&kin, dexwm_sim::ReshapingConfig::default()).map_err(crate::errors::sim_err)?;
     let target = points(target, "target", Some(setup.config().n_object))?;
-    let mut planner = plan::PlannerConfig::preset(preset)
-        .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {preset:?}; use quick or paper")))?;
-    planner.samples = samples.unwrap_or(planner.samples);
-    planner.iterations = iterations.unwrap_or(planner.iterations);
-    planner.seed = seed;
-    match optimizer {
-        None | Some("mppi") => {}
-        Some("cem") => planner.optimizer = plan::Optimizer::Cem { elite_fraction: 0.1, smoothing: 0.1 },
-        Some(o) => return Err(PyValueError::new_err(format!("optimizer: unknown {o:?}; use mppi or cem"))),
-    }
+    let planner = planner_config(py, preset, None, samples, iterations, optimizer, Some(seed))?;
     let mut config = plan::ClosedLoopConfig { planner, ..Default::default() };
     config.max_skills = max_skills.unwrap_or(config.max_skills);
-    let net = match (&model, dynamics) {
-        (_, "simulator") => None,
-        (Some(p), "model") => Some(dexwm_graph::DpiNet::load(p).map_err(crate::errors::graph_err)?),
-        (None, "model") => Some(plan::default_reshaping_model().map_err(closed_loop_err)?),
-        (_, d) => return Err(PyValueError::new_err(format!("dynamics: unknown {d:?}; use model or simulator"))),
-    };
-    let report = crate::threads::run(py, || -> plan::Result<(plan::ClosedLoopReport, Vec<[f32; 3]>)> {
+    let model = model.map(|p| p.into_pyobject(py)).transpose()?;
+    let net = dynamics_model(model.as_ref().map(|m| m.as_any()), dynamics)?;
+    let report = crate::threads::run_stoppable(py, |stop| -> plan::Result<(plan::ClosedLoopReport, Vec<[f32; 3]>)> {
         let mut q0 = kin.rest_q();
         if let Some(iz) = kin.q_index("mount_z") {
             q0[iz] += 0.2;
         }
         let mut scene = setup.scene(&q0)?;
         scene.settle(1)?;
-        let dyn_ = match &net {
+        let dyn_ = match net.as_deref() {
             Some(n) => plan::Dynamics::Model(n),
             None => plan::Dynamics::Simulator,
         };
-        let stop = std::sync::atomic::AtomicBool::new(false);
-        let r = plan::closed_loop(&mut scene, dyn_, &target, &config, &stop, &mut |_| {})?;
+        let r = plan::closed_loop(&mut scene, dyn_, &target, &config, stop, &mut |_| {})?;
         Ok((r, scene.object_particles()))
     })?
     .map_err(closed_loop_err)?;
@@ -106,6 +97,161 @@ fn plan_reshaping(
     d.set_item("skills", report.updates.iter().map(|u| u.executed.iter().filter(|e| e.done).count()).sum::<usize>())?;
     d.set_item("final", crate::convert::points_array(py, end)?)?;
     Ok(out)
+}
+
+/// A planner config: a preset, then the entries of `config` (a dict with the
+/// fields of the `[planner]` table of `dexwm plan --config`), then the keyword overrides.
+fn planner_config(
+    py: Python<'_>,
+    preset: &str,
+    config: Option<&Bound<'_, PyAny>>,
+    samples: Option<usize>,
+    iterations: Option<usize>,
+    optimizer: Option<&str>,
+    seed: Option<u64>,
+) -> PyResult<plan::PlannerConfig> {
+    let mut planner = plan::PlannerConfig::preset(preset)
+        .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {preset:?}; use quick or paper")))?;
+    if let Some(c) = config {
+        // Entries override the preset: merge them into its JSON form.
+        let mut base = serde_json::to_value(&planner).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let serde_json::Value::Object(extra) = crate::convert::to_json(py, c)? else {
+            return Err(PyValueError::new_err("config: expected a dict of planner settings"));
+        };
+        if let Some(map) = base.as_object_mut() {
+            map.extend(extra);
+        }
+        planner = serde_json::from_value(base).map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
+    }
+    planner.samples = samples.unwrap_or(planner.samples);
+    planner.iterations = iterations.unwrap_or(planner.iterations);
+    planner.seed = seed.unwrap_or(planner.seed);
+    match optimizer {
+        None => {}
+        Some("mppi") => planner.optimizer = plan::Optimizer::default(),
+        Some("cem") => planner.optimizer = plan::Optimizer::Cem { elite_fraction: 0.1, smoothing: 0.1 },
+        Some(o) => return Err(PyValueError::new_err(format!("optimizer: unknown {o:?}; use mppi or cem"))),
+    }
+    planner.validate().map_err(plan_err)?;
+    Ok(planner)
+}
+
+/// The planner's dynamics: `model` (a path, a `WorldModel`, or None for the
+/// embedded default) for `dynamics="model"`, nothing for `"simulator"`.
+fn dynamics_model(model: Option<&Bound<'_, PyAny>>, dynamics: &str) -> PyResult<Option<Arc<DpiNet>>> {
+    match dynamics {
+        "simulator" => Ok(None),
+        "model" => {
+            let net = match model {
+                None => plan::default_reshaping_model().map_err(closed_loop_err)?,
+                Some(m) => match m.cast::<crate::graph::WorldModel>() {
+                    Ok(w) => w.get().inner().clone(),
+                    Err(_) => {
+                        let path: std::path::PathBuf = m
+                            .extract()
+                            .map_err(|_| PyValueError::new_err("model: expected a path, a WorldModel or None"))?;
+                        DpiNet::load(&path).map_err(crate::errors::graph_err)?
+                    }
+                },
+            };
+            Ok(Some(Arc::new(net)))
+        }
+        d => Err(PyValueError::new_err(format!("dynamics: unknown {d:?}; use model or simulator"))),
+    }
+}
+
+/// Sampling-based MPC over skills, one planning update at a time: `plan(scene,
+/// target)` plans from the scene's observed clay and returns the update (the best
+/// skill sequence, its decoded placements, predicted costs, per-iteration
+/// statistics, timing); the distributions carry over to the next call (warm
+/// start) until `reset()`. `scene.execute_skill(update["placements"][0])` carries
+/// out the first skill. Dynamics: the world model (`model`: a path, a
+/// `WorldModel`, or the embedded default) or the simulator itself
+/// (`dynamics="simulator"`, each candidate branches the scene).
+#[pyclass(module = "dexwm_py")]
+pub struct Planner {
+    config: plan::PlannerConfig,
+    model: Option<Arc<DpiNet>>,
+    warm: Option<plan::WarmStart>,
+    updates: u64,
+}
+
+#[pymethods]
+impl Planner {
+    #[new]
+    #[pyo3(signature = (*, model = None, dynamics = "model", preset = "quick", config = None, samples = None, iterations = None, optimizer = None, seed = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        model: Option<&Bound<'_, PyAny>>,
+        dynamics: &str,
+        preset: &str,
+        config: Option<&Bound<'_, PyAny>>,
+        samples: Option<usize>,
+        iterations: Option<usize>,
+        optimizer: Option<&str>,
+        seed: Option<u64>,
+    ) -> PyResult<Self> {
+        let config = planner_config(py, preset, config, samples, iterations, optimizer, seed)?;
+        Ok(Self { config, model: dynamics_model(model, dynamics)?, warm: None, updates: 0 })
+    }
+
+    /// The planner's settings as a dict (accepted back as `config`).
+    #[getter]
+    fn config(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        let v = serde_json::to_value(&self.config).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        crate::convert::from_json(py, &v)
+    }
+
+    /// Planning updates made since the last reset.
+    #[getter]
+    fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// Forgets the warm start and restarts the update count (and so the random streams).
+    fn reset(&mut self) {
+        self.warm = None;
+        self.updates = 0;
+    }
+
+    /// One planning update toward `target` `(N, 3)` (N: the scene's object
+    /// particles) from `scene` as observed now. Runs on dexwm_py's thread pool
+    /// with the GIL released. Returns a dict: `choices`, `placements`, `cost`,
+    /// `current_cost`, `iterations`, `timing`, `seconds`.
+    fn plan(
+        &mut self,
+        py: Python<'_>,
+        scene: &crate::sim::ReshapingScene,
+        target: &Bound<'_, PyAny>,
+    ) -> PyResult<Py<PyAny>> {
+        let scene = scene.scene();
+        let target = points(target, "target", Some(scene.setup().config().n_object))?;
+        let (config, warm, update) = (&self.config, self.warm.as_ref(), self.updates);
+        let model = self.model.as_deref();
+        let (result, next) = crate::threads::run(py, || match model {
+            Some(net) => {
+                let predictor = plan::ModelPredictor::new(scene.setup(), net, scene.object_particles());
+                plan::plan_update(config, &predictor, &target, warm, update)
+            }
+            None => plan::plan_update(config, &plan::SimPredictor::new(scene), &target, warm, update),
+        })?
+        .map_err(closed_loop_err)?;
+        self.warm = Some(next);
+        self.updates += 1;
+        let v = serde_json::to_value(&result).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        crate::convert::from_json(py, &v)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Planner(samples={}, horizon={}, iterations={}, dynamics={:?})",
+            self.config.samples,
+            self.config.horizon,
+            self.config.iterations,
+            if self.model.is_some() { "model" } else { "simulator" }
+        )
+    }
 }
 
 /// Chamfer distance of `a` `(N, 3)` and `b` `(M, 3)`: mean nearest distance both ways, summed.

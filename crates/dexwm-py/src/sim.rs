@@ -1,13 +1,18 @@
-//! dexwm-sim from Python: `collect`, exactly as `dexwm collect`.
+//! dexwm-sim from Python: `collect` (exactly as `dexwm collect`), and the
+//! `ReshapingScene` and `PushingScene` to step by hand.
 
-use crate::convert::to_json;
+use crate::convert::{points_array, to_json};
+use crate::errors::sim_err;
+use numpy::IntoPyArray;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(collect, m)?)?;
+    m.add_class::<ReshapingScene>()?;
+    m.add_class::<PushingScene>()?;
     Ok(())
 }
 
@@ -29,25 +34,321 @@ fn collect(
     config: Option<Bound<'_, PyAny>>,
     resume: bool,
 ) -> PyResult<usize> {
-    let hand = if let Ok(h) = hand.cast::<crate::kin::Hand>() {
-        h.get().inner().clone()
-    } else {
-        let name: String =
-            hand.extract().map_err(|_| PyValueError::new_err("hand: expected a built-in hand name or a Hand"))?;
-        dexwm_kin::builtin_hand(&name).map_err(crate::errors::kin_err)?
-    };
+    let hand = hand_arg(hand)?;
     let task = task.parse::<dexwm_data::Task>().map_err(PyValueError::new_err)?;
-    let config: dexwm_sim::CollectConfig = match config {
-        Some(c) => {
-            serde_json::from_value(to_json(py, &c)?).map_err(|e| PyValueError::new_err(format!("config: {e}")))?
-        }
-        None => dexwm_sim::CollectConfig::default(),
-    };
+    let config: dexwm_sim::CollectConfig = config_arg(py, config.as_ref(), "config")?;
     let config = config.with_steps(steps);
-    let stop = AtomicBool::new(false);
-    let report = crate::threads::run(py, || {
-        dexwm_sim::collect_file(&hand, task, &config, seed, episodes, &out, resume, &stop, &|_| {}, &|_| {})
+    // Ctrl-C stops after the episode in flight; the file keeps every finished episode.
+    let report = crate::threads::run_stoppable(py, |stop| {
+        dexwm_sim::collect_file(&hand, task, &config, seed, episodes, &out, resume, stop, &|_| {}, &|_| {})
     })?
-    .map_err(crate::errors::sim_err)?;
+    .map_err(sim_err)?;
     Ok(report.written)
+}
+
+/// A built-in hand name or a `Hand`, as the Rust hand.
+pub fn hand_arg(hand: &Bound<'_, PyAny>) -> PyResult<dexwm_kin::Hand> {
+    if let Ok(h) = hand.cast::<crate::kin::Hand>() {
+        return Ok(h.get().inner().clone());
+    }
+    let name: String =
+        hand.extract().map_err(|_| PyValueError::new_err("hand: expected a built-in hand name or a Hand"))?;
+    dexwm_kin::builtin_hand(&name).map_err(crate::errors::kin_err)
+}
+
+/// A config table (or any serde value) from a dict, with its name in errors.
+fn from_dict<T: serde::de::DeserializeOwned>(py: Python<'_>, value: &Bound<'_, PyAny>, what: &str) -> PyResult<T> {
+    serde_json::from_value(to_json(py, value)?).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
+}
+
+/// A config table from a dict; `None`: the defaults.
+fn config_arg<T: serde::de::DeserializeOwned + Default>(
+    py: Python<'_>,
+    config: Option<&Bound<'_, PyAny>>,
+    what: &str,
+) -> PyResult<T> {
+    config.map_or_else(|| Ok(T::default()), |c| from_dict(py, c, what))
+}
+
+/// A joint target from Python, checked (length, finite), clamped into the joint
+/// limits and lifted above the table as the collectors do.
+fn joint_target(hand: &dexwm_kin::Hand, q: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    let q: Vec<f64> = if let Ok(a) = q.extract::<numpy::PyReadonlyArray1<'_, f64>>() {
+        a.as_array().to_vec()
+    } else {
+        q.extract().map_err(|_| {
+            pyo3::exceptions::PyTypeError::new_err(format!("q: expected a float array of shape ({},)", hand.dof()))
+        })?
+    };
+    hand.check_q(&q, "q").map_err(crate::errors::kin_err)?;
+    Ok(hand.clamp(&q))
+}
+
+/// The default start of a scene: the rest pose raised 0.2 m (clear of the object).
+fn raised_rest(hand: &dexwm_kin::Hand) -> Vec<f64> {
+    let mut q = hand.rest_q();
+    if let Some(iz) = hand.q_index("mount_z") {
+        q[iz] += 0.2;
+    }
+    q
+}
+
+type Reshaping<'a> = dexwm_sim::ReshapingScene<'a>;
+self_cell::self_cell!(
+    /// A reshaping scene together with the setup it borrows.
+    struct ReshapingCell {
+        owner: Arc<dexwm_sim::ReshapingSetup>,
+        #[covariant]
+        dependent: Reshaping,
+    }
+);
+
+/// A Plasticine Reshaping scene (MLS-MPM clay on a table, the hand as a moving
+/// collider): step it with joint targets and read the particles. `config` is the
+/// `reshaping` table of `dexwm collect --config`; `q` the hand's start (default: the
+/// rest pose 0.2 m up). `copy()` branches the simulation.
+#[pyclass(module = "dexwm_py")]
+pub struct ReshapingScene {
+    cell: ReshapingCell,
+}
+
+impl ReshapingScene {
+    /// The Rust scene.
+    pub fn scene(&self) -> &dexwm_sim::ReshapingScene<'_> {
+        self.cell.borrow_dependent()
+    }
+
+    /// The Rust scene, mutable.
+    pub fn with_scene_mut<R>(&mut self, f: impl FnOnce(&mut dexwm_sim::ReshapingScene<'_>) -> R) -> R {
+        self.cell.with_dependent_mut(|_, s| f(s))
+    }
+}
+
+#[pymethods]
+impl ReshapingScene {
+    #[new]
+    #[pyo3(signature = (hand = None, *, q = None, config = None))]
+    fn new(
+        py: Python<'_>,
+        hand: Option<&Bound<'_, PyAny>>,
+        q: Option<&Bound<'_, PyAny>>,
+        config: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let hand = match hand {
+            Some(h) => hand_arg(h)?,
+            None => dexwm_kin::builtin_hand("ability").map_err(crate::errors::kin_err)?,
+        };
+        let config: dexwm_sim::ReshapingConfig = config_arg(py, config, "config")?;
+        let q = match q {
+            Some(q) => joint_target(&hand, q)?,
+            None => raised_rest(&hand),
+        };
+        let setup = py.detach(|| dexwm_sim::ReshapingSetup::new(&hand, config)).map_err(sim_err)?;
+        let cell = ReshapingCell::try_new(Arc::new(setup), |s| s.scene(&q)).map_err(sim_err)?;
+        Ok(Self { cell })
+    }
+
+    /// The hand's configuration, `(dof,)` float64.
+    #[getter]
+    fn q<'py>(&self, py: Python<'py>) -> Py<PyAny> {
+        self.scene().q().to_vec().into_pyarray(py).into_any().unbind()
+    }
+
+    /// The hand's name.
+    #[getter]
+    fn hand(&self) -> String {
+        self.scene().setup().hand().name().to_string()
+    }
+
+    /// MPM substeps run so far.
+    #[getter]
+    fn substeps(&self) -> u64 {
+        self.scene().substeps()
+    }
+
+    /// One model step: the hand moves linearly to the joint target `q` (clamped into
+    /// the limits and lifted above the table). Returns the target it used. Refused
+    /// (SimulationError) where the hand would move more than the MPM grid allows.
+    fn step<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let mut target = joint_target(self.scene().setup().hand(), q)?;
+        self.scene().setup().clamp_above_table(&mut target);
+        py.detach(|| self.with_scene_mut(|s| s.step_to(&target))).map_err(sim_err)?;
+        Ok(target.into_pyarray(py).into_any().unbind())
+    }
+
+    /// Runs `steps` model steps with the hand still.
+    #[pyo3(signature = (steps = 1))]
+    fn settle(&mut self, py: Python<'_>, steps: usize) -> PyResult<()> {
+        py.detach(|| self.with_scene_mut(|s| s.settle(steps))).map_err(sim_err)
+    }
+
+    /// Moves the hand to `q` without simulating the clay (refused where it would overlap the clay).
+    fn place_hand(&mut self, q: &Bound<'_, PyAny>) -> PyResult<()> {
+        let target = joint_target(self.scene().setup().hand(), q)?;
+        self.with_scene_mut(|s| s.place_hand(&target)).map_err(sim_err)
+    }
+
+    /// Carries out one skill placement (a dict as in `Planner.plan(...)["placements"]`)
+    /// next to the clay as observed now, over `steps` model steps (default: the
+    /// planner's 8). Returns the lift the placement needed, or None where the hand
+    /// could not be placed.
+    #[pyo3(signature = (placement, steps = 8))]
+    fn execute_skill(&mut self, py: Python<'_>, placement: &Bound<'_, PyAny>, steps: usize) -> PyResult<Option<f64>> {
+        let placement: dexwm_sim::SkillPlacement = from_dict(py, placement, "placement")?;
+        py.detach(|| {
+            self.with_scene_mut(|s| -> dexwm_plan::Result<Option<f64>> {
+                let observed = s.object_particles();
+                let plan =
+                    dexwm_sim::place_skill(s.setup(), &dexwm_sim::Obstacle::Cloud(&observed), &placement, steps)?;
+                dexwm_plan::execute_skill(s, &plan, &mut |_, _| Ok(()))
+            })
+        })
+        .map_err(crate::plan::closed_loop_err)
+    }
+
+    /// The tracked object particles `(N, 3)` float32 (the model's and the planner's view).
+    fn object_particles<'py>(&self, py: Python<'py>) -> PyResult<Py<PyAny>> {
+        points_array(py, self.scene().object_particles())
+    }
+
+    /// Every clay particle `(M, 3)` float32.
+    fn clay_particles<'py>(&self, py: Python<'py>) -> PyResult<Py<PyAny>> {
+        points_array(py, self.scene().clay_world())
+    }
+
+    /// The hand's particles `(Nh, 3)` float32 at its configuration.
+    fn hand_particles<'py>(&self, py: Python<'py>) -> PyResult<Py<PyAny>> {
+        points_array(py, self.scene().hand_particles().map_err(sim_err)?)
+    }
+
+    /// An independent copy of the scene (the simulation branches).
+    fn copy(&self) -> PyResult<Self> {
+        let cell = ReshapingCell::try_new(Arc::clone(self.cell.borrow_owner()), |s| self.scene().with_setup(s))
+            .map_err(sim_err)?;
+        Ok(Self { cell })
+    }
+
+    fn __copy__(&self) -> PyResult<Self> {
+        self.copy()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("ReshapingScene(hand={:?}, substeps={})", self.hand(), self.scene().substeps())
+    }
+}
+
+type Pushing<'a> = dexwm_sim::PushingScene<'a>;
+self_cell::self_cell!(
+    /// A pushing scene together with the setup it borrows.
+    struct PushingCell {
+        owner: dexwm_sim::PushingSetup,
+        #[covariant]
+        dependent: Pushing,
+    }
+);
+
+/// An Object Pushing scene (rapier: a box on a table, the hand's links as kinematic
+/// bodies). `config` is the `pushing` table of `dexwm collect --config`; the box
+/// starts at rest at `box_xy` with `box_yaw`; `q` is the hand's start (default: the
+/// rest pose 0.2 m up).
+#[pyclass(module = "dexwm_py")]
+pub struct PushingScene {
+    cell: PushingCell,
+}
+
+impl PushingScene {
+    fn scene(&self) -> &dexwm_sim::PushingScene<'_> {
+        self.cell.borrow_dependent()
+    }
+
+    fn setup(&self) -> &dexwm_sim::PushingSetup {
+        self.cell.borrow_owner()
+    }
+}
+
+#[pymethods]
+impl PushingScene {
+    #[new]
+    #[pyo3(signature = (hand = None, *, q = None, box_xy = (0.0, 0.0), box_yaw = 0.0, config = None))]
+    fn new(
+        py: Python<'_>,
+        hand: Option<&Bound<'_, PyAny>>,
+        q: Option<&Bound<'_, PyAny>>,
+        box_xy: (f64, f64),
+        box_yaw: f64,
+        config: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let hand = match hand {
+            Some(h) => hand_arg(h)?,
+            None => dexwm_kin::builtin_hand("ability").map_err(crate::errors::kin_err)?,
+        };
+        if !(box_xy.0.is_finite() && box_xy.1.is_finite() && box_yaw.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "box_xy, box_yaw: expected finite numbers, got {box_xy:?}, {box_yaw}"
+            )));
+        }
+        let config: dexwm_sim::PushingConfig = config_arg(py, config, "config")?;
+        let mut q = match q {
+            Some(q) => joint_target(&hand, q)?,
+            None => raised_rest(&hand),
+        };
+        let setup = dexwm_sim::PushingSetup::new(&hand, config).map_err(sim_err)?;
+        setup.clamp_above_table(&mut q, &mut hand.scratch());
+        let cell = PushingCell::try_new(setup, |s| s.scene(&q, [box_xy.0, box_xy.1], box_yaw)).map_err(sim_err)?;
+        Ok(Self { cell })
+    }
+
+    /// The hand's configuration, `(dof,)` float64.
+    #[getter]
+    fn q<'py>(&self, py: Python<'py>) -> Py<PyAny> {
+        self.scene().q().to_vec().into_pyarray(py).into_any().unbind()
+    }
+
+    /// The hand's name.
+    #[getter]
+    fn hand(&self) -> String {
+        self.setup().hand().name().to_string()
+    }
+
+    /// Physics frames run so far.
+    #[getter]
+    fn frames(&self) -> u64 {
+        self.scene().frames()
+    }
+
+    /// One model step: the hand moves linearly to the joint target `q` (clamped into
+    /// the limits and lifted above the table) over the config's frames per step.
+    /// Returns the target it used.
+    fn step<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
+        let mut target = joint_target(self.setup().hand(), q)?;
+        self.setup().clamp_above_table(&mut target, &mut self.setup().hand().scratch());
+        py.detach(|| self.cell.with_dependent_mut(|_, s| s.step_to(&target)));
+        Ok(target.into_pyarray(py).into_any().unbind())
+    }
+
+    /// The box pose `[x, y, z, qx, qy, qz, qw]` float32.
+    #[getter]
+    fn box_pose<'py>(&self, py: Python<'py>) -> Py<PyAny> {
+        self.scene().box_pose().to_vec().into_pyarray(py).into_any().unbind()
+    }
+
+    /// The box's linear and angular speed (m/s, rad/s).
+    #[getter]
+    fn box_speed(&self) -> (f32, f32) {
+        self.scene().box_speed()
+    }
+
+    /// The object particles `(N, 3)` float32: the box's surface points moved with it.
+    fn object_particles<'py>(&self, py: Python<'py>) -> PyResult<Py<PyAny>> {
+        points_array(py, self.scene().object_particles())
+    }
+
+    /// The hand's particles `(Nh, 3)` float32 at its configuration.
+    fn hand_particles<'py>(&self, py: Python<'py>) -> PyResult<Py<PyAny>> {
+        points_array(py, self.scene().hand_particles())
+    }
+
+    fn __repr__(&self) -> String {
+        format!("PushingScene(hand={:?}, frames={})", self.hand(), self.scene().frames())
+    }
 }

@@ -5,8 +5,9 @@
 
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 static THREADS: AtomicUsize = AtomicUsize::new(0);
 static POOL: Mutex<Option<(u32, usize, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
@@ -36,6 +37,37 @@ fn pool() -> PyResult<Arc<rayon::ThreadPool>> {
 pub fn run<R: Send>(py: Python<'_>, f: impl FnOnce() -> R + Send) -> PyResult<R> {
     let pool = pool()?;
     Ok(py.detach(|| pool.install(f)))
+}
+
+/// Runs `f` on dexwm_py's pool with the GIL released, looking for Ctrl-C (any
+/// pending Python signal) every 50 ms. A signal sets the flag `f` watches; the
+/// call waits for `f` to wind down (a collector finishes its episode in flight,
+/// a planner its update) and then raises the signal's exception.
+pub fn run_stoppable<R: Send>(py: Python<'_>, f: impl FnOnce(&AtomicBool) -> R + Send) -> PyResult<R> {
+    let pool = pool()?;
+    let (stop, done) = (AtomicBool::new(false), AtomicBool::new(false));
+    let caller = std::thread::current();
+    std::thread::scope(|scope| {
+        let (stop, done, caller) = (&stop, &done, &caller);
+        let worker = scope.spawn(move || {
+            let r = pool.install(|| f(stop));
+            done.store(true, Ordering::SeqCst);
+            caller.unpark();
+            r
+        });
+        let mut interrupted: Option<PyErr> = None;
+        while !done.load(Ordering::SeqCst) {
+            py.detach(|| std::thread::park_timeout(Duration::from_millis(50)));
+            if interrupted.is_none()
+                && let Err(e) = py.check_signals()
+            {
+                stop.store(true, Ordering::SeqCst);
+                interrupted = Some(e);
+            }
+        }
+        let r = worker.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        interrupted.map_or(Ok(r), Err)
+    })
 }
 
 /// Sets the number of threads of dexwm_py's parallel calls (0: one per core).

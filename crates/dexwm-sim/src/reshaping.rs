@@ -277,6 +277,33 @@ impl<'a> ReshapingScene<'a> {
         self.setup
     }
 
+    /// The same state on `setup`, which must be this scene's setup or one equal to it
+    /// (same hand and config): for owners that keep the setup behind a pointer.
+    pub fn with_setup<'b>(&self, setup: &'b ReshapingSetup) -> Result<ReshapingScene<'b>> {
+        let same = std::ptr::eq(self.setup, setup)
+            || (setup.hand.name() == self.setup.hand.name()
+                && setup.config == self.setup.config
+                && setup.hand_particles.len() == self.setup.hand_particles.len());
+        if !same {
+            return Err(SimError::Config {
+                what: "with_setup".into(),
+                reason: format!(
+                    "a scene of {:?} cannot move to a setup of {:?} with another config",
+                    self.setup.hand.name(),
+                    setup.hand.name()
+                ),
+            });
+        }
+        Ok(ReshapingScene {
+            setup,
+            mpm: self.mpm.clone(),
+            clay: self.clay.clone(),
+            tracked: self.tracked.clone(),
+            q: self.q.clone(),
+            substeps: self.substeps,
+        })
+    }
+
     /// The hand's configuration.
     pub fn q(&self) -> &[f64] {
         &self.q

@@ -188,3 +188,20 @@ fn every_builtin_hand_collects_reshaping_episodes() {
         }
     }
 }
+
+#[test]
+fn a_scene_moved_to_an_equal_setup_continues_identically_and_other_setups_are_refused() {
+    let hand = builtin_hand("ability").unwrap();
+    let setup = ReshapingSetup::new(&hand, small()).unwrap();
+    let twin = ReshapingSetup::new(&hand, small()).unwrap();
+    let mut scene = setup.scene(&above_clay(&hand, setup.config(), 0.005)).unwrap();
+    scene.settle(1).unwrap();
+    let mut moved = scene.with_setup(&twin).unwrap();
+    press_and_lift(&mut scene, &hand, 0.01, 3);
+    press_and_lift(&mut moved, &hand, 0.01, 3);
+    assert_eq!(scene.clay_world(), moved.clay_world());
+    assert_eq!(scene.substeps(), moved.substeps());
+    let other = ReshapingSetup::new(&hand, ReshapingConfig { block_size: [0.05, 0.04, 0.03], ..small() }).unwrap();
+    let err = scene.with_setup(&other).err().expect("another config is refused").to_string();
+    assert!(err.contains("another config"), "{err}");
+}

@@ -1,0 +1,192 @@
+"""Scenes, the planner and pickling from Python: the simulators stepped by hand,
+one planning update at a time, and the objects a Ray or multiprocessing user
+would send to a worker."""
+
+from __future__ import annotations
+
+import _thread
+import pickle
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dexwm_py
+
+# A small, fast clay block (as the training test's data).
+SMALL_CLAY = {"block_size": [0.04, 0.04, 0.03], "substeps_per_step": 30, "n_object": 100, "n_hand": 50}
+
+
+def lowered(hand: dexwm_py.Hand, q: np.ndarray, lowest: float) -> np.ndarray:
+    """`q` with the mount moved down so that the hand's lowest particle is at `lowest`."""
+    ps = hand.sample_particles(50)
+    q = q.copy()
+    q[hand.joint_names.index("mount_z")] -= hand.particles(ps, q)[:, 2].min() - lowest
+    return q
+
+
+def test_a_hand_sweeping_into_the_box_pushes_it_and_one_passing_above_does_not() -> None:
+    hand = dexwm_py.Hand("ability")
+    ix = hand.joint_names.index("mount_x")
+    results = {}
+    for name, lowest in [("into", 0.03), ("above", 0.13)]:
+        q = lowered(hand, hand.rest_q(), lowest)
+        scene = dexwm_py.PushingScene(hand, q=q, box_xy=(0.3, 0.0))
+        start = scene.box_pose.copy()
+        for _ in range(12):
+            q[ix] += 0.02
+            used = scene.step(q)
+            np.testing.assert_allclose(used, scene.q)
+        results[name] = scene.box_pose - start
+        assert scene.frames > 0
+        # The object particles move with the box pose.
+        pts = scene.object_particles()
+        assert pts.shape == (100, 3) and pts.dtype == np.float32
+        np.testing.assert_allclose(pts.mean(axis=0)[:2], scene.box_pose[:2], atol=1e-3)
+    assert results["into"][0] > 0.02, results
+    assert abs(results["above"][0]) < 1e-3, results
+
+
+def test_pushing_scene_refuses_bad_inputs() -> None:
+    scene = dexwm_py.PushingScene("ability")
+    with pytest.raises(ValueError, match=r"q has 3 values, expected 10"):
+        scene.step([0.0, 0.0, 0.0])
+    q = scene.q
+    q[4] = np.nan
+    with pytest.raises(dexwm_py.KinematicsError, match="index_q1"):
+        scene.step(q)
+    with pytest.raises(ValueError, match="finite"):
+        dexwm_py.PushingScene("ability", box_xy=(np.nan, 0.0))
+    with pytest.raises(ValueError, match="unknown field"):
+        dexwm_py.PushingScene("ability", config={"box_colour": 1})
+    with pytest.raises(dexwm_py.KinematicsError, match="unknown hand"):
+        dexwm_py.PushingScene("gripper")
+
+
+def test_reshaping_scene_steps_clamps_and_branches() -> None:
+    hand = dexwm_py.Hand("ability")
+    scene = dexwm_py.ReshapingScene(hand, config=SMALL_CLAY)
+    assert scene.object_particles().shape == (100, 3)
+    assert scene.hand_particles().shape == (50, 3)
+    assert len(scene.clay_particles()) >= 100
+    scene.settle(1)
+    # Out-of-limit joints are clamped into the limits.
+    q = scene.q
+    assert scene.q[4] == hand.lower[4]
+    q[4] = -100.0
+    used = scene.step(q)
+    assert used[4] == hand.lower[4]
+    # A palm press placed over the block; a branch taken before it stays as it was.
+    before = scene.copy()
+    start = scene.object_particles()
+    press = {"skill": "palm_press", "yaw0": 0.0, "yaw": 0.0, "close": 0.5, "depth": 0.015, "offset": [0.0, 0.0], "clearance": 0.002}
+    assert scene.execute_skill(press) is not None
+    after = scene.object_particles()
+    # Pressed: lower on average and wider.
+    assert after[:, 2].mean() < start[:, 2].mean() - 0.002, (after[:, 2].mean(), start[:, 2].mean())
+    assert np.ptp(after[:, 0]) > np.ptp(start[:, 0]) + 0.002
+    np.testing.assert_array_equal(before.object_particles(), start)
+    assert before.substeps < scene.substeps
+    iz = hand.joint_names.index("mount_z")
+    # A jump the MPM grid cannot follow is refused, and the scene is unchanged.
+    far = scene.q
+    far[iz] += 1.0
+    with pytest.raises(dexwm_py.SimulationError, match="per substep"):
+        scene.step(far)
+    np.testing.assert_array_equal(scene.object_particles(), after)
+
+
+def test_one_planning_update_from_python_matches_the_cost_functions_and_carries_over() -> None:
+    scene = dexwm_py.ReshapingScene("ability")
+    scene.settle(1)
+    target = dexwm_py.letter_target("X")
+    planner = dexwm_py.Planner(samples=8, iterations=2, seed=3)
+    update = planner.plan(scene, target)
+    obj = scene.object_particles()
+    current = dexwm_py.chamfer(obj, target) + dexwm_py.emd(obj, target)[0]
+    assert update["current_cost"] == pytest.approx(current, rel=1e-5)
+    assert len(update["iterations"]) == 2 and update["iterations"][0]["feasible"] > 0
+    assert update["cost"] <= update["iterations"][0]["best"] + 1e-12
+    assert planner.updates == 1
+    # The same seed gives the same plan; the second update starts warm (a new random stream).
+    again = dexwm_py.Planner(samples=8, iterations=2, seed=3).plan(scene, target)
+    assert again["choices"] == update["choices"]
+    second = planner.plan(scene, target)
+    assert second["choices"] != update["choices"] or second["cost"] <= update["cost"]
+    planner.reset()
+    assert planner.updates == 0 and planner.plan(scene, target)["choices"] == update["choices"]
+    # Carrying out the planned skill changes the clay.
+    lift = scene.execute_skill(update["placements"][0])
+    assert lift is not None and lift >= 0.0
+    assert np.abs(scene.object_particles() - obj).max() > 1e-3
+    # Settings come back as a dict that configures an equal planner.
+    assert dexwm_py.Planner(config=planner.config).config == planner.config
+
+
+def test_planner_refuses_bad_settings_and_targets() -> None:
+    with pytest.raises(ValueError, match="unknown field"):
+        dexwm_py.Planner(config={"sample": 3})
+    with pytest.raises(ValueError, match="preset"):
+        dexwm_py.Planner(preset="slow")
+    with pytest.raises(ValueError, match="dynamics"):
+        dexwm_py.Planner(dynamics="oracle")
+    with pytest.raises(FileNotFoundError):
+        dexwm_py.Planner(model="/no/such/model.safetensors")
+    planner = dexwm_py.Planner(samples=2, iterations=1)
+    scene = dexwm_py.ReshapingScene("ability")
+    with pytest.raises(ValueError, match=r"target: expected shape \(300, 3\)"):
+        planner.plan(scene, np.zeros((10, 3), np.float32))
+    with pytest.raises(ValueError, match="placement"):
+        scene.execute_skill({"skill": "wave"})
+
+
+def test_hands_models_and_particle_sets_pickle(tmp_path: Path) -> None:
+    hand = dexwm_py.Hand("leap")
+    ps = hand.sample_particles(64)
+    q = hand.rest_q()
+    again = pickle.loads(pickle.dumps(hand))
+    ps2 = pickle.loads(pickle.dumps(ps))
+    np.testing.assert_array_equal(again.particles(ps2, q), hand.particles(ps, q))
+    # A URDF hand pickles as its absolute paths.
+    urdf = tmp_path / "two.urdf"
+    urdf.write_text(
+        """<robot name="two"><link name="base"><visual><geometry><box size="0.02 0.02 0.02"/></geometry></visual></link>
+        <link name="tip"><visual><geometry><sphere radius="0.01"/></geometry></visual></link>
+        <joint name="j" type="revolute"><parent link="base"/><child link="tip"/><origin xyz="0 0 0.05"/>
+        <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"""
+    )
+    u = dexwm_py.Hand(urdf=urdf)
+    u2 = pickle.loads(pickle.dumps(u))
+    np.testing.assert_array_equal(u2.link_poses(u.rest_q()), u.link_poses(u.rest_q()))
+    # Models pickle as their safetensors bytes.
+    model = dexwm_py.WorldModel(Path(__file__).resolve().parents[2] / "models" / "reshaping.safetensors")
+    m2 = pickle.loads(pickle.dumps(model))
+    rng = np.random.default_rng(0)
+    obj, hp = rng.normal(0, 0.02, (60, 3)).astype(np.float32), rng.normal(0, 0.02, (30, 3)).astype(np.float32)
+    act = rng.normal(0, 0.002, (30, 3)).astype(np.float32)
+    np.testing.assert_array_equal(m2.step(obj, hp, act), model.step(obj, hp, act))
+    with pytest.raises(ValueError, match="either"):
+        dexwm_py.Hand()
+    with pytest.raises(ValueError, match="either"):
+        dexwm_py.WorldModel()
+    with pytest.raises(dexwm_py.ModelError, match="safetensors"):
+        dexwm_py.WorldModel(data=b"not a model")
+    with pytest.raises(ValueError, match="match links"):
+        dexwm_py.ParticleSet([0, 1], [[0.0, 0.0, 0.0]])
+
+
+def test_ctrl_c_stops_a_long_collection_and_keeps_the_finished_episodes(tmp_path: Path) -> None:
+    out = tmp_path / "long.mcap"
+    config = {"reshaping": SMALL_CLAY, "reshape_sampler": {"steps": 4}}
+    timer = threading.Timer(3.0, _thread.interrupt_main)
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            dexwm_py.collect("ability", "reshaping", 10_000, out, config=config)
+    finally:
+        timer.cancel()
+    ds = dexwm_py.Dataset(out)
+    assert 0 < len(ds) < 10_000
+    assert ds.recovery is None
+    assert ds.episode(len(ds) - 1)["object"].shape[1:] == (100, 3)
