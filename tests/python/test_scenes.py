@@ -190,3 +190,48 @@ def test_ctrl_c_stops_a_long_collection_and_keeps_the_finished_episodes(tmp_path
     assert 0 < len(ds) < 10_000
     assert ds.recovery is None
     assert ds.episode(len(ds) - 1)["object"].shape[1:] == (100, 3)
+
+
+def test_skill_targets_follow_the_primitive() -> None:
+    hand = dexwm_py.Hand("ability")
+    q0 = hand.rest_q()
+    names = hand.joint_names
+    press = hand.skill_targets(q0, "palm_press", depth=0.02, yaw=0.3, steps=4)
+    assert press.shape == (4, hand.dof)
+    iz, iyaw = names.index("mount_z"), names.index("mount_yaw")
+    np.testing.assert_allclose(press[:, iz], q0[iz] - 0.02 * np.arange(1, 5) / 4)
+    np.testing.assert_allclose(press[-1, iyaw], q0[iyaw] + 0.3)
+    pinch = hand.skill_targets(q0, "fingers_pinch", close=1.0)
+    moved = {names[i] for i in np.flatnonzero(np.abs(pinch[-1] - q0) > 1e-9)}
+    assert "index_q1" in moved and any(n.startswith("thumb") for n in moved), moved
+    assert not moved & {"ring_q1", "pinky_q1", "mount_z"}, moved
+    assert np.all(pinch >= hand.lower) and np.all(pinch <= hand.upper)
+    with pytest.raises(ValueError, match="skill: unknown"):
+        hand.skill_targets(q0, "wave")
+    with pytest.raises(dexwm_py.KinematicsError, match="finite"):
+        hand.skill_targets(q0, "palm_press", depth=float("nan"))
+
+
+def test_a_pushing_planner_moves_the_box_toward_a_target_pose() -> None:
+    scene = dexwm_py.PushingScene("ability")
+    target = scene.target_at(0.3, (0.06, -0.02))
+    assert target.shape == (100, 3)
+    (xy, yaw) = scene.fitted_box_pose()
+    assert abs(xy[0]) < 1e-4 and abs(yaw) < 1e-4
+    start = dexwm_py.chamfer(scene.object_particles(), target) + dexwm_py.emd(scene.object_particles(), target)[0]
+    planner = dexwm_py.Planner(task="pushing", dynamics="simulator", samples=16, iterations=3, seed=1)
+    assert planner.task == "pushing"
+    update = planner.plan(scene, target)
+    assert update["current_cost"] == pytest.approx(start, rel=1e-5)
+    assert update["cost"] < update["current_cost"]
+    scene.execute_push(update["placements"][0])
+    end = dexwm_py.chamfer(scene.object_particles(), target) + dexwm_py.emd(scene.object_particles(), target)[0]
+    assert end < 0.8 * start, (start, end)
+    # The embedded pushing model plans too; the wrong scene type is refused.
+    assert dexwm_py.Planner(task="pushing", samples=4, iterations=1).plan(scene, target)["cost"] > 0
+    with pytest.raises(TypeError, match="PushingScene"):
+        planner.plan(dexwm_py.ReshapingScene("ability"), target)
+    with pytest.raises(ValueError, match="placement"):
+        scene.execute_push({"direction": 0.0})
+    with pytest.raises(ValueError, match="unknown task|pushing"):
+        dexwm_py.Planner(task="stacking")

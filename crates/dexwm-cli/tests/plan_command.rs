@@ -41,6 +41,36 @@ fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
 }
 
 #[test]
+fn pushing_toward_a_target_pose_on_the_default_pushing_model_lowers_the_cost() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("push");
+    let o = dexwm(&[
+        "plan",
+        "--task",
+        "pushing",
+        "--target-yaw",
+        "0.3",
+        "--target-xy",
+        "0.06,-0.02",
+        "--max-skills",
+        "2",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (start, end) = (summary["start"]["total"].as_f64().unwrap(), summary["end"]["total"].as_f64().unwrap());
+    assert!(end < 0.8 * start, "CD+EMD {start} -> {end}: {}", text(&o));
+    assert_eq!(summary["task"], "pushing");
+    assert!((summary["target_pose"]["yaw"].as_f64().unwrap() - 0.3).abs() < 1e-4);
+    let r = DatasetReader::open(out.join("trajectory.mcap")).unwrap();
+    assert_eq!(r.episodes().len() as u64, summary["skills"].as_u64().unwrap());
+    assert_eq!(read_ply(out.join("final.ply")).unwrap().points.len(), 100);
+}
+
+#[test]
 fn plan_and_target_refuse_bad_input_with_a_message() {
     let dir = tempfile::tempdir().unwrap();
     let small = dir.path().join("small.ply");
@@ -50,7 +80,10 @@ fn plan_and_target_refuse_bad_input_with_a_message() {
         (vec!["plan", "--target", small.to_str().unwrap()], "50 points"),
         (vec!["plan", "--target", "nope.ply"], "nope.ply"),
         (vec!["plan", "--target", small.to_str().unwrap(), "--preset", "huge"], "unknown preset"),
-        (vec!["plan", "--target", small.to_str().unwrap(), "--task", "pushing"], "reshaping only"),
+        (vec!["plan", "--target", small.to_str().unwrap(), "--task", "pushing"], "50 points"),
+        (vec!["plan", "--task", "pushing", "--target-yaw", "0.3", "--target-xy", "1"], "two finite numbers"),
+        (vec!["plan", "--task", "reshaping", "--target-yaw", "0.3"], "--target PLY is required"),
+        (vec!["plan", "--task", "pushing"], "--target"),
         (vec!["target", "letter", "--letter", "Q", "--out", "q.ply"], "known letters"),
     ] {
         let o = dexwm(&args);

@@ -8,6 +8,7 @@ mod error;
 mod optimizer;
 mod planner;
 mod predictor;
+mod pushing;
 mod space;
 mod targets;
 
@@ -17,10 +18,16 @@ pub use closed_loop::{
     closed_loop,
 };
 pub use cost::{cd_emd_batch, chamfer, cost_matrix, emd};
-pub use default_model::{DEFAULT_RESHAPING_MODEL, default_reshaping_model};
+pub use default_model::{
+    DEFAULT_PUSHING_MODEL, DEFAULT_RESHAPING_MODEL, default_pushing_model, default_reshaping_model,
+};
 pub use error::{PlanError, Result};
 pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution, refit};
-pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update};
+pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update, plan_update_in};
 pub use predictor::{MAX_PLACEMENT_LIFT, ModelPredictor, ModelScratch, Predictor, SimPredictor, Timing, execute_skill};
-pub use space::{PARAMS_PER_SKILL, SkillChoice, SkillSpace, YAW0, wrap_unit};
+pub use pushing::{
+    BoxPose, PushDynamics, PushLoopReport, PushModelPredictor, PushModelScratch, PushSimPredictor, PushUpdateRecord,
+    fit_box_pose, push_closed_loop,
+};
+pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, wrap_unit};
 pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};

@@ -8,7 +8,7 @@ use crate::cost::{chamfer, emd};
 use crate::error::{PlanError, Result};
 use crate::optimizer::{Optimizer, SkillDistribution, refit};
 use crate::predictor::{Predictor, Timing};
-use crate::space::{PARAMS_PER_SKILL, SkillChoice, SkillSpace};
+use crate::space::{ActionSpace, PARAMS_PER_SKILL, SkillChoice, SkillSpace};
 use dexwm_sim::SkillPlacement;
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -32,7 +32,7 @@ pub struct PlannerConfig {
     /// Initial standard deviation of each normalised parameter
     /// (offset x, offset y, start yaw, rotation, amount).
     pub init_std: [f64; PARAMS_PER_SKILL],
-    /// The search space.
+    /// The search space of reshaping (pushing takes its [`crate::PushSpace`] separately).
     pub space: SkillSpace,
     /// Seed of the sampling; the same seed gives the same plans for any thread count.
     pub seed: u64,
@@ -112,11 +112,11 @@ pub struct IterationStats {
 
 /// The result of one planning update.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PlanUpdate {
+pub struct PlanUpdate<T = SkillPlacement> {
     /// The best skill sequence found.
     pub choices: Vec<SkillChoice>,
     /// The same, decoded.
-    pub placements: Vec<SkillPlacement>,
+    pub placements: Vec<T>,
     /// Its predicted cost J = CD + EMD against the target.
     pub cost: f64,
     /// Predicted cost of doing nothing (the current state against the target).
@@ -136,17 +136,30 @@ pub fn cost(prediction: &[[f32; 3]], target: &[[f32; 3]], warm: Option<&Assignme
     Ok((cd as f64 + e as f64, a))
 }
 
-/// One planning update toward `target` from the predictor's current state.
-/// `update` numbers the updates of a run (its own random stream), `warm` is
-/// the previous update's carry-over.
-pub fn plan_update<P: Predictor>(
+/// One planning update of reshaping toward `target` from the predictor's
+/// current state, in the config's [`SkillSpace`]. `update` numbers the
+/// updates of a run (its own random stream), `warm` is the previous update's carry-over.
+pub fn plan_update<P: Predictor<Placement = SkillPlacement>>(
     config: &PlannerConfig,
     predictor: &P,
     target: &[[f32; 3]],
     warm: Option<&WarmStart>,
     update: u64,
 ) -> Result<(PlanUpdate, WarmStart)> {
+    plan_update_in(config, &config.space, predictor, target, warm, update)
+}
+
+/// [`plan_update`] in any action space (`config.space` is not used).
+pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
+    config: &PlannerConfig,
+    space: &S,
+    predictor: &P,
+    target: &[[f32; 3]],
+    warm: Option<&WarmStart>,
+    update: u64,
+) -> Result<(PlanUpdate<S::Placement>, WarmStart)> {
     config.validate()?;
+    space.validate().map_err(PlanError::Config)?;
     if predictor.object().len() != target.len() {
         return Err(PlanError::Input(format!(
             "the target has {} points and the object {}; EMD needs equal sizes (resample the target)",
@@ -155,10 +168,10 @@ pub fn plan_update<P: Predictor>(
         )));
     }
     let started = Instant::now();
-    let (h, space) = (config.horizon, &config.space);
-    let fresh = || SkillDistribution::initial(space.skills.len(), config.init_std);
+    let h = config.horizon;
+    let fresh = || SkillDistribution::initial(space.skills(), config.init_std);
     let mut dists: Vec<SkillDistribution> = (0..h)
-        .map(|k| warm.and_then(|w| w.distributions.get(k)).filter(|d| d.probabilities.len() == space.skills.len()))
+        .map(|k| warm.and_then(|w| w.distributions.get(k)).filter(|d| d.probabilities.len() == space.skills()))
         .map(|d| d.cloned().unwrap_or_else(fresh))
         .collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
@@ -173,7 +186,7 @@ pub fn plan_update<P: Predictor>(
         let mut samples: Vec<Vec<SkillChoice>> =
             (0..config.samples).map(|_| dists.iter().map(|d| d.sample(&mut rng)).collect()).collect();
         if it == 0
-            && let Some(w) = warm.filter(|w| w.best.iter().all(|c| c.skill < space.skills.len()))
+            && let Some(w) = warm.filter(|w| w.best.iter().all(|c| c.skill < space.skills()))
         {
             // The previous plan's remainder competes, padded with fresh draws.
             for (k, c) in w.best.iter().take(h).enumerate() {
@@ -185,8 +198,8 @@ pub fn plan_update<P: Predictor>(
             .zip(assignments.par_iter())
             .map_init(P::Scratch::default, |scratch, (choices, warm_assignment)| {
                 let mut t = Timing::default();
-                let placements: Vec<SkillPlacement> = choices.iter().map(|c| space.decode(c)).collect();
-                let Some(prediction) = predictor.predict(&placements, space.steps, scratch, &mut t)? else {
+                let placements: Vec<S::Placement> = choices.iter().map(|c| space.decode(c)).collect();
+                let Some(prediction) = predictor.predict(&placements, space.steps(), scratch, &mut t)? else {
                     return Ok((f64::INFINITY, None, t));
                 };
                 let c0 = Instant::now();

@@ -46,6 +46,9 @@ pub trait Predictor: Sync {
     /// Per-thread buffers.
     type Scratch: Default + Send;
 
+    /// What one skill is (see [`crate::ActionSpace`]).
+    type Placement;
+
     /// The current object particles.
     fn object(&self) -> &[[f32; 3]];
 
@@ -53,7 +56,7 @@ pub trait Predictor: Sync {
     /// `steps` model steps); `None` where a skill cannot be carried out.
     fn predict(
         &self,
-        skills: &[SkillPlacement],
+        skills: &[Self::Placement],
         steps: usize,
         scratch: &mut Self::Scratch,
         timing: &mut Timing,
@@ -84,6 +87,7 @@ pub struct ModelScratch {
 
 impl Predictor for ModelPredictor<'_> {
     type Scratch = ModelScratch;
+    type Placement = SkillPlacement;
 
     fn object(&self) -> &[[f32; 3]] {
         &self.object
@@ -139,6 +143,7 @@ impl<'s, 'a> SimPredictor<'s, 'a> {
 
 impl Predictor for SimPredictor<'_, '_> {
     type Scratch = ();
+    type Placement = SkillPlacement;
 
     fn object(&self) -> &[[f32; 3]] {
         &self.object

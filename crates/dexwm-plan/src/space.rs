@@ -1,9 +1,10 @@
-//! The planner's search space: a candidate is a sequence of skills, each
-//! with five normalised continuous parameters that decode to a
-//! [`SkillPlacement`] relative to the object.
+//! The planner's search spaces: a candidate is a sequence of skills, each
+//! with five normalised continuous parameters that decode to a placement
+//! relative to the object: a [`SkillPlacement`] on clay ([`SkillSpace`]) or a
+//! straight-line [`PushPlacement`] against the box ([`PushSpace`]).
 
 use dexwm_kin::Skill;
-use dexwm_sim::SkillPlacement;
+use dexwm_sim::{PushPlacement, SkillPlacement};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -95,6 +96,106 @@ impl SkillSpace {
             offset: [self.offset * v[0], self.offset * v[1]],
             clearance: self.clearance,
         }
+    }
+}
+
+/// What the optimiser searches: discrete skills, each with
+/// [`PARAMS_PER_SKILL`] normalised parameters, decoded to a placement.
+pub trait ActionSpace: Sync {
+    /// What one decoded skill is.
+    type Placement: Clone + Send + Sync + Serialize + std::fmt::Debug;
+
+    /// Number of discrete skills.
+    fn skills(&self) -> usize;
+
+    /// Model steps per skill.
+    fn steps(&self) -> usize;
+
+    /// The placement a choice stands for.
+    fn decode(&self, choice: &SkillChoice) -> Self::Placement;
+
+    /// Refuses empty or reversed ranges.
+    fn validate(&self) -> Result<(), String>;
+}
+
+impl ActionSpace for SkillSpace {
+    type Placement = SkillPlacement;
+
+    fn skills(&self) -> usize {
+        self.skills.len()
+    }
+
+    fn steps(&self) -> usize {
+        self.steps
+    }
+
+    fn decode(&self, choice: &SkillChoice) -> SkillPlacement {
+        SkillSpace::decode(self, choice)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        SkillSpace::validate(self)
+    }
+}
+
+/// Straight-line pushes of the box (one skill). Parameters: sideways offset
+/// of the line, (unused), push direction (wraps: any side of the box), hand
+/// yaw relative to the direction, push distance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PushSpace {
+    /// Largest sideways offset of the line from the box centre (m).
+    pub offset: f64,
+    /// Largest hand yaw relative to the direction (rad).
+    pub yaw: f64,
+    /// Range of the push distance (m).
+    pub distance: [f64; 2],
+    /// Start gap between the hand's front and the box (m).
+    pub gap: f64,
+    /// Model steps per push: match the data the model was trained on.
+    pub steps: usize,
+}
+
+impl Default for PushSpace {
+    /// The ranges of the random data collection (`dexwm_sim::PushSampler`: 4 to 12 mm per
+    /// 0.1 s step), with pushes of 10 steps and a line offset reaching the box's corners.
+    fn default() -> Self {
+        Self { offset: 0.04, yaw: 0.3, distance: [0.04, 0.12], gap: 0.01, steps: 10 }
+    }
+}
+
+impl ActionSpace for PushSpace {
+    type Placement = PushPlacement;
+
+    fn skills(&self) -> usize {
+        1
+    }
+
+    fn steps(&self) -> usize {
+        self.steps
+    }
+
+    fn decode(&self, choice: &SkillChoice) -> PushPlacement {
+        let v = choice.params.map(|x| x.clamp(-1.0, 1.0));
+        let lerp = |r: [f64; 2], x: f64| r[0] + (r[1] - r[0]) * (x + 1.0) / 2.0;
+        PushPlacement {
+            direction: PI * v[YAW0],
+            offset: self.offset * v[0],
+            yaw: self.yaw * v[3],
+            distance: lerp(self.distance, v[4]),
+            gap: self.gap,
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let values = [self.offset, self.yaw, self.distance[0], self.distance[1], self.gap];
+        if self.steps == 0 || !values.iter().all(|v| v.is_finite() && *v >= 0.0) || self.distance[0] > self.distance[1]
+        {
+            return Err(format!(
+                "push space: ranges must be finite, non-negative and increasing, steps >= 1: {self:?}"
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -275,6 +275,37 @@ impl Hand {
         points_array(py, a)
     }
 
+    /// Joint targets of one motion primitive (`skill`: "fingers_pinch", "palm_press"
+    /// or "thumb_pinch") from `q0` over `steps` model steps: `(steps, dof)` float64,
+    /// interpolated linearly and clamped into the limits. `yaw`: wrist rotation
+    /// about z (rad); `close`: closing fraction of pinches in [0, 1]; `depth`:
+    /// downward travel of a press (m).
+    #[pyo3(signature = (q0, skill, *, yaw = 0.0, close = 0.0, depth = 0.0, steps = 8))]
+    #[allow(clippy::too_many_arguments)]
+    fn skill_targets<'py>(
+        &self,
+        py: Python<'py>,
+        q0: &Bound<'py, PyAny>,
+        skill: &str,
+        yaw: f64,
+        close: f64,
+        depth: f64,
+        steps: usize,
+    ) -> PyResult<Py<PyAny>> {
+        let (batched, q0) = joint_rows(q0, "q0", self.inner.dof())?;
+        if batched {
+            return Err(PyValueError::new_err(format!("q0: expected shape ({},)", self.inner.dof())));
+        }
+        let skill: kin::Skill = serde_json::from_value(serde_json::Value::String(skill.to_string())).map_err(|_| {
+            PyValueError::new_err(format!("skill: unknown {skill:?}; use fingers_pinch, palm_press or thumb_pinch"))
+        })?;
+        let params = kin::SkillParams { skill, yaw, close, depth };
+        let rows = kin::skill_targets(&self.inner, &q0, &params, steps).map_err(kin_err)?;
+        let a = numpy::ndarray::Array2::from_shape_vec((rows.len(), self.inner.dof()), rows.concat())
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(a.into_pyarray(py).into_any().unbind())
+    }
+
     /// World pose of every link as `(L, 4, 4)` float64 homogeneous matrices.
     fn link_poses<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Py<PyAny>> {
         let (batched, q) = joint_rows(q, "q", self.inner.dof())?;

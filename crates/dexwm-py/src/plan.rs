@@ -74,7 +74,7 @@ fn plan_reshaping(
     let mut config = plan::ClosedLoopConfig { planner, ..Default::default() };
     config.max_skills = max_skills.unwrap_or(config.max_skills);
     let model = model.map(|p| p.into_pyobject(py)).transpose()?;
-    let net = dynamics_model(model.as_ref().map(|m| m.as_any()), dynamics)?;
+    let net = dynamics_model(model.as_ref().map(|m| m.as_any()), dynamics, dexwm_data::Task::Reshaping)?;
     let report = crate::threads::run_stoppable(py, |stop| -> plan::Result<(plan::ClosedLoopReport, Vec<[f32; 3]>)> {
         let mut q0 = kin.rest_q();
         if let Some(iz) = kin.q_index("mount_z") {
@@ -138,12 +138,20 @@ fn planner_config(
 
 /// The planner's dynamics: `model` (a path, a `WorldModel`, or None for the
 /// embedded default) for `dynamics="model"`, nothing for `"simulator"`.
-fn dynamics_model(model: Option<&Bound<'_, PyAny>>, dynamics: &str) -> PyResult<Option<Arc<DpiNet>>> {
+fn dynamics_model(
+    model: Option<&Bound<'_, PyAny>>,
+    dynamics: &str,
+    task: dexwm_data::Task,
+) -> PyResult<Option<Arc<DpiNet>>> {
     match dynamics {
         "simulator" => Ok(None),
         "model" => {
             let net = match model {
-                None => plan::default_reshaping_model().map_err(closed_loop_err)?,
+                None => match task {
+                    dexwm_data::Task::Reshaping => plan::default_reshaping_model(),
+                    dexwm_data::Task::Pushing => plan::default_pushing_model(),
+                }
+                .map_err(closed_loop_err)?,
                 Some(m) => match m.cast::<crate::graph::WorldModel>() {
                     Ok(w) => w.get().inner().clone(),
                     Err(_) => {
@@ -171,6 +179,8 @@ fn dynamics_model(model: Option<&Bound<'_, PyAny>>, dynamics: &str) -> PyResult<
 #[pyclass(module = "dexwm_py")]
 pub struct Planner {
     config: plan::PlannerConfig,
+    task: dexwm_data::Task,
+    push_space: plan::PushSpace,
     model: Option<Arc<DpiNet>>,
     warm: Option<plan::WarmStart>,
     updates: u64,
@@ -179,10 +189,11 @@ pub struct Planner {
 #[pymethods]
 impl Planner {
     #[new]
-    #[pyo3(signature = (*, model = None, dynamics = "model", preset = "quick", config = None, samples = None, iterations = None, optimizer = None, seed = None))]
+    #[pyo3(signature = (*, task = "reshaping", model = None, dynamics = "model", preset = "quick", config = None, samples = None, iterations = None, optimizer = None, seed = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
+        task: &str,
         model: Option<&Bound<'_, PyAny>>,
         dynamics: &str,
         preset: &str,
@@ -192,8 +203,10 @@ impl Planner {
         optimizer: Option<&str>,
         seed: Option<u64>,
     ) -> PyResult<Self> {
+        let task = task.parse::<dexwm_data::Task>().map_err(PyValueError::new_err)?;
         let config = planner_config(py, preset, config, samples, iterations, optimizer, seed)?;
-        Ok(Self { config, model: dynamics_model(model, dynamics)?, warm: None, updates: 0 })
+        let model = dynamics_model(model, dynamics, task)?;
+        Ok(Self { config, task, push_space: plan::PushSpace::default(), model, warm: None, updates: 0 })
     }
 
     /// The planner's settings as a dict (accepted back as `config`).
@@ -215,37 +228,71 @@ impl Planner {
         self.updates = 0;
     }
 
+    /// The task it plans for: "reshaping" or "pushing".
+    #[getter]
+    fn task(&self) -> String {
+        self.task.to_string()
+    }
+
     /// One planning update toward `target` `(N, 3)` (N: the scene's object
-    /// particles) from `scene` as observed now. Runs on dexwm_py's thread pool
-    /// with the GIL released. Returns a dict: `choices`, `placements`, `cost`,
-    /// `current_cost`, `iterations`, `timing`, `seconds`.
-    fn plan(
-        &mut self,
-        py: Python<'_>,
-        scene: &crate::sim::ReshapingScene,
-        target: &Bound<'_, PyAny>,
-    ) -> PyResult<Py<PyAny>> {
-        let scene = scene.scene();
-        let target = points(target, "target", Some(scene.setup().config().n_object))?;
+    /// particles) from `scene` (a `ReshapingScene`, or a `PushingScene` for
+    /// task="pushing") as observed now. Runs on dexwm_py's thread pool with the
+    /// GIL released. Returns a dict: `choices`, `placements` (skills, or pushes
+    /// for `PushingScene.execute_push`), `cost`, `current_cost`, `iterations`,
+    /// `timing`, `seconds`.
+    fn plan(&mut self, py: Python<'_>, scene: &Bound<'_, PyAny>, target: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
         let (config, warm, update) = (&self.config, self.warm.as_ref(), self.updates);
         let model = self.model.as_deref();
-        let (result, next) = crate::threads::run(py, || match model {
-            Some(net) => {
-                let predictor = plan::ModelPredictor::new(scene.setup(), net, scene.object_particles());
-                plan::plan_update(config, &predictor, &target, warm, update)
+        let (value, next) = match self.task {
+            dexwm_data::Task::Reshaping => {
+                let scene = scene.cast::<crate::sim::ReshapingScene>().map_err(|_| {
+                    pyo3::exceptions::PyTypeError::new_err("scene: a reshaping Planner plans on a ReshapingScene")
+                })?;
+                let scene = scene.borrow();
+                let scene = scene.scene();
+                let target = points(target, "target", Some(scene.setup().config().n_object))?;
+                let (result, next) = crate::threads::run(py, || match model {
+                    Some(net) => {
+                        let predictor = plan::ModelPredictor::new(scene.setup(), net, scene.object_particles());
+                        plan::plan_update(config, &predictor, &target, warm, update)
+                    }
+                    None => plan::plan_update(config, &plan::SimPredictor::new(scene), &target, warm, update),
+                })?
+                .map_err(closed_loop_err)?;
+                (serde_json::to_value(&result), next)
             }
-            None => plan::plan_update(config, &plan::SimPredictor::new(scene), &target, warm, update),
-        })?
-        .map_err(closed_loop_err)?;
+            dexwm_data::Task::Pushing => {
+                let scene = scene.cast::<crate::sim::PushingScene>().map_err(|_| {
+                    pyo3::exceptions::PyTypeError::new_err("scene: a pushing Planner plans on a PushingScene")
+                })?;
+                let scene = scene.borrow();
+                let setup = scene.setup();
+                let target = points(target, "target", Some(setup.config().n_object))?;
+                let object = scene.object_particles_vec();
+                let space = &self.push_space;
+                let (result, next) = crate::threads::run(py, || match model {
+                    Some(net) => {
+                        let predictor = plan::PushModelPredictor::new(setup, net, object);
+                        plan::plan_update_in(config, space, &predictor, &target, warm, update)
+                    }
+                    None => {
+                        let predictor = plan::PushSimPredictor::new(setup, object);
+                        plan::plan_update_in(config, space, &predictor, &target, warm, update)
+                    }
+                })?
+                .map_err(closed_loop_err)?;
+                (serde_json::to_value(&result), next)
+            }
+        };
         self.warm = Some(next);
         self.updates += 1;
-        let v = serde_json::to_value(&result).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        crate::convert::from_json(py, &v)
+        crate::convert::from_json(py, &value.map_err(|e| PyValueError::new_err(e.to_string()))?)
     }
 
     fn __repr__(&self) -> String {
         format!(
-            "Planner(samples={}, horizon={}, iterations={}, dynamics={:?})",
+            "Planner(task={:?}, samples={}, horizon={}, iterations={}, dynamics={:?})",
+            self.task.to_string(),
             self.config.samples,
             self.config.horizon,
             self.config.iterations,

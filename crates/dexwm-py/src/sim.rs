@@ -261,8 +261,14 @@ impl PushingScene {
         self.cell.borrow_dependent()
     }
 
-    fn setup(&self) -> &dexwm_sim::PushingSetup {
+    /// The Rust setup.
+    pub fn setup(&self) -> &dexwm_sim::PushingSetup {
         self.cell.borrow_owner()
+    }
+
+    /// The box's particles now.
+    pub fn object_particles_vec(&self) -> Vec<[f32; 3]> {
+        self.scene().object_particles()
     }
 }
 
@@ -324,6 +330,42 @@ impl PushingScene {
         self.setup().clamp_above_table(&mut target, &mut self.setup().hand().scratch());
         py.detach(|| self.cell.with_dependent_mut(|_, s| s.step_to(&target)));
         Ok(target.into_pyarray(py).into_any().unbind())
+    }
+
+    /// Carries out one push (a dict as in `Planner(task="pushing").plan(...)["placements"]`)
+    /// against the box as observed now, over `steps` model steps: the hand is set down
+    /// at the start of the line (clear of the box), then pushes.
+    #[pyo3(signature = (placement, steps = 10))]
+    fn execute_push(&mut self, py: Python<'_>, placement: &Bound<'_, PyAny>, steps: usize) -> PyResult<()> {
+        let push: dexwm_sim::PushPlacement = from_dict(py, placement, "placement")?;
+        let pose = dexwm_plan::fit_box_pose(self.setup(), &self.scene().object_particles())
+            .map_err(crate::plan::closed_loop_err)?;
+        let plan = dexwm_sim::place_push(self.setup(), pose.xy, pose.yaw, &push, steps).map_err(sim_err)?;
+        py.detach(|| {
+            self.cell.with_dependent_mut(|_, s| {
+                s.place_hand(&plan.q0);
+                for t in &plan.targets {
+                    s.step_to(t);
+                }
+            })
+        });
+        Ok(())
+    }
+
+    /// The box pose fitted to its particles: `((x, y), yaw)`.
+    fn fitted_box_pose(&self) -> PyResult<((f64, f64), f64)> {
+        let p = dexwm_plan::fit_box_pose(self.setup(), &self.scene().object_particles())
+            .map_err(crate::plan::closed_loop_err)?;
+        Ok(((p.xy[0], p.xy[1]), p.yaw))
+    }
+
+    /// A pushing target: the box's particles `(N, 3)` float32 resting at `xy` with `yaw`.
+    #[pyo3(signature = (yaw, xy = (0.0, 0.0)))]
+    fn target_at<'py>(&self, py: Python<'py>, yaw: f64, xy: (f64, f64)) -> PyResult<Py<PyAny>> {
+        if !(yaw.is_finite() && xy.0.is_finite() && xy.1.is_finite()) {
+            return Err(PyValueError::new_err(format!("yaw, xy: expected finite numbers, got {yaw}, {xy:?}")));
+        }
+        points_array(py, self.setup().box_particles_at([xy.0, xy.1], yaw))
     }
 
     /// The box pose `[x, y, z, qx, qy, qz, qw]` float32.

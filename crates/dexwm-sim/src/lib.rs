@@ -5,6 +5,7 @@ mod collect_file;
 mod colliders;
 mod error;
 pub mod mpm;
+mod push_placement;
 mod push_sampler;
 mod pushing;
 mod reshape_sampler;
@@ -16,6 +17,7 @@ pub use collect::{
 };
 pub use collect_file::{CollectConfig, FileReport, collect_file};
 pub use error::{Result, SimError};
+pub use push_placement::{PushPlacement, PushPlan, place_push};
 pub use push_sampler::{PushEpisodePlan, PushSampler};
 pub use pushing::{PushingConfig, PushingScene, PushingSetup, point};
 pub use reshape_sampler::{CLOUD_CONTACT_MARGIN, Obstacle, ReshapePlan, ReshapeSampler, SkillPlacement, place_skill};

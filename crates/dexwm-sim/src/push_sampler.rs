@@ -3,6 +3,7 @@
 //! random number of fingers extended and the rest curled.
 
 use crate::error::{Result, check_non_negative, check_range, config_err};
+use crate::push_placement::push_start;
 use crate::pushing::PushingSetup;
 use dexwm_kin::Hand;
 use rand::RngExt;
@@ -138,27 +139,15 @@ impl PushSampler {
                 q[i] = v;
             }
         };
-        // Where the hand's front is, relative to the wrist, along the push direction.
         let d = [direction.cos(), direction.sin()];
-        let mut q0 = posture.clone();
-        set(&mut q0, ix, 0.0);
-        set(&mut q0, iy, 0.0);
-        set(&mut q0, iyaw, yaw);
         let mut scratch = hand.scratch();
-        let x0 = hand.particles(&setup.hand_particles, &q0)?;
-        let front = x0.iter().map(|p| p[0] as f64 * d[0] + p[1] as f64 * d[1]).fold(f64::NEG_INFINITY, f64::max);
-        let rel = direction - box_yaw;
-        let box_extent = (config.box_size[0] / 2.0 * rel.cos()).abs() + (config.box_size[1] / 2.0 * rel.sin()).abs();
-        let back = front + box_extent + uniform(rng, self.gap);
+        let gap = uniform(rng, self.gap);
         let side = uniform(rng, [-self.aim_offset, self.aim_offset]);
-        let start = [-d[0] * back - d[1] * side, -d[1] * back + d[0] * side];
-        set(&mut q0, ix, start[0]);
-        set(&mut q0, iy, start[1]);
-        // Lowest allowed height, then a random lift above it.
+        let mut q0 = push_start(setup, &posture, [0.0, 0.0], box_yaw, direction, yaw, side, gap, &mut scratch)?;
+        let start = [ix.map_or(0.0, |i| q0[i]), iy.map_or(0.0, |i| q0[i])];
+        // A random lift above the lowest allowed height.
         let mut table_clamps = 0;
         let iz = index("mount_z").unwrap_or(0);
-        q0[iz] = -1.0;
-        setup.clamp_above_table(&mut q0, &mut scratch);
         q0[iz] += uniform(rng, self.height);
         let step_dt = config.step_dt();
 

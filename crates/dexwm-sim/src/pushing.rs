@@ -158,6 +158,24 @@ impl PushingSetup {
         &self.config
     }
 
+    /// The object particles in the box frame (fixed for every episode).
+    pub fn box_points(&self) -> &[[f32; 3]] {
+        &self.box_points
+    }
+
+    /// The object particles of the box resting on the table at (x, y) with `yaw`.
+    pub fn box_particles_at(&self, xy: [f64; 2], yaw: f64) -> Vec<[f32; 3]> {
+        let (s, c) = yaw.sin_cos();
+        let z = self.config.box_size[2] / 2.0;
+        self.box_points
+            .iter()
+            .map(|p| {
+                let (x, y) = (p[0] as f64, p[1] as f64);
+                [(xy[0] + c * x - s * y) as f32, (xy[1] + s * x + c * y) as f32, (z + p[2] as f64) as f32]
+            })
+            .collect()
+    }
+
     /// Raises the wrist so every surface point of the hand is at least the
     /// clearance above the table. Returns whether `q` was changed.
     pub fn clamp_above_table(&self, q: &mut [f64], scratch: &mut FkScratch) -> bool {
@@ -255,7 +273,12 @@ pub struct PushingScene<'a> {
     frames: u64,
 }
 
-impl PushingScene<'_> {
+impl<'a> PushingScene<'a> {
+    /// The setup the scene was made from.
+    pub fn setup(&self) -> &'a PushingSetup {
+        self.setup
+    }
+
     /// The hand's configuration.
     pub fn q(&self) -> &[f64] {
         &self.q
@@ -281,6 +304,20 @@ impl PushingScene<'_> {
             self.frame(&q);
         }
         self.q = target.to_vec();
+    }
+
+    /// Moves the hand to `q` at once, without sweeping through what lies
+    /// between (the next physics frame starts from there): for repositioning
+    /// between pushes. `q` must keep the hand clear of the box.
+    pub fn place_hand(&mut self, q: &[f64]) {
+        let poses = self.setup.hand.fk_into(q, &mut self.scratch);
+        for (l, body) in &self.links {
+            if let Some(b) = self.bodies.get_mut(*body) {
+                b.set_position(to_pose(&poses[*l]), true);
+                b.set_next_kinematic_position(to_pose(&poses[*l]));
+            }
+        }
+        self.q = q.to_vec();
     }
 
     /// Runs one physics frame with the hand moving to `q`.

@@ -1,0 +1,101 @@
+//! Pushing: the box pose read off its particles, pushes placed against the
+//! box, and the planner with the simulator as its own model turning and
+//! moving the box toward a target pose.
+#![allow(clippy::unwrap_used)]
+
+use dexwm_kin::builtin_hand;
+use dexwm_plan::{ClosedLoopConfig, PlannerConfig, PushDynamics, PushSpace, fit_box_pose, push_closed_loop};
+use dexwm_sim::{PushPlacement, PushingConfig, PushingSetup, place_push};
+use std::sync::atomic::AtomicBool;
+
+fn setup(hand: &str) -> PushingSetup {
+    PushingSetup::new(&builtin_hand(hand).unwrap(), PushingConfig::default()).unwrap()
+}
+
+fn raised(setup: &PushingSetup) -> Vec<f64> {
+    let hand = setup.hand();
+    let mut q = hand.rest_q();
+    q[hand.q_index("mount_z").unwrap()] += 0.2;
+    q
+}
+
+#[test]
+fn the_box_pose_is_recovered_from_its_particles() {
+    let s = setup("leap");
+    for (xy, yaw) in [([0.0, 0.0], 0.0), ([0.12, -0.3], 2.5), ([-0.05, 0.07], -1.2)] {
+        let pose = fit_box_pose(&s, &s.box_particles_at(xy, yaw)).unwrap();
+        assert!((pose.xy[0] - xy[0]).abs() < 1e-5 && (pose.xy[1] - xy[1]).abs() < 1e-5, "{pose:?}");
+        assert!((pose.yaw - yaw).abs() < 1e-5, "{pose:?} vs {yaw}");
+    }
+    assert!(fit_box_pose(&s, &s.box_particles_at([0.0, 0.0], 0.0)[..10]).is_err());
+    let mut bad = s.box_particles_at([0.0, 0.0], 0.0);
+    bad[3][1] = f32::NAN;
+    assert!(fit_box_pose(&s, &bad).is_err());
+}
+
+#[test]
+fn a_placed_push_starts_clear_of_the_box_and_moves_it_along_its_direction() {
+    let s = setup("ability");
+    let (xy, yaw) = ([0.1, 0.05], 0.3);
+    let push = PushPlacement { direction: 2.0, offset: 0.0, yaw: 0.0, distance: 0.1, gap: 0.01 };
+    let plan = place_push(&s, xy, yaw, &push, 10).unwrap();
+    assert_eq!(plan.targets.len(), 10);
+    let mut scene = s.scene(&plan.q0, xy, yaw).unwrap();
+    // At the start the hand is at least the gap away from the box (no particle inside it).
+    let half = s.config().box_size[0] / 2.0;
+    let inside = scene.hand_particles().iter().any(|p| {
+        let (dx, dy) = (p[0] as f64 - xy[0], p[1] as f64 - xy[1]);
+        let (lx, ly) = (yaw.cos() * dx + yaw.sin() * dy, -yaw.sin() * dx + yaw.cos() * dy);
+        lx.abs() < half && ly.abs() < half && (p[2] as f64) < s.config().box_size[2]
+    });
+    assert!(!inside);
+    for t in &plan.targets {
+        scene.step_to(t);
+    }
+    let end = fit_box_pose(&s, &scene.object_particles()).unwrap();
+    let moved = [end.xy[0] - xy[0], end.xy[1] - xy[1]];
+    let along = moved[0] * push.direction.cos() + moved[1] * push.direction.sin();
+    assert!(along > 0.02, "the box moved {moved:?}");
+    assert!(place_push(&s, xy, f64::NAN, &push, 10).is_err());
+    assert!(place_push(&s, xy, yaw, &push, 0).is_err());
+}
+
+#[test]
+fn the_planner_with_known_dynamics_pushes_the_box_toward_a_target_pose() {
+    let s = setup("ability");
+    let mut scene = s.scene(&raised(&s), [0.0, 0.0], 0.0).unwrap();
+    let target = s.box_particles_at([0.06, 0.02], 0.35);
+    let config = ClosedLoopConfig {
+        planner: PlannerConfig { samples: 16, iterations: 3, horizon: 1, execute: 1, seed: 1, ..Default::default() },
+        max_skills: 3,
+        ..Default::default()
+    };
+    let stop = AtomicBool::new(false);
+    let report = push_closed_loop(
+        &mut scene,
+        PushDynamics::Simulator,
+        &PushSpace::default(),
+        &target,
+        &config,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    let first = &report.updates[0].plan;
+    println!(
+        "push planning: J {:.4} -> {:.4} in {} pushes; first update: best random {:.4}, planned {:.4}; box {:?} -> {:?}",
+        report.start.total,
+        report.end.total,
+        report.episodes.len(),
+        first.iterations[0].best,
+        first.cost,
+        report.poses[0],
+        report.poses[1]
+    );
+    assert!(first.cost <= first.iterations[0].best);
+    assert!(report.end.total < 0.6 * report.start.total, "{:?} -> {:?}", report.start, report.end);
+    assert_eq!(report.episodes.len(), report.updates.iter().map(|u| u.executed.len()).sum::<usize>());
+    for e in &report.episodes {
+        assert_eq!(e.object.len(), 11);
+    }
+}
