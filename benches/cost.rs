@@ -29,6 +29,11 @@ fn bench(c: &mut Criterion) {
     });
     g.finish();
     c.bench_function("chamfer_300", |b| b.iter(|| chamfer(black_box(&current), black_box(&target))));
+    // Larger clouds (perception): where the grid index takes over from all pairs.
+    for n in [1000, 3000] {
+        let (a, b) = (cloud(&mut rng, n), cloud(&mut rng, n));
+        c.bench_function(&format!("chamfer_{n}"), |bench| bench.iter(|| chamfer(black_box(&a), black_box(&b))));
+    }
 }
 
 criterion_group!(benches, bench);

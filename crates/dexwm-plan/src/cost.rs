@@ -108,10 +108,61 @@ impl<'a> Grid<'a> {
     }
 }
 
+/// Pairs up to which all pairs beat the grid index (`cargo bench --bench cost`:
+/// 300 x 300 all pairs 35 us, grid 65 us; 1000 x 1000 372 us against 333 us).
+const ALL_PAIRS_LIMIT: usize = 800 * 800;
+
+/// Lanes of the all-pairs kernel: plain arrays the compiler keeps in vector registers.
+const LANES: usize = 8;
+
+/// A cloud as structure-of-arrays padded to whole lanes; padding sits far
+/// away so that it never wins a minimum.
+struct Lanes {
+    x: Vec<[f32; LANES]>,
+    y: Vec<[f32; LANES]>,
+    z: Vec<[f32; LANES]>,
+}
+
+impl Lanes {
+    fn new(points: &[[f32; 3]]) -> Self {
+        let chunks = points.len().div_ceil(LANES);
+        let far = f32::MAX.sqrt() / 2.0;
+        let (mut x, mut y, mut z) =
+            (vec![[far; LANES]; chunks], vec![[0.0; LANES]; chunks], vec![[0.0; LANES]; chunks]);
+        for (j, p) in points.iter().enumerate() {
+            let (c, l) = (j / LANES, j % LANES);
+            (x[c][l], y[c][l], z[c][l]) = (p[0], p[1], p[2]);
+        }
+        Self { x, y, z }
+    }
+}
+
+/// Mean over `a` of the distance to the nearest point of `b`, by all pairs.
+fn mean_nearest(a: &[[f32; 3]], b: &Lanes) -> f64 {
+    let mut sum = 0.0f64;
+    for p in a {
+        let mut best = [f32::INFINITY; LANES];
+        for ((x, y), z) in b.x.iter().zip(&b.y).zip(&b.z) {
+            for l in 0..LANES {
+                let (dx, dy, dz) = (p[0] - x[l], p[1] - y[l], p[2] - z[l]);
+                let d = dx * dx + dy * dy + dz * dz;
+                best[l] = if d < best[l] { d } else { best[l] };
+            }
+        }
+        sum += best.iter().fold(f32::INFINITY, |m, &d| if d < m { d } else { m }).sqrt() as f64;
+    }
+    sum / a.len() as f64
+}
+
 /// Chamfer distance: mean nearest distance from `a` to `b` plus from `b` to `a`.
+/// Small clouds (the planner's hundreds of points) by one pass over all
+/// pairs, large ones through a grid index.
 pub fn chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<f32> {
     check("first cloud", a)?;
     check("second cloud", b)?;
+    if a.len() * b.len() <= ALL_PAIRS_LIMIT {
+        return Ok((mean_nearest(a, &Lanes::new(b)) + mean_nearest(b, &Lanes::new(a))) as f32);
+    }
     let (ga, gb) = (Grid::new(a), Grid::new(b));
     let ab: f64 = a.iter().map(|p| gb.nearest(p) as f64).sum::<f64>() / a.len() as f64;
     let ba: f64 = b.iter().map(|p| ga.nearest(p) as f64).sum::<f64>() / b.len() as f64;

@@ -68,7 +68,8 @@ fn warm_starts_reach_the_same_optimum() {
 #[test]
 fn chamfer_matches_brute_force_and_inputs_are_checked() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-    for (na, nb) in [(300, 300), (17, 250), (1, 5)] {
+    // All pairs below 800 x 800 (with and without lane padding), the grid index above.
+    for (na, nb) in [(300, 300), (17, 250), (1, 5), (7, 3), (1000, 900)] {
         let (a, b) = (cloud(&mut rng, na), cloud(&mut rng, nb));
         let mut c = Vec::new();
         cost_matrix(&a, &b, &mut c);
