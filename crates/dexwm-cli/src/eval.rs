@@ -45,7 +45,9 @@ impl Sums {
 pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(), CliError> {
     let net = DpiNet::load(model).map_err(|e| CliError::Usage(e.to_string()))?;
     let r = DatasetReader::open(data)?;
-    let mut per_hand: BTreeMap<String, (Sums, Sums)> = BTreeMap::new();
+    // Per hand: the model one-step and over the horizon, then doing nothing (the
+    // object stays where it is) over the same windows, the baseline to beat.
+    let mut per_hand: BTreeMap<String, [Sums; 4]> = BTreeMap::new();
     for entry in r.episodes() {
         let e = r.episode(entry.index)?;
         let corr = e.info.object_correspondence;
@@ -59,7 +61,8 @@ pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(),
         for t in 0..steps.saturating_sub(1) {
             let (obj, hand) = state(t);
             let next = net.step(obj, hand, &action(t)).map_err(|e| CliError::Usage(e.to_string()))?;
-            sums.0.add(&next, state(t + 1).0, corr)?;
+            sums[0].add(&next, state(t + 1).0, corr)?;
+            sums[2].add(obj, state(t + 1).0, corr)?;
         }
         let mut t = 0;
         while t + horizon < steps {
@@ -67,15 +70,21 @@ pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(),
             let actions: Vec<[f32; 3]> = (t..t + horizon).flat_map(action).collect();
             let out = net.rollout(obj, hand, &actions, horizon).map_err(|e| CliError::Usage(e.to_string()))?;
             let last = &out[(horizon - 1) * obj.len()..];
-            sums.1.add(last, state(t + horizon).0, corr)?;
+            sums[1].add(last, state(t + horizon).0, corr)?;
+            sums[3].add(obj, state(t + horizon).0, corr)?;
             t += horizon;
         }
     }
     if json {
         let doc: serde_json::Map<String, serde_json::Value> = per_hand
             .iter()
-            .map(|(h, (one, roll))| {
-                (h.clone(), serde_json::json!({"one_step": one.json(), format!("{horizon}_step"): roll.json()}))
+            .map(|(h, [one, roll, still_one, still_roll])| {
+                let doc = serde_json::json!({
+                    "one_step": one.json(),
+                    format!("{horizon}_step"): roll.json(),
+                    "do_nothing": {"one_step": still_one.json(), format!("{horizon}_step"): still_roll.json()},
+                });
+                (h.clone(), doc)
             })
             .collect();
         println!("{:#}", serde_json::Value::Object(doc));
@@ -87,12 +96,24 @@ pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(),
         if per_hand.is_empty() { "no episodes" } else { "prediction error" },
         data.display()
     );
-    println!("{:<18} {:>9} {:>11} {:>11} {:>11}", "hand", "horizon", "MSE (m²)", "CD (m)", "EMD (m)");
-    for (hand, (one, roll)) in &per_hand {
-        for (label, s) in [("1", one), (&*horizon.to_string(), roll)] {
-            let n = s.n.max(1) as f64;
-            println!("{hand:<18} {label:>9} {:>11.3e} {:>11.3e} {:>11.3e}", s.mse / n, s.cd / n, s.emd / n);
+    println!(
+        "{:<18} {:>9} {:>11} {:>11} {:>11}   {:>11} {:>11} {:>11}",
+        "hand", "horizon", "MSE (m²)", "CD (m)", "EMD (m)", "still: MSE", "CD", "EMD"
+    );
+    for (hand, [one, roll, still_one, still_roll]) in &per_hand {
+        for (label, s, still) in [("1", one, still_one), (&*horizon.to_string(), roll, still_roll)] {
+            let (n, m) = (s.n.max(1) as f64, still.n.max(1) as f64);
+            println!(
+                "{hand:<18} {label:>9} {:>11.3e} {:>11.3e} {:>11.3e}   {:>11.3e} {:>11.3e} {:>11.3e}",
+                s.mse / n,
+                s.cd / n,
+                s.emd / n,
+                still.mse / m,
+                still.cd / m,
+                still.emd / m
+            );
         }
     }
+    println!("(still: doing nothing, the object where it is, over the same windows)");
     Ok(())
 }

@@ -221,6 +221,9 @@ fn eval_reports_per_hand_metrics() {
     }
     assert!((one["mse"].as_f64().unwrap() - mse / 8.0).abs() < 1e-9 + 1e-6 * mse, "{one} vs {}", mse / 8.0);
     assert_eq!(v["ability"]["2_step"]["samples"], 4);
+    // The baseline row is doing nothing, which the zero head reproduces.
+    let still = &v["ability"]["do_nothing"]["one_step"]["mse"];
+    assert!((still.as_f64().unwrap() - mse / 8.0).abs() < 1e-9 + 1e-6 * mse, "{still}");
     let o = dexwm(&["eval", "--model", data.to_str().unwrap(), "--data", data.to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("not a safetensors file"), "{}", text(&o));
 }
