@@ -1,0 +1,354 @@
+"""The paper's studies as commands. So far Q1, embodiment scaling:
+
+    python -m dexwm_py.studies scaling [--preset small|paper] [--config c.toml] [--out runs/scaling]
+                                       [--workers 2] [--ray local|ADDRESS]
+
+For each target hand, hold it out and train world models on subsets of the
+other hands (every subset of each size, or at most `max_subsets` of them),
+plus every hand including the target ("x = 6*"), the target alone, and the
+"equal data" control (the target alone with as many episodes as the largest
+subset has in all). The metric is the prediction error on the target's
+held-out episodes: one-step and `horizon`-step MSE per coordinate (m²), as
+`dexwm eval` computes them. Results: `results.csv` (one row per run),
+`summary.csv` (mean and 95% confidence interval over subsets), `scaling.png`
+and `report.md`. Runs already in `runs/` are not repeated, so an interrupted
+sweep resumes; a failed run is retried once. Runs fan out over `--workers`
+local processes or over Ray (`--ray local` starts a local instance).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import itertools
+import json
+import math
+import sys
+import time
+import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field, fields
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROBOT_HANDS = ["ability", "allegro", "xhand", "leap", "shadow", "shadow-noforearm"]
+
+
+@dataclass
+class ScalingConfig:
+    """Parameters of the embodiment-scaling study (the keys of `--config`)."""
+
+    task: str = "pushing"
+    hands: list[str] = field(default_factory=lambda: list(ROBOT_HANDS))
+    targets: list[str] = field(default_factory=lambda: ["ability", "leap"])
+    sizes: list[int] = field(default_factory=lambda: [1, 2, 3, 4, 5])
+    max_subsets: int | None = 2  # per size; None: all C(n, x)
+    episodes: int = 30  # training episodes per hand
+    test_episodes: int = 10
+    steps: int | None = None  # model steps per episode (None: the collector's default)
+    controls: bool = True  # x = 6*, target only, equal data
+    seeds: list[int] = field(default_factory=lambda: [0])
+    horizon: int = 10
+    # Training (python -m dexwm_py.train).
+    epochs: int = 8
+    hidden: int = 32
+    batch: int = 8
+    seq: int = 2
+    lr: float = 1e-3
+    length_scale: float = 100.0
+    max_windows: int | None = 300
+    threads: int = 1  # torch threads per run
+
+    @staticmethod
+    def preset(name: str) -> "ScalingConfig":
+        if name == "small":
+            return ScalingConfig()
+        if name == "paper":
+            return ScalingConfig(
+                targets=list(ROBOT_HANDS), max_subsets=None, episodes=100, test_episodes=20, seeds=[0, 1, 2],
+                epochs=60, hidden=150, batch=16, seq=5, lr=1e-4, length_scale=1.0, max_windows=None, threads=2,
+            )
+        raise ValueError(f"preset: unknown {name!r}; use small or paper")
+
+    def updated(self, table: dict[str, Any]) -> "ScalingConfig":
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(table) - known)
+        if unknown:
+            raise ValueError(f"config: unknown keys {unknown}; known: {sorted(known)}")
+        return ScalingConfig(**{**asdict(self), **table})
+
+
+@dataclass
+class Run:
+    """One training run of the sweep."""
+
+    target: str
+    kind: str  # "subset", "all", "target_only", "equal_data"
+    hands: list[str]  # training hands (data files)
+    seed: int
+
+    @property
+    def x(self) -> int:
+        return 6 if self.kind == "all" else (len(self.hands) if self.kind == "subset" else 0)
+
+    @property
+    def id(self) -> str:
+        return f"{self.target}__{self.kind}__{'+'.join(self.hands)}__s{self.seed}"
+
+
+def plan_runs(c: ScalingConfig) -> list[Run]:
+    runs: list[Run] = []
+    for target in c.targets:
+        if target not in c.hands:
+            raise ValueError(f"targets: {target!r} is not among the hands {c.hands}")
+        others = [h for h in c.hands if h != target]
+        for seed in c.seeds:
+            for x in c.sizes:
+                if not 1 <= x <= len(others):
+                    raise ValueError(f"sizes: {x} is not within 1..{len(others)}")
+                subsets = list(itertools.combinations(others, x))
+                if c.max_subsets is not None and len(subsets) > c.max_subsets:
+                    # An even spread over the enumeration, the same for every seed.
+                    pick = np.linspace(0, len(subsets) - 1, c.max_subsets).round().astype(int)
+                    subsets = [subsets[i] for i in sorted(set(pick.tolist()))]
+                runs += [Run(target, "subset", list(s), seed) for s in subsets]
+            if c.controls:
+                runs.append(Run(target, "all", list(c.hands), seed))
+                runs.append(Run(target, "target_only", [target], seed))
+                runs.append(Run(target, "equal_data", [target], seed))
+    return runs
+
+
+def data_files(out: Path, c: ScalingConfig) -> dict[str, Path]:
+    """Collects (or reuses) each hand's training and test episodes and the targets' equal-data sets."""
+    import dexwm_py
+
+    data = out / "data"
+    data.mkdir(parents=True, exist_ok=True)
+    files: dict[str, Path] = {}
+    largest = max(c.sizes) if c.sizes else 1
+    jobs = [(h, "train", c.episodes, 1) for h in c.hands] + [(h, "test", c.test_episodes, 2) for h in c.targets]
+    if c.controls:
+        jobs += [(h, "equal", c.episodes * largest, 3) for h in c.targets]
+    for hand, split, episodes, seed in jobs:
+        path = data / f"{hand}_{split}.mcap"
+        # resume=True completes a file an interrupted run left short, and keeps a complete one.
+        dexwm_py.collect(hand, c.task, episodes, path, seed=seed, steps=c.steps, resume=path.exists())
+        files[f"{hand}_{split}"] = path
+    return files
+
+
+def prediction_error(model_path: Path, test: Path, horizon: int) -> dict[str, float]:
+    """One-step and `horizon`-step MSE per coordinate on every episode of `test`, as `dexwm eval`."""
+    import dexwm_py
+
+    model, ds = dexwm_py.WorldModel(model_path), dexwm_py.Dataset(test)
+    one, roll = [], []
+    for i in range(len(ds)):
+        e = ds.episode(i)
+        obj, hand = e["object"], e["hand"]
+        act = np.diff(hand, axis=0)
+        for t in range(len(obj) - 1):
+            one.append(float(((model.step(obj[t], hand[t], act[t]) - obj[t + 1]) ** 2).mean()))
+        for t in range(0, len(obj) - horizon, horizon):
+            out = model.rollout(obj[t], hand[t], act[t : t + horizon])
+            roll.append(float(((out[-1] - obj[t + horizon]) ** 2).mean()))
+    return {"mse_1": float(np.mean(one)), f"mse_{horizon}": float(np.mean(roll)) if roll else math.nan}
+
+
+def train_and_evaluate(run: dict[str, Any], c: dict[str, Any], files: dict[str, str], out: str) -> dict[str, Any]:
+    """One run: train on the run's hands, evaluate on the target's test episodes (a worker's job)."""
+    from dexwm_py import train
+
+    r, cfg, root = Run(**run), ScalingConfig(**c), Path(out)
+    started = time.time()
+    split = "equal" if r.kind == "equal_data" else "train"
+    data = [files[f"{h}_{split}"] for h in r.hands]
+    model = root / "models" / f"{r.id}.safetensors"
+    model.parent.mkdir(parents=True, exist_ok=True)
+    args = ["--data", *data, "--task", cfg.task, "--out", str(model), "--epochs", str(cfg.epochs),
+            "--batch", str(cfg.batch), "--hidden", str(cfg.hidden), "--seq", str(cfg.seq), "--lr", str(cfg.lr),
+            "--length-scale", str(cfg.length_scale), "--seed", str(r.seed), "--threads", str(cfg.threads), "--quiet"]
+    if cfg.max_windows is not None:
+        args += ["--max-windows", str(cfg.max_windows)]
+    # The trainer's own summary goes to the run's log, not between the progress bars.
+    with (model.with_suffix(".train.txt")).open("w") as log, contextlib.redirect_stdout(log):
+        status = train.main(args)
+    if status != 0:
+        raise RuntimeError(f"training of {r.id} failed")
+    errors = prediction_error(model, Path(files[f"{r.target}_test"]), cfg.horizon)
+    result = {"id": r.id, "target": r.target, "kind": r.kind, "x": r.x, "hands": "+".join(r.hands), "seed": r.seed,
+              **errors, "seconds": round(time.time() - started, 1)}
+    (root / "runs").mkdir(exist_ok=True)
+    (root / "runs" / f"{r.id}.json").write_text(json.dumps(result))
+    return result
+
+
+def t_quantile(n: int) -> float:
+    """The 0.975 quantile of Student's t with n - 1 degrees of freedom (0 for n < 2)."""
+    if n < 2:
+        return 0.0
+    from scipy import stats
+
+    return float(stats.t.ppf(0.975, n - 1))
+
+
+def summarise(results: list[dict[str, Any]], horizon: int) -> list[dict[str, Any]]:
+    keys = sorted({(r["target"], r["kind"], r["x"]) for r in results}, key=lambda k: (k[0], k[2] == 0, k[2], k[1]))
+    rows = []
+    for target, kind, x in keys:
+        group = [r for r in results if (r["target"], r["kind"], r["x"]) == (target, kind, x)]
+        row: dict[str, Any] = {"target": target, "kind": kind, "x": x, "n": len(group)}
+        for m in ("mse_1", f"mse_{horizon}"):
+            v = np.array([g[m] for g in group], dtype=float)
+            sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+            row[f"{m}_mean"] = float(v.mean())
+            row[f"{m}_ci95"] = t_quantile(len(v)) * sd / math.sqrt(len(v))
+        rows.append(row)
+    return rows
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def plot(path: Path, summary: list[dict[str, Any]], horizon: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    targets = sorted({r["target"] for r in summary})
+    fig, axes = plt.subplots(1, len(targets), figsize=(4.2 * len(targets), 3.6), squeeze=False)
+    metric = f"mse_{horizon}"
+    for ax, target in zip(axes[0], targets):
+        rows = [r for r in summary if r["target"] == target]
+        sub = [r for r in rows if r["kind"] in ("subset", "all")]
+        ax.errorbar([r["x"] for r in sub], [r[f"{metric}_mean"] for r in sub], yerr=[r[f"{metric}_ci95"] for r in sub],
+                    marker="o", capsize=3, label="DPI-Net, x source hands (6: all incl. target)")
+        for kind, style in (("target_only", "--"), ("equal_data", ":")):
+            for r in rows:
+                if r["kind"] == kind:
+                    ax.axhline(r[f"{metric}_mean"], linestyle=style, color="gray", label=kind.replace("_", " "))
+        ax.set_yscale("log")
+        ax.set_xticks(sorted({r["x"] for r in sub}))
+        ax.set_xlabel("training embodiments x")
+        ax.set_ylabel(f"{horizon}-step MSE on {target} (m²)")
+        ax.set_title(f"unseen: {target}")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def report(path: Path, c: ScalingConfig, summary: list[dict[str, Any]], argv: list[str], seconds: float) -> None:
+    h = c.horizon
+    lines = ["# Embodiment scaling (Q1)", "", f"`python -m dexwm_py.studies {' '.join(argv)}` ({seconds / 60:.1f} min)", "",
+             f"Task {c.task}; hands {', '.join(c.hands)}; {c.episodes} training episodes per hand, "
+             f"{c.test_episodes} test episodes of the target; DPI-Net width {c.hidden}, {c.epochs} epochs; "
+             f"subsets per size: {'all' if c.max_subsets is None else f'at most {c.max_subsets}'}; seeds {c.seeds}.", "",
+             "![scaling](scaling.png)", "",
+             f"| target | training data | x | runs | one-step MSE | {h}-step MSE (mean ± 95% CI) |", "|---|---|---|---|---|---|"]
+    for r in summary:
+        what = {"subset": "other hands", "all": "all hands incl. target", "target_only": "target only",
+                "equal_data": "target only, equal data"}[r["kind"]]
+        lines.append(f"| {r['target']} | {what} | {r['x'] or ''} | {r['n']} | {r['mse_1_mean']:.3e} | "
+                     f"{r[f'mse_{h}_mean']:.3e} ± {r[f'mse_{h}_ci95']:.1e} |")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def run_all(runs: list[Run], c: ScalingConfig, files: dict[str, Path], out: Path, workers: int, ray_address: str | None,
+            quiet: bool) -> list[dict[str, Any]]:
+    done = {}
+    for p in (out / "runs").glob("*.json") if (out / "runs").exists() else []:
+        r = json.loads(p.read_text())
+        done[r["id"]] = r
+    todo = [r for r in runs if r.id not in done]
+    args = (asdict(c), {k: str(v) for k, v in files.items()}, str(out))
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(runs), initial=len(runs) - len(todo), disable=quiet, desc="runs")
+    results = [done[r.id] for r in runs if r.id in done]
+    if ray_address is not None:
+        import ray
+
+        ray.init(address=None if ray_address == "local" else ray_address, include_dashboard=False,
+                 log_to_driver=False, ignore_reinit_error=True)
+        remote = ray.remote(num_cpus=c.threads, max_retries=1)(train_and_evaluate)
+        pending = {remote.remote(asdict(r), *args): r for r in todo}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            pending.pop(ready[0])
+            results.append(ray.get(ready[0]))
+            bar.update()
+    else:
+        with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=get_context("spawn")) as pool:
+            futures = {pool.submit(train_and_evaluate, asdict(r), *args): r for r in todo}
+            retried: set[str] = set()
+            while futures:
+                for f in as_completed(list(futures)):
+                    r = futures.pop(f)
+                    try:
+                        results.append(f.result())
+                        bar.update()
+                    except Exception as e:  # one retry, then the sweep fails with the cause
+                        if r.id in retried:
+                            raise RuntimeError(f"run {r.id} failed twice") from e
+                        retried.add(r.id)
+                        futures[pool.submit(train_and_evaluate, asdict(r), *args)] = r
+                    break
+    bar.close()
+    order = {r.id: i for i, r in enumerate(runs)}
+    return sorted(results, key=lambda r: order.get(r["id"], len(order)))
+
+
+def scaling(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="python -m dexwm_py.studies scaling", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--preset", default="small", choices=["small", "paper"])
+    p.add_argument("--config", type=Path, help="TOML of ScalingConfig keys, applied over the preset")
+    p.add_argument("--out", type=Path, default=Path("runs/scaling"))
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (each trains one run)")
+    p.add_argument("--ray", default=None, help="run on Ray: 'local' or a cluster address")
+    p.add_argument("--quiet", action="store_true")
+    a = p.parse_args(argv)
+    c = ScalingConfig.preset(a.preset)
+    if a.config is not None:
+        c = c.updated(tomllib.loads(a.config.read_text()))
+    if c.task not in ("pushing", "reshaping"):
+        raise SystemExit(f"config: task must be pushing or reshaping, got {c.task!r}")
+    started = time.time()
+    runs = plan_runs(c)
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
+    files = data_files(a.out, c)
+    results = run_all(runs, c, files, a.out, a.workers, a.ray, a.quiet)
+    write_csv(a.out / "results.csv", results)
+    summary = summarise(results, c.horizon)
+    write_csv(a.out / "summary.csv", summary)
+    plot(a.out / "scaling.png", summary, c.horizon)
+    report(a.out / "report.md", c, summary, ["scaling", *argv], time.time() - started)
+    if not a.quiet:
+        print(f"{a.out}: {len(results)} runs; results.csv, summary.csv, scaling.png, report.md")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    studies = {"scaling": scaling}
+    if not argv or argv[0] not in studies:
+        print(f"usage: python -m dexwm_py.studies {{{'|'.join(studies)}}} [options]  (--help after the study)",
+              file=sys.stderr)
+        return 2
+    return studies[argv[0]](argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

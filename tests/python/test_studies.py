@@ -1,0 +1,79 @@
+"""The embodiment-scaling study in CI size: every output file with its columns,
+resuming without repeating runs, and the same sweep on a local Ray instance."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from dexwm_py import studies
+
+TINY = """
+targets = ["ability"]
+sizes = [1, 5]
+max_subsets = 1
+episodes = 4
+test_episodes = 2
+steps = 8
+epochs = 1
+max_windows = 20
+horizon = 4
+hidden = 16
+"""
+
+
+def rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_the_run_plan_enumerates_subsets_and_controls() -> None:
+    c = studies.ScalingConfig(targets=["leap"], sizes=[1, 2, 5], max_subsets=None, seeds=[0, 1])
+    runs = studies.plan_runs(c)
+    per_seed = 5 + 10 + 1 + 3  # C(5,1) + C(5,2) + C(5,5) + all, target only, equal data
+    assert len(runs) == 2 * per_seed
+    assert all("leap" not in r.hands for r in runs if r.kind == "subset")
+    assert len({r.id for r in runs}) == len(runs)
+    capped = studies.plan_runs(studies.ScalingConfig(targets=["leap"], sizes=[2], max_subsets=3, controls=False))
+    assert len(capped) == 3
+    with pytest.raises(ValueError, match="unknown keys"):
+        studies.ScalingConfig().updated({"epoch": 3})
+    with pytest.raises(ValueError, match="not among the hands"):
+        studies.plan_runs(studies.ScalingConfig(targets=["human"]))
+
+
+def test_the_scaling_study_writes_its_table_figure_and_report_and_resumes(tmp_path: Path) -> None:
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY)
+    out = tmp_path / "scaling"
+    assert studies.main(["scaling", "--config", str(config), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    results = rows(out / "results.csv")
+    assert len(results) == 5
+    assert set(results[0]) >= {"id", "target", "kind", "x", "hands", "seed", "mse_1", "mse_4", "seconds"}
+    assert {r["kind"] for r in results} == {"subset", "all", "target_only", "equal_data"}
+    assert all(float(r["mse_1"]) > 0 for r in results)
+    summary = rows(out / "summary.csv")
+    assert set(summary[0]) == {"target", "kind", "x", "n", "mse_1_mean", "mse_1_ci95", "mse_4_mean", "mse_4_ci95"}
+    assert (out / "scaling.png").stat().st_size > 5000
+    assert "| ability | other hands | 5 |" in (out / "report.md").read_text()
+    # A second call finds every run done and repeats none.
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}
+    assert studies.main(["scaling", "--config", str(config), "--out", str(out), "--quiet"]) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()} == stamps
+
+
+def test_the_sweep_runs_on_a_local_ray_instance(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY.replace("sizes = [1, 5]", "sizes = [1]"))
+    out = tmp_path / "ray"
+    try:
+        assert studies.main(["scaling", "--config", str(config), "--out", str(out), "--ray", "local", "--quiet"]) == 0
+    finally:
+        ray.shutdown()
+    results = rows(out / "results.csv")
+    assert len(results) == 4
+    assert json.loads((out / "config.json").read_text())["sizes"] == [1]
