@@ -98,3 +98,32 @@ def test_bad_weight_files_are_named(tmp_path: Path) -> None:
         rust.step(np.zeros((3, 3)), np.zeros((5, 3)), np.zeros((4, 3)))
     with pytest.raises(ValueError, match="not finite"):
         rust.step(np.full((3, 3), np.nan), np.zeros((5, 3)), np.zeros((5, 3)))
+
+
+def test_point_transformer_is_translation_invariant_round_trips_and_is_refused_by_the_rust_side(tmp_path: Path) -> None:
+    from dexwm_py.point_transformer import PointTransformer, PtConfig
+
+    torch.manual_seed(0)
+    net = PointTransformer(PtConfig(hidden=32, k=8, length_scale=100.0))
+    with torch.no_grad():  # a head that moves particles, so invariance is tested on real outputs
+        net.predictor.layers[-1].weight.normal_(0, 0.1)
+    rng = np.random.default_rng(1)
+    obj = torch.from_numpy(rng.normal(0, 0.02, (40, 3)).astype(np.float32))
+    hand = torch.from_numpy(rng.normal(0, 0.02, (20, 3)).astype(np.float32) + 0.03)
+    act = torch.from_numpy(rng.normal(0, 0.002, (20, 3)).astype(np.float32))
+    with torch.no_grad():
+        out = net(obj, hand, act)
+        shift = torch.tensor([0.3, -0.2, 0.1])
+        moved = net(obj + shift, hand + shift, act)
+        assert torch.allclose(moved - shift, out, atol=1e-5)
+        assert (out - obj).abs().max() > 1e-5
+        rollout = net.rollout(obj, hand, act[None].repeat(3, 1, 1))
+        assert rollout.shape == (3, 40, 3)
+    path = tmp_path / "pt.safetensors"
+    dm.save(net, path)
+    again = dm.load(path)
+    assert isinstance(again, PointTransformer)
+    with torch.no_grad():
+        assert torch.equal(again(obj, hand, act), out)
+    with pytest.raises(dexwm_py.ModelError, match="runs DPI-Net only"):
+        dexwm_py.WorldModel(path)

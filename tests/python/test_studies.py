@@ -32,6 +32,8 @@ def rows(path: Path) -> list[dict[str, str]]:
 
 def test_the_run_plan_enumerates_subsets_and_controls() -> None:
     c = studies.ScalingConfig(targets=["leap"], sizes=[1, 2, 5], max_subsets=None, seeds=[0, 1])
+    with pytest.raises(ValueError, match="archs"):
+        studies.plan_runs(studies.ScalingConfig(archs=["gnn"]))
     runs = studies.plan_runs(c)
     per_seed = 5 + 10 + 1 + 3  # C(5,1) + C(5,2) + C(5,5) + all, target only, equal data
     assert len(runs) == 2 * per_seed
@@ -52,13 +54,13 @@ def test_the_scaling_study_writes_its_table_figure_and_report_and_resumes(tmp_pa
     assert studies.main(["scaling", "--config", str(config), "--out", str(out), "--workers", "2", "--quiet"]) == 0
     results = rows(out / "results.csv")
     assert len(results) == 5
-    assert set(results[0]) >= {"id", "target", "kind", "x", "hands", "seed", "mse_1", "mse_4", "seconds"}
+    assert set(results[0]) >= {"id", "arch", "target", "kind", "x", "hands", "seed", "mse_1", "mse_4", "seconds"}
     assert {r["kind"] for r in results} == {"subset", "all", "target_only", "equal_data"}
     assert all(float(r["mse_1"]) > 0 for r in results)
     summary = rows(out / "summary.csv")
-    assert set(summary[0]) == {"target", "kind", "x", "n", "mse_1_mean", "mse_1_ci95", "mse_4_mean", "mse_4_ci95"}
+    assert set(summary[0]) == {"arch", "target", "kind", "x", "n", "mse_1_mean", "mse_1_ci95", "mse_4_mean", "mse_4_ci95"}
     assert (out / "scaling.png").stat().st_size > 5000
-    assert "| ability | other hands | 5 |" in (out / "report.md").read_text()
+    assert "| ability | dpi | other hands | 5 |" in (out / "report.md").read_text()
     # A second call finds every run done and repeats none.
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}
     assert studies.main(["scaling", "--config", str(config), "--out", str(out), "--quiet"]) == 0
@@ -68,12 +70,13 @@ def test_the_scaling_study_writes_its_table_figure_and_report_and_resumes(tmp_pa
 def test_the_sweep_runs_on_a_local_ray_instance(tmp_path: Path) -> None:
     ray = pytest.importorskip("ray")
     config = tmp_path / "tiny.toml"
-    config.write_text(TINY.replace("sizes = [1, 5]", "sizes = [1]"))
+    # Both architectures: the Point Transformer trains and is evaluated in PyTorch.
+    config.write_text(TINY.replace("sizes = [1, 5]", "sizes = [1]") + 'archs = ["dpi", "pt"]\n')
     out = tmp_path / "ray"
     try:
         assert studies.main(["scaling", "--config", str(config), "--out", str(out), "--ray", "local", "--quiet"]) == 0
     finally:
         ray.shutdown()
     results = rows(out / "results.csv")
-    assert len(results) == 4
+    assert len(results) == 8 and {r["arch"] for r in results} == {"dpi", "pt"}
     assert json.loads((out / "config.json").read_text())["sizes"] == [1]

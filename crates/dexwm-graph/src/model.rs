@@ -110,6 +110,14 @@ impl DpiNet {
         let format = |reason: String| GraphError::Format { path: path.to_path_buf(), reason };
         let (_, meta) =
             SafeTensors::read_metadata(bytes).map_err(|e| format(format!("not a safetensors file: {e}")))?;
+        // Files of other architectures (the PyTorch-only Point Transformer) say so.
+        if let Some(arch) = meta.metadata().as_ref().and_then(|m| m.get("dexwm_arch"))
+            && arch != "dpi"
+        {
+            return Err(format(format!(
+                "architecture {arch:?}: the Rust inference runs DPI-Net only (train with --arch dpi)"
+            )));
+        }
         let config_json = meta
             .metadata()
             .as_ref()

@@ -54,6 +54,16 @@ class Mlp(nn.Module):
         return self.layers(x)
 
 
+def node_inputs(obj: torch.Tensor, hand: torch.Tensor, action: torch.Tensor, scale: float) -> torch.Tensor:
+    """The 7 node features: particle type (0 object, 1 hand), action (0 for the
+    object), offset from the particle's group centroid; lengths times `scale`."""
+    no, nh = obj.shape[0], hand.shape[0]
+    types = torch.cat([obj.new_zeros(no, 1), obj.new_ones(nh, 1)])
+    act = torch.cat([torch.zeros_like(obj), action]) * scale
+    offset = torch.cat([obj - obj.mean(0, keepdim=True), hand - hand.mean(0, keepdim=True)]) * scale
+    return torch.cat([types, act, offset], dim=1)
+
+
 class DPINet(nn.Module):
     """f(X_t, a_t) -> X_{t+1} for the object particles; hand particles move by the action."""
 
@@ -84,13 +94,10 @@ class DPINet(nn.Module):
 
     def forward(self, obj: torch.Tensor, hand: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Next object positions `(No, 3)` from object `(No, 3)`, hand `(Nh, 3)`, hand displacement `(Nh, 3)`."""
-        no, nh = obj.shape[0], hand.shape[0]
+        no = obj.shape[0]
         pos = torch.cat([obj, hand])
-        types = torch.cat([obj.new_zeros(no, 1), obj.new_ones(nh, 1)])
         s = self.config.length_scale
-        act = torch.cat([torch.zeros_like(obj), action]) * s
-        offset = torch.cat([obj - obj.mean(0, keepdim=True), hand - hand.mean(0, keepdim=True)]) * s
-        node_in = torch.cat([types, act, offset], dim=1)
+        node_in = node_inputs(obj, hand, action, s)
         src, tgt, r = self.edges(obj, hand)
         d = (pos[tgt] - pos[src]) / r[:, None]
         edge_in = torch.cat([node_in[src], node_in[tgt], d, d.norm(dim=1, keepdim=True)], dim=1)
@@ -121,23 +128,30 @@ class DPINet(nn.Module):
         return torch.stack(out)
 
 
-def save(model: DPINet, path: str | Path, extra: dict[str, Any] | None = None) -> None:
-    """Writes the weights as safetensors with the config in the `dexwm_config` metadata."""
+def save(model: nn.Module, path: str | Path, extra: dict[str, Any] | None = None) -> None:
+    """Writes the weights as safetensors with the config in the `dexwm_config`
+    metadata and the architecture in `dexwm_arch` (`dpi` or `pt`)."""
     from safetensors.torch import save_file
 
-    metadata = {"dexwm_config": json.dumps(asdict(model.config))}
+    from dexwm_py.point_transformer import PointTransformer
+
+    arch = "pt" if isinstance(model, PointTransformer) else "dpi"
+    metadata = {"dexwm_config": json.dumps(asdict(model.config)), "dexwm_arch": arch}  # type: ignore[call-overload]
     if extra:
         metadata.update({k: json.dumps(v) for k, v in extra.items()})
     save_file({k: v.detach().contiguous().float() for k, v in model.state_dict().items()}, str(path), metadata=metadata)
 
 
-def load(path: str | Path) -> DPINet:
-    """Reads a model written by `save`."""
+def load(path: str | Path) -> nn.Module:
+    """Reads a model written by `save`: a `DPINet` or a `PointTransformer`."""
     from safetensors import safe_open
     from safetensors.torch import load_file
 
+    from dexwm_py.point_transformer import PointTransformer, PtConfig
+
     with safe_open(str(path), framework="pt") as f:
         meta = f.metadata() or {}
-    model = DPINet(DpiConfig(**json.loads(meta["dexwm_config"])))
+    config = json.loads(meta["dexwm_config"])
+    model: nn.Module = PointTransformer(PtConfig(**config)) if meta.get("dexwm_arch") == "pt" else DPINet(DpiConfig(**config))
     model.load_state_dict(load_file(str(path)))
     return model

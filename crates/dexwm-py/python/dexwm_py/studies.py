@@ -52,15 +52,16 @@ class ScalingConfig:
     steps: int | None = None  # model steps per episode (None: the collector's default)
     controls: bool = True  # x = 6*, target only, equal data
     seeds: list[int] = field(default_factory=lambda: [0])
+    archs: list[str] = field(default_factory=lambda: ["dpi"])  # "dpi", "pt" (Point Transformer)
     horizon: int = 10
     # Training (python -m dexwm_py.train).
-    epochs: int = 8
+    epochs: int = 24
     hidden: int = 32
     batch: int = 8
     seq: int = 2
     lr: float = 1e-3
     length_scale: float = 100.0
-    max_windows: int | None = 300
+    max_windows: int | None = 500  # per epoch: the same number of optimiser steps for every run
     threads: int = 1  # torch threads per run
 
     @staticmethod
@@ -69,7 +70,7 @@ class ScalingConfig:
             return ScalingConfig()
         if name == "paper":
             return ScalingConfig(
-                targets=list(ROBOT_HANDS), max_subsets=None, episodes=100, test_episodes=20, seeds=[0, 1, 2],
+                targets=list(ROBOT_HANDS), max_subsets=None, episodes=100, test_episodes=20, seeds=[0, 1, 2], archs=["dpi", "pt"],
                 epochs=60, hidden=150, batch=16, seq=5, lr=1e-4, length_scale=1.0, max_windows=None, threads=2,
             )
         raise ValueError(f"preset: unknown {name!r}; use small or paper")
@@ -90,6 +91,7 @@ class Run:
     kind: str  # "subset", "all", "target_only", "equal_data"
     hands: list[str]  # training hands (data files)
     seed: int
+    arch: str = "dpi"
 
     @property
     def x(self) -> int:
@@ -97,10 +99,17 @@ class Run:
 
     @property
     def id(self) -> str:
-        return f"{self.target}__{self.kind}__{'+'.join(self.hands)}__s{self.seed}"
+        return f"{self.arch}__{self.target}__{self.kind}__{'+'.join(self.hands)}__s{self.seed}"
 
 
 def plan_runs(c: ScalingConfig) -> list[Run]:
+    unknown = sorted(set(c.archs) - {"dpi", "pt"})
+    if unknown:
+        raise ValueError(f"archs: unknown {unknown}; use dpi and/or pt")
+    return [Run(r.target, r.kind, r.hands, r.seed, arch) for arch in c.archs for r in hand_runs(c)]
+
+
+def hand_runs(c: ScalingConfig) -> list[Run]:
     runs: list[Run] = []
     for target in c.targets:
         if target not in c.hands:
@@ -142,20 +151,38 @@ def data_files(out: Path, c: ScalingConfig) -> dict[str, Path]:
     return files
 
 
-def prediction_error(model_path: Path, test: Path, horizon: int) -> dict[str, float]:
-    """One-step and `horizon`-step MSE per coordinate on every episode of `test`, as `dexwm eval`."""
+def prediction_error(model_path: Path, test: Path, horizon: int, arch: str = "dpi") -> dict[str, float]:
+    """One-step and `horizon`-step MSE per coordinate on every episode of `test`, as
+    `dexwm eval`: DPI-Net through the Rust inference, the Point Transformer in PyTorch."""
     import dexwm_py
 
-    model, ds = dexwm_py.WorldModel(model_path), dexwm_py.Dataset(test)
+    if arch == "pt":
+        import torch
+
+        from dexwm_py import model as dm
+
+        net = dm.load(model_path).eval()
+
+        def step(o: np.ndarray, h: np.ndarray, a: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                return net(torch.from_numpy(o), torch.from_numpy(h), torch.from_numpy(a)).numpy()
+
+        def rollout(o: np.ndarray, h: np.ndarray, a: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                return net.rollout(torch.from_numpy(o), torch.from_numpy(h), torch.from_numpy(np.ascontiguousarray(a))).numpy()
+    else:
+        model = dexwm_py.WorldModel(model_path)
+        step, rollout = model.step, model.rollout
+    ds = dexwm_py.Dataset(test)
     one, roll = [], []
     for i in range(len(ds)):
         e = ds.episode(i)
         obj, hand = e["object"], e["hand"]
         act = np.diff(hand, axis=0)
         for t in range(len(obj) - 1):
-            one.append(float(((model.step(obj[t], hand[t], act[t]) - obj[t + 1]) ** 2).mean()))
+            one.append(float(((step(obj[t], hand[t], act[t]) - obj[t + 1]) ** 2).mean()))
         for t in range(0, len(obj) - horizon, horizon):
-            out = model.rollout(obj[t], hand[t], act[t : t + horizon])
+            out = rollout(obj[t], hand[t], act[t : t + horizon])
             roll.append(float(((out[-1] - obj[t + horizon]) ** 2).mean()))
     return {"mse_1": float(np.mean(one)), f"mse_{horizon}": float(np.mean(roll)) if roll else math.nan}
 
@@ -172,7 +199,8 @@ def train_and_evaluate(run: dict[str, Any], c: dict[str, Any], files: dict[str, 
     model.parent.mkdir(parents=True, exist_ok=True)
     args = ["--data", *data, "--task", cfg.task, "--out", str(model), "--epochs", str(cfg.epochs),
             "--batch", str(cfg.batch), "--hidden", str(cfg.hidden), "--seq", str(cfg.seq), "--lr", str(cfg.lr),
-            "--length-scale", str(cfg.length_scale), "--seed", str(r.seed), "--threads", str(cfg.threads), "--quiet"]
+            "--length-scale", str(cfg.length_scale), "--seed", str(r.seed), "--threads", str(cfg.threads), "--quiet",
+            "--arch", r.arch]
     if cfg.max_windows is not None:
         args += ["--max-windows", str(cfg.max_windows)]
     # The trainer's own summary goes to the run's log, not between the progress bars.
@@ -180,8 +208,8 @@ def train_and_evaluate(run: dict[str, Any], c: dict[str, Any], files: dict[str, 
         status = train.main(args)
     if status != 0:
         raise RuntimeError(f"training of {r.id} failed")
-    errors = prediction_error(model, Path(files[f"{r.target}_test"]), cfg.horizon)
-    result = {"id": r.id, "target": r.target, "kind": r.kind, "x": r.x, "hands": "+".join(r.hands), "seed": r.seed,
+    errors = prediction_error(model, Path(files[f"{r.target}_test"]), cfg.horizon, r.arch)
+    result = {"id": r.id, "arch": r.arch, "target": r.target, "kind": r.kind, "x": r.x, "hands": "+".join(r.hands), "seed": r.seed,
               **errors, "seconds": round(time.time() - started, 1)}
     (root / "runs").mkdir(exist_ok=True)
     (root / "runs" / f"{r.id}.json").write_text(json.dumps(result))
@@ -198,11 +226,12 @@ def t_quantile(n: int) -> float:
 
 
 def summarise(results: list[dict[str, Any]], horizon: int) -> list[dict[str, Any]]:
-    keys = sorted({(r["target"], r["kind"], r["x"]) for r in results}, key=lambda k: (k[0], k[2] == 0, k[2], k[1]))
+    keys = sorted({(r.get("arch", "dpi"), r["target"], r["kind"], r["x"]) for r in results},
+                  key=lambda k: (k[1], k[0], k[3] == 0, k[3], k[2]))
     rows = []
-    for target, kind, x in keys:
-        group = [r for r in results if (r["target"], r["kind"], r["x"]) == (target, kind, x)]
-        row: dict[str, Any] = {"target": target, "kind": kind, "x": x, "n": len(group)}
+    for arch, target, kind, x in keys:
+        group = [r for r in results if (r.get("arch", "dpi"), r["target"], r["kind"], r["x"]) == (arch, target, kind, x)]
+        row: dict[str, Any] = {"arch": arch, "target": target, "kind": kind, "x": x, "n": len(group)}
         for m in ("mse_1", f"mse_{horizon}"):
             v = np.array([g[m] for g in group], dtype=float)
             sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
@@ -226,40 +255,51 @@ def plot(path: Path, summary: list[dict[str, Any]], horizon: int) -> None:
     import matplotlib.pyplot as plt
 
     targets = sorted({r["target"] for r in summary})
-    fig, axes = plt.subplots(1, len(targets), figsize=(4.2 * len(targets), 3.6), squeeze=False)
-    metric = f"mse_{horizon}"
-    for ax, target in zip(axes[0], targets):
-        rows = [r for r in summary if r["target"] == target]
-        sub = [r for r in rows if r["kind"] in ("subset", "all")]
-        ax.errorbar([r["x"] for r in sub], [r[f"{metric}_mean"] for r in sub], yerr=[r[f"{metric}_ci95"] for r in sub],
-                    marker="o", capsize=3, label="DPI-Net, x source hands (6: all incl. target)")
-        for kind, style in (("target_only", "--"), ("equal_data", ":")):
-            for r in rows:
-                if r["kind"] == kind:
-                    ax.axhline(r[f"{metric}_mean"], linestyle=style, color="gray", label=kind.replace("_", " "))
-        ax.set_yscale("log")
-        ax.set_xticks(sorted({r["x"] for r in sub}))
-        ax.set_xlabel("training embodiments x")
-        ax.set_ylabel(f"{horizon}-step MSE on {target} (m²)")
-        ax.set_title(f"unseen: {target}")
-        ax.legend(fontsize=7)
+    metrics = [("mse_1", "one-step"), (f"mse_{horizon}", f"{horizon}-step")]
+    fig, axes = plt.subplots(len(metrics), len(targets), figsize=(4.2 * len(targets), 3.4 * len(metrics)), squeeze=False)
+    for row, (metric, label) in enumerate(metrics):
+        for ax, target in zip(axes[row], targets):
+            for arch, colour in (("dpi", "tab:blue"), ("pt", "tab:orange")):
+                rows = [r for r in summary if r["target"] == target and r["arch"] == arch]
+                if not rows:
+                    continue
+                name = {"dpi": "DPI-Net", "pt": "Point Transformer"}[arch]
+                sub = [r for r in rows if r["kind"] in ("subset", "all")]
+                ax.errorbar([r["x"] for r in sub], [r[f"{metric}_mean"] for r in sub],
+                            yerr=[r[f"{metric}_ci95"] for r in sub], marker="o", capsize=3, color=colour,
+                            label=f"{name}: x source hands (6: all incl. target)")
+                for kind, style in (("target_only", "--"), ("equal_data", ":")):
+                    for r in rows:
+                        if r["kind"] == kind:
+                            ax.axhline(r[f"{metric}_mean"], linestyle=style, color=colour,
+                                       label=f"{name}: {kind.replace('_', ' ')}")
+            ax.set_yscale("log")
+            ax.set_xticks(sorted({r["x"] for r in summary if r["kind"] in ("subset", "all")}))
+            ax.set_xlabel("training embodiments x")
+            ax.set_ylabel(f"{label} MSE on {target} (m²)")
+            ax.set_title(f"unseen: {target}")
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
 
 
-def report(path: Path, c: ScalingConfig, summary: list[dict[str, Any]], argv: list[str], seconds: float) -> None:
+def report(path: Path, c: ScalingConfig, summary: list[dict[str, Any]], argv: list[str], results: list[dict[str, Any]]) -> None:
     h = c.horizon
-    lines = ["# Embodiment scaling (Q1)", "", f"`python -m dexwm_py.studies {' '.join(argv)}` ({seconds / 60:.1f} min)", "",
+    minutes = sum(float(r["seconds"]) for r in results) / 60
+    lines = ["# Embodiment scaling (Q1)", "",
+             f"`python -m dexwm_py.studies {' '.join(argv)}`: {len(results)} runs, {minutes:.0f} worker-minutes of training "
+             f"and evaluation (one torch thread each).", "",
              f"Task {c.task}; hands {', '.join(c.hands)}; {c.episodes} training episodes per hand, "
-             f"{c.test_episodes} test episodes of the target; DPI-Net width {c.hidden}, {c.epochs} epochs; "
+             f"{c.test_episodes} test episodes of the target; models {', '.join(c.archs)}, width {c.hidden}, {c.epochs} epochs; "
              f"subsets per size: {'all' if c.max_subsets is None else f'at most {c.max_subsets}'}; seeds {c.seeds}.", "",
              "![scaling](scaling.png)", "",
-             f"| target | training data | x | runs | one-step MSE | {h}-step MSE (mean ± 95% CI) |", "|---|---|---|---|---|---|"]
+             f"| target | model | training data | x | runs | one-step MSE | {h}-step MSE (mean ± 95% CI) |",
+             "|---|---|---|---|---|---|---|"]
     for r in summary:
         what = {"subset": "other hands", "all": "all hands incl. target", "target_only": "target only",
                 "equal_data": "target only, equal data"}[r["kind"]]
-        lines.append(f"| {r['target']} | {what} | {r['x'] or ''} | {r['n']} | {r['mse_1_mean']:.3e} | "
+        lines.append(f"| {r['target']} | {r['arch']} | {what} | {r['x'] or ''} | {r['n']} | {r['mse_1_mean']:.3e} | "
                      f"{r[f'mse_{h}_mean']:.3e} ± {r[f'mse_{h}_ci95']:.1e} |")
     path.write_text("\n".join(lines) + "\n")
 
@@ -324,7 +364,6 @@ def scaling(argv: list[str]) -> int:
         c = c.updated(tomllib.loads(a.config.read_text()))
     if c.task not in ("pushing", "reshaping"):
         raise SystemExit(f"config: task must be pushing or reshaping, got {c.task!r}")
-    started = time.time()
     runs = plan_runs(c)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
@@ -334,7 +373,7 @@ def scaling(argv: list[str]) -> int:
     summary = summarise(results, c.horizon)
     write_csv(a.out / "summary.csv", summary)
     plot(a.out / "scaling.png", summary, c.horizon)
-    report(a.out / "report.md", c, summary, ["scaling", *argv], time.time() - started)
+    report(a.out / "report.md", c, summary, ["scaling", *argv], results)
     if not a.quiet:
         print(f"{a.out}: {len(results)} runs; results.csv, summary.csv, scaling.png, report.md")
     return 0

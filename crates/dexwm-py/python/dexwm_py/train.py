@@ -28,6 +28,7 @@ import torch
 
 import dexwm_py
 from dexwm_py import model as dm
+from dexwm_py.point_transformer import PointTransformer, PtConfig
 
 
 @dataclass
@@ -120,7 +121,7 @@ def emd(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return d[torch.as_tensor(rows), torch.as_tensor(cols)].mean()
 
 
-def window_loss(net: dm.DPINet, w: Window) -> torch.Tensor:
+def window_loss(net: torch.nn.Module, w: Window) -> torch.Tensor:
     obj = torch.from_numpy(w.obj[0])
     hand = torch.from_numpy(w.hand[0])
     total = obj.new_zeros(())
@@ -143,7 +144,7 @@ def do_nothing_loss(w: Window) -> float:
     return float(np.mean([np.mean((w.obj[0] - w.obj[t + 1]) ** 2) for t in range(seq)])) if w.correspondence else float("nan")
 
 
-def evaluate(net: dm.DPINet, windows: list[Window]) -> float:
+def evaluate(net: torch.nn.Module, windows: list[Window]) -> float:
     with torch.no_grad():
         return float(np.mean([window_loss(net, w).item() for w in windows])) if windows else float("nan")
 
@@ -153,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", nargs="+", required=True, help="dexwm .mcap datasets, each PATH or PATH:WEIGHT (windows drawn per epoch: WEIGHT × the file's; default 1)")
     p.add_argument("--task", choices=["pushing", "reshaping"], required=True)
     p.add_argument("--out", type=Path, required=True, help="output .safetensors (best validation loss)")
-    p.add_argument("--arch", choices=["dpi"], default="dpi", help="model architecture")
+    p.add_argument("--arch", choices=["dpi", "pt"], default="dpi", help="model architecture: DPI-Net or the Point Transformer baseline (PyTorch only)")
+    p.add_argument("--k", type=int, default=16, help="pt: neighbours per particle")
     p.add_argument("--epochs", type=int, default=200)
     p.add_argument("--batch", type=int, default=16, help="windows per optimiser step")
     p.add_argument("--seq", type=int, default=5, help="rollout steps per training window")
@@ -177,10 +179,15 @@ def main(argv: list[str] | None = None) -> int:
     torch.manual_seed(args.seed)
     paths, weights = parse_data(args.data)
     train, val, hands = load_windows(paths, args.task, args.seq, args.val_fraction, args.seed)
-    base = dm.DpiConfig.pushing() if args.task == "pushing" else dm.DpiConfig()
-    config = dm.DpiConfig(**{**asdict(base), "hidden": args.hidden, "length_scale": args.length_scale})
-    net = dm.load(args.init) if args.init else dm.DPINet(config)
-    config = net.config
+    net: torch.nn.Module
+    if args.init:
+        net = dm.load(args.init)
+    elif args.arch == "pt":
+        net = PointTransformer(PtConfig(hidden=args.hidden, k=args.k, length_scale=args.length_scale))
+    else:
+        base = dm.DpiConfig.pushing() if args.task == "pushing" else dm.DpiConfig()
+        net = dm.DPINet(dm.DpiConfig(**{**asdict(base), "hidden": args.hidden, "length_scale": args.length_scale}))
+    arch = "pt" if isinstance(net, PointTransformer) else "dpi"  # --init keeps the file's
     opt = torch.optim.Adam(net.parameters(), lr=args.lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.8, patience=3)
     baseline = float(np.nanmean([do_nothing_loss(w) for w in val])) if val else float("nan")
@@ -212,10 +219,10 @@ def main(argv: list[str] | None = None) -> int:
             score = val_loss if val else train_loss
             if score < best:
                 best = score
-                dm.save(net, args.out, extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": args.arch})
-            dm.save(net, args.out.with_suffix(".last.safetensors"), extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": args.arch})
+                dm.save(net, args.out, extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": arch})
+            dm.save(net, args.out.with_suffix(".last.safetensors"), extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": arch})
             if args.checkpoint_every and (epoch + 1) % args.checkpoint_every == 0:
-                dm.save(net, args.out.with_name(f"{args.out.stem}.epoch{epoch:03d}.safetensors"), extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": args.arch})
+                dm.save(net, args.out.with_name(f"{args.out.stem}.epoch{epoch:03d}.safetensors"), extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": arch})
             bar.set_postfix(train=f"{train_loss:.3e}", val=f"{val_loss:.3e}", base=f"{baseline:.3e}")
     print(f"{args.out}: best validation loss {best:.4e} (do-nothing {baseline:.4e}); {len(train)} train / {len(val)} validation windows of {', '.join(hands)}; log {log_path}")
     return 0
