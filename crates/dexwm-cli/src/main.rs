@@ -8,6 +8,7 @@ mod eval;
 mod hands;
 mod hw;
 mod inspect;
+mod perceive;
 mod plan;
 mod render;
 mod target;
@@ -44,6 +45,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Object particles from one frame of fixed depth cameras (back-project, fuse, crop, drop the table,
+    /// remove outliers, even the density, FPS).
+    Perceive(perceive::PerceiveArgs),
     /// Plan and carry out skills toward a target shape (closed loop: world model plans, simulator executes).
     Plan(plan::PlanArgs),
     /// Make target point clouds: letters of clay, or scripted skills carried out in the simulator.
@@ -122,6 +126,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Collect(args) => collect::collect(&args),
         Command::Eval { model, data, horizon, json } => eval::eval(&model, &data, horizon.max(1), json),
         Command::Plan(args) => plan::plan(&args),
+        Command::Perceive(args) => perceive::perceive(&args),
         Command::Target { command } => target::run(&command),
         Command::Hw { command } => hw::run(&command),
         Command::Hands { json } => hands::list(json),

@@ -124,3 +124,54 @@ fn bad_files_give_an_error_and_exit_code_not_a_panic() {
     let o = dexwm(&["render", garbage.to_str().unwrap(), "--out", "/tmp/never.png"]);
     assert!(!o.status.success() && text(&o).contains("no episode 0"), "{}", text(&o));
 }
+
+#[test]
+fn perceive_turns_depth_frames_into_particles_on_the_surface() {
+    use dexwm_data::perception::{look_at, render_depth, write_depth_png};
+    let dir = tempfile::tempdir().unwrap();
+    // A 3 cm sphere on the table, seen by three cameras.
+    let hit = |o: [f64; 3], d: [f64; 3]| {
+        let oc = [o[0], o[1], o[2] - 0.03];
+        let b = oc[0] * d[0] + oc[1] * d[1] + oc[2] * d[2];
+        let disc = b * b - (oc.iter().map(|v| v * v).sum::<f64>() - 0.03f64.powi(2));
+        let sphere = (disc >= 0.0).then(|| -b - disc.sqrt());
+        let table = (d[2] < 0.0).then(|| -o[2] / d[2]);
+        match (sphere, table) {
+            (Some(a), Some(t)) => Some(a.min(t)),
+            (a, t) => a.or(t),
+        }
+    };
+    let cams: Vec<_> = (0..3)
+        .map(|i| {
+            let a = i as f64 * 2.1;
+            look_at(&format!("c{i}"), [0.3 * a.cos(), 0.3 * a.sin(), 0.2], [0.0, 0.0, 0.02], 128, 96, 120.0, 0.0001)
+        })
+        .collect();
+    for c in &cams {
+        write_depth_png(dir.path().join(format!("{}.png", c.name)), &render_depth(c, &hit)).unwrap();
+    }
+    let cams_json = dir.path().join("cams.json");
+    std::fs::write(&cams_json, serde_json::to_string(&cams).unwrap()).unwrap();
+    let out = dir.path().join("obj.ply");
+    let o = dexwm(&[
+        "perceive",
+        "--frames",
+        dir.path().to_str().unwrap(),
+        "--cameras",
+        cams_json.to_str().unwrap(),
+        "--n",
+        "200",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("camera c2"), "{}", text(&o));
+    let cloud = dexwm_data::read_ply(&out).unwrap();
+    assert_eq!(cloud.points.len(), 200);
+    for p in &cloud.points {
+        let r = (p[0].powi(2) + p[1].powi(2) + (p[2] - 0.03).powi(2)).sqrt();
+        assert!((r - 0.03).abs() < 1e-3, "{p:?} is {r} from the centre");
+    }
+    let o = dexwm(&["perceive", "--frames", "nowhere", "--cameras", "nope.json", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && text(&o).contains("nope.json"), "{}", text(&o));
+}

@@ -2,7 +2,6 @@
 
 mod builtin;
 mod error;
-mod fps;
 mod geometry;
 mod hand;
 mod model;
@@ -11,8 +10,9 @@ mod skills;
 mod spec;
 
 pub use builtin::{BUILTIN_HANDS, builtin_hand, builtin_sources};
+/// Farthest-point sampling lives with the other point-cloud functions in dexwm-data.
+pub use dexwm_data::farthest_point_sampling;
 pub use error::{KinError, Result};
-pub use fps::farthest_point_sampling;
 pub use geometry::{Shape, ShapeKind, TriMesh, load_mesh, sample_surface};
 pub use hand::{FkScratch, Hand};
 pub use model::{GeometrySource, Joint, JointKind, KinematicModel, Link, MeshResolver, Mimic, pose_from_urdf};

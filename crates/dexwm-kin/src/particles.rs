@@ -3,9 +3,9 @@
 //! is the same material point at every q.
 
 use crate::error::{KinError, Result};
-use crate::fps::farthest_point_sampling;
 use crate::geometry::{ShapeKind, sample_surface};
 use crate::hand::Hand;
+use dexwm_data::farthest_point_sampling;
 use nalgebra::{Isometry3, Point3};
 use rand::SeedableRng;
 
