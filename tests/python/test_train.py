@@ -136,3 +136,27 @@ def test_data_weights_set_each_files_share_of_an_epoch() -> None:
     plain = list(range(24))
     random.Random(3).shuffle(plain)
     assert tr.epoch_order(sources, [1.0, 1.0, 1.0], random.Random(3)) == plain
+
+
+def test_pseudo_real_clay_trains_with_the_chamfer_emd_loss(tmp_path: Path) -> None:
+    """Episodes of the pseudo-real domain (virtual depth cameras, perception, no
+    correspondence): the trainer switches to CD + EMD and the loss goes down."""
+    data = tmp_path / "pseudo_real.mcap"
+    config = {
+        "reshaping": {"block_size": [0.04, 0.04, 0.03], "substeps_per_step": 30, "n_object": 100, "n_hand": 50},
+        "reshape_sampler": {"skills": ["palm_press"], "steps": 4},
+        "pseudo_real": {},
+    }
+    assert dexwm_py.collect("ability", "reshaping", 10, data, config=config) == 10
+    ds = dexwm_py.Dataset(data)
+    header = ds.episodes[0]
+    assert header["domain"] == "real" and header["object_correspondence"] is False
+    assert header["params"]["pseudo_real"]["yield_stress_scale"] == 1.3
+    out = tmp_path / "pr.safetensors"
+    args = ["--data", str(data), "--task", "reshaping", "--out", str(out), "--epochs", "4", "--batch", "4", "--hidden", "32",
+            "--seq", "1", "--lr", "1e-3", "--length-scale", "100", "--val-fraction", "0.3", "--quiet"]
+    assert tr.main(args) == 0
+    log = [json.loads(line) for line in out.with_suffix(".log.jsonl").read_text().splitlines()]
+    assert min(r["train_loss"] for r in log[1:]) < log[0]["train_loss"], log
+    # The baseline is doing nothing under the same CD + EMD loss.
+    assert all(r["do_nothing_val_loss"] > 0 for r in log)

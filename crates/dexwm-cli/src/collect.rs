@@ -32,6 +32,10 @@ pub struct CollectArgs {
     /// TOML with `[pushing]`/`[push_sampler]` or `[reshaping]`/`[reshape_sampler]` tables (defaults otherwise).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Domain: sim (tracked particles) or pseudo-real (reshaping seen through virtual depth cameras and
+    /// perception, no correspondence, the pseudo-real clay; `[pseudo_real]` in --config sets it up).
+    #[arg(long, default_value = "sim")]
+    pub domain: String,
     /// Continue an interrupted run: keep the file's episodes and add the missing ones.
     #[arg(long)]
     pub resume: bool,
@@ -52,7 +56,17 @@ fn read_config(path: Option<&Path>) -> Result<CollectConfig, CliError> {
 
 pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
     let hand = args.hand.load("leap")?;
-    let config = read_config(args.config.as_deref())?.with_steps(args.steps);
+    let mut config = read_config(args.config.as_deref())?.with_steps(args.steps);
+    match (args.domain.as_str(), args.task) {
+        ("sim", _) => config.pseudo_real = None,
+        ("pseudo-real", Task::Reshaping) => {
+            config.pseudo_real.get_or_insert_with(Default::default);
+        }
+        ("pseudo-real", Task::Pushing) => {
+            return Err(CliError::Usage("--domain pseudo-real observes reshaping only (use --task reshaping)".into()));
+        }
+        (d, _) => return Err(CliError::Usage(format!("unknown domain {d:?}; use sim or pseudo-real"))),
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()

@@ -194,6 +194,9 @@ pub struct PerceptionConfig {
     pub voxel: f64,
     /// Readings farther than this from the camera are dropped (m).
     pub max_depth: f64,
+    /// Points closer than this to a hand point (its particles or mesh vertices,
+    /// passed to [`perceive`]) are the hand, not the object (m).
+    pub exclude_radius: f64,
 }
 
 impl Default for PerceptionConfig {
@@ -207,6 +210,7 @@ impl Default for PerceptionConfig {
             outlier_std: 2.5,
             voxel: 0.002,
             max_depth: 2.0,
+            exclude_radius: 0.008,
         }
     }
 }
@@ -274,6 +278,7 @@ fn dist2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
 /// `i`'s depth image; `source` names the frame in errors, which also name the
 /// camera (size mismatch, nothing seen). With `dump`, every stage's cloud is
 /// written there as PLY (`1_object.ply`, `2_inliers.ply`, `3_voxels.ply`, `4_particles.ply`).
+/// Points within `config.exclude_radius` of a point of `exclude` (the hand) are dropped.
 pub fn perceive(
     cameras: &[Camera],
     frames: &[DepthImage],
@@ -281,6 +286,7 @@ pub fn perceive(
     config: &PerceptionConfig,
     source: &Path,
     dump: Option<&Path>,
+    exclude: &[[f32; 3]],
 ) -> Result<Perceived> {
     let write = |name: &str, points: Vec<[f32; 3]>| -> Result<()> {
         match dump {
@@ -297,7 +303,11 @@ pub fn perceive(
         return Err(bad("perception: n, voxel and outlier_neighbours must be positive".into()));
     }
     let mut stages = Vec::new();
-    // Back-project, crop, drop the table; remember which camera saw each point.
+    // Back-project, crop, drop the table and the hand; remember which camera saw each point.
+    let hand: Vec<[f64; 3]> = exclude.iter().map(|p| p.map(|v| v as f64)).collect();
+    let hand_grid = Grid::new(&hand, config.exclude_radius.max(1e-6));
+    let r2 = config.exclude_radius * config.exclude_radius;
+    let near_hand = |p: &[f64; 3]| !hand.is_empty() && hand_grid.around(p, 1).any(|j| dist2(p, &hand[j]) < r2);
     let (mut points, mut owner) = (Vec::new(), Vec::new());
     let mut raw = 0;
     for (ci, (cam, img)) in cameras.iter().zip(frames).enumerate() {
@@ -323,7 +333,7 @@ pub fn perceive(
                 raw += 1;
                 let p = cam.pixel_to_world(u as f64 + 0.5, v as f64 + 0.5, z);
                 let inside = (0..3).all(|k| p[k] >= config.workspace_min[k] && p[k] <= config.workspace_max[k]);
-                if inside && p[2] > config.table_z + config.table_margin {
+                if inside && p[2] > config.table_z + config.table_margin && !near_hand(&p) {
                     points.push(p);
                     owner.push(ci);
                 }
@@ -429,7 +439,7 @@ pub fn perceive_files(
     let dir = frames.as_ref();
     let images =
         cameras.iter().map(|c| read_depth_png(dir.join(format!("{}.png", c.name)))).collect::<Result<Vec<_>>>()?;
-    perceive(&cameras, &images, n, config, dir, dump)
+    perceive(&cameras, &images, n, config, dir, dump, &[])
 }
 
 /// A camera at `eye` looking at `target` with the world's +z up in the image

@@ -161,7 +161,7 @@ fn a_box_and_a_sphere_are_recovered_within_two_millimetres_and_a_missing_camera_
         let frames: Vec<DepthImage> = cameras.iter().map(|c| render_depth(c, &|o, d| shape.hit(o, d))).collect();
         let seen = visible(shape, &cameras, &frames);
         let out =
-            perceive(&cameras, &frames, 1000, &PerceptionConfig::default(), Path::new("synthetic"), None).unwrap();
+            perceive(&cameras, &frames, 1000, &PerceptionConfig::default(), Path::new("synthetic"), None, &[]).unwrap();
         // Accuracy: particles on the surface; completeness: the seen surface near a particle.
         let accuracy =
             out.particles.iter().map(|p| shape.distance(p.map(|v| v as f64))).sum::<f64>() / out.particles.len() as f64;
@@ -178,7 +178,8 @@ fn a_box_and_a_sphere_are_recovered_within_two_millimetres_and_a_missing_camera_
         assert_eq!(out.particles.len(), 1000);
         // Without the last camera: a part of the seen surface is missed, and the report shows three views.
         let fewer =
-            perceive(&cameras[..3], &frames[..3], 1000, &PerceptionConfig::default(), Path::new("s"), None).unwrap();
+            perceive(&cameras[..3], &frames[..3], 1000, &PerceptionConfig::default(), Path::new("s"), None, &[])
+                .unwrap();
         let missed = mean_nearest(&seen, &fewer.particles);
         assert!(missed > completeness, "{missed} vs {completeness}");
         assert!(missed < 0.01, "{missed}");
@@ -221,11 +222,11 @@ fn frames_round_trip_through_files_and_bad_inputs_are_named() {
     // A depth image of the wrong size.
     let mut frames: Vec<DepthImage> = cameras.iter().map(|c| render_depth(c, &|o, d| Shape::Box.hit(o, d))).collect();
     frames[2] = DepthImage { width: 80, height: 60, depth: vec![1000; 4800] };
-    let e = err(perceive(&cameras, &frames, 300, &PerceptionConfig::default(), Path::new("frames/7"), None));
+    let e = err(perceive(&cameras, &frames, 300, &PerceptionConfig::default(), Path::new("frames/7"), None, &[]));
     assert!(e.contains("frames/7") && e.contains("\"cam2\"") && e.contains("80x60"), "{e}");
     // All zero.
     frames[2] = DepthImage { width: 160, height: 120, depth: vec![0; 160 * 120] };
-    let e = err(perceive(&cameras, &frames, 300, &PerceptionConfig::default(), Path::new("frames/7"), None));
+    let e = err(perceive(&cameras, &frames, 300, &PerceptionConfig::default(), Path::new("frames/7"), None, &[]));
     assert!(e.contains("\"cam2\"") && e.contains("no readings"), "{e}");
     // A missing image names its file; a colour PNG is refused.
     std::fs::remove_file(dir.path().join("cam3.png")).unwrap();

@@ -1,6 +1,7 @@
 //! Episodes of random interaction, generated in parallel and written in order.
 
 use crate::error::{Result, SimError};
+use crate::pseudo_real::{PseudoRealConfig, observe};
 use crate::push_sampler::PushSampler;
 use crate::pushing::PushingSetup;
 use crate::reshape_sampler::ReshapeSampler;
@@ -240,9 +241,11 @@ pub fn collect_pushing(
 }
 
 /// [`collect_episodes`] of [`reshaping_episode`].
+#[allow(clippy::too_many_arguments)]
 pub fn collect_reshaping(
     setup: &ReshapingSetup,
     sampler: &ReshapeSampler,
+    observer: Option<&PseudoRealConfig>,
     seed: u64,
     episodes: std::ops::Range<usize>,
     writer: &mut DatasetWriter,
@@ -250,7 +253,13 @@ pub fn collect_reshaping(
     on_episode: &(dyn Fn(u64) + Sync),
 ) -> Result<CollectReport> {
     sampler.validate()?;
-    collect_episodes(episodes, &|e| reshaping_episode(setup, sampler, seed, e), writer, stop, on_episode)
+    collect_episodes(
+        episodes,
+        &|e| reshaping_episode_observed(setup, sampler, observer, seed, e),
+        writer,
+        stop,
+        on_episode,
+    )
 }
 
 /// Simulates reshaping episode `episode` of a run seeded with `seed`.
@@ -260,8 +269,27 @@ pub fn reshaping_episode(
     seed: u64,
     episode: usize,
 ) -> Result<EpisodeData> {
+    reshaping_episode_observed(setup, sampler, None, seed, episode)
+}
+
+/// [`reshaping_episode`], the clay recorded through `observer`'s cameras
+/// where one is given (domain `real`, no correspondence; its noise has its
+/// own random stream, so the simulation is the same as without it).
+pub fn reshaping_episode_observed(
+    setup: &ReshapingSetup,
+    sampler: &ReshapeSampler,
+    observer: Option<&PseudoRealConfig>,
+    seed: u64,
+    episode: usize,
+) -> Result<EpisodeData> {
     let hand = setup.hand();
     let mut rng = episode_rng(seed, episode);
+    let mut noise = episode_rng(seed ^ 0x5eed_0b5e, episode);
+    // The cameras see the hand's whole surface (it occludes, and is masked out): a dense sample of it.
+    let dense_hand = match observer {
+        Some(o) => Some(dexwm_kin::ParticleSet::sample(hand, o.hand_points)?),
+        None => None,
+    };
     let plan = sampler.plan(setup, &mut rng)?;
     let mut scene = setup.scene(&plan.q0)?;
     scene.settle(sampler.settle_steps)?;
@@ -277,13 +305,25 @@ pub fn reshaping_episode(
         if object.iter().flatten().any(|v| !v.is_finite()) {
             return Err(SimError::Diverged { episode, step: t, what: "clay particles".into() });
         }
+        let object = match (observer, &dense_hand) {
+            (Some(o), Some(dense)) => {
+                let hand_surface = hand.particles(dense, scene.q())?;
+                observe(o, &scene.clay_world(), &hand_surface, c.n_object, &mut noise)?
+            }
+            _ => object,
+        };
         data.record(hand, set, &q, &next, object)?;
         if t + 1 < steps {
             scene.step_to(&next)?;
         }
     }
     data.frames = scene.substeps();
+    if observer.is_some() {
+        data.info.domain = Domain::Real;
+        data.info.object_correspondence = false;
+    }
     data.info.params = serde_json::json!({
+        "pseudo_real": observer,
         "simulator": "dexwm-sim reshaping (MLS-MPM, corotated + von Mises in Hencky strain, kinematic hand colliders)",
         "units": "positions in metres; MPM time, material and gravity in PlasticineLab's unit-cube units (step_dt is MPM time)",
         "reshaping": c,

@@ -26,6 +26,10 @@ pub struct CollectConfig {
     /// Random reshaping skills.
     #[serde(default)]
     pub reshape_sampler: ReshapeSampler,
+    /// Reshaping only: observe the clay through the pseudo-real domain's
+    /// cameras and give it that domain's material (episodes are `real`).
+    #[serde(default)]
+    pub pseudo_real: Option<crate::pseudo_real::PseudoRealConfig>,
 }
 
 impl CollectConfig {
@@ -73,7 +77,14 @@ pub fn collect_file(
     }
     let setup = match task {
         Task::Pushing => Setup::Pushing(PushingSetup::new(hand, config.pushing.clone())?),
-        Task::Reshaping => Setup::Reshaping(ReshapingSetup::new(hand, config.reshaping.clone())?),
+        Task::Reshaping => {
+            let mut reshaping = config.reshaping.clone();
+            if let Some(pr) = &config.pseudo_real {
+                reshaping.material.youngs_modulus *= pr.youngs_modulus_scale;
+                reshaping.material.yield_stress *= pr.yield_stress_scale;
+            }
+            Setup::Reshaping(ReshapingSetup::new(hand, reshaping)?)
+        }
     };
     let tmp: PathBuf = out.with_extension("mcap.partial");
     let target = if resume { tmp.as_path() } else { out };
@@ -102,7 +113,8 @@ pub fn collect_file(
     let run = match &setup {
         Setup::Pushing(s) => collect_pushing(s, &config.push_sampler, seed, range, &mut writer, stop, on_episode)?,
         Setup::Reshaping(s) => {
-            collect_reshaping(s, &config.reshape_sampler, seed, range, &mut writer, stop, on_episode)?
+            let observer = config.pseudo_real.as_ref();
+            collect_reshaping(s, &config.reshape_sampler, observer, seed, range, &mut writer, stop, on_episode)?
         }
     };
     let written = writer.finish()?.episodes;

@@ -5,6 +5,7 @@ mod collect_file;
 mod colliders;
 mod error;
 pub mod mpm;
+mod pseudo_real;
 mod push_placement;
 mod push_sampler;
 mod pushing;
@@ -13,10 +14,11 @@ mod reshaping;
 
 pub use collect::{
     CollectReport, EpisodeData, collect_episodes, collect_pushing, collect_reshaping, pushing_episode,
-    reshaping_episode,
+    reshaping_episode, reshaping_episode_observed,
 };
 pub use collect_file::{CollectConfig, FileReport, collect_file};
 pub use error::{Result, SimError};
+pub use pseudo_real::{PseudoRealConfig, default_rig, observe, render_frames};
 pub use push_placement::{PushPlacement, PushPlan, place_push};
 pub use push_sampler::{PushEpisodePlan, PushSampler};
 pub use pushing::{PushingConfig, PushingScene, PushingSetup, point};

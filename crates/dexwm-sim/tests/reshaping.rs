@@ -205,3 +205,46 @@ fn a_scene_moved_to_an_equal_setup_continues_identically_and_other_setups_are_re
     let err = scene.with_setup(&other).err().expect("another config is refused").to_string();
     assert!(err.contains("another config"), "{err}");
 }
+
+#[test]
+fn pseudo_real_episodes_are_perceived_clay_without_correspondence() {
+    use dexwm_sim::{PseudoRealConfig, observe, reshaping_episode_observed};
+    let hand = builtin_hand("ability").unwrap();
+    let setup = ReshapingSetup::new(&hand, small()).unwrap();
+    let sampler = ReshapeSampler { steps: 3, ..ReshapeSampler::default() };
+    let pr = PseudoRealConfig::default();
+    let t0 = std::time::Instant::now();
+    let e = reshaping_episode_observed(&setup, &sampler, Some(&pr), 7, 0).unwrap();
+    println!("pseudo-real episode of {} steps in {:.2} s", e.object.len(), t0.elapsed().as_secs_f64());
+    assert_eq!(e.info.domain, dexwm_data::Domain::Real);
+    assert!(!e.info.object_correspondence);
+    let sim = reshaping_episode(&setup, &sampler, 7, 0).unwrap();
+    // The same simulation (the hand moves identically), only observed differently.
+    assert_eq!(sim.q, e.q);
+    assert!(e.object.iter().all(|o| o.len() == setup.config().n_object));
+    // Observed states: every perceived point lies on the clay's surface (within the
+    // rendering radius plus noise of a clay particle) and none on the hand.
+    let mut scene = setup.scene(&sim.q[0].iter().map(|&v| v as f64).collect::<Vec<_>>()).unwrap();
+    scene.settle(1).unwrap();
+    let dense = ParticleSet::sample(&hand, pr.hand_points).unwrap();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let d = |a: &[f32; 3], b: &[f32; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    for target in sim.q.iter().skip(1) {
+        let hand_pts = hand.particles(&dense, scene.q()).unwrap();
+        let clay = scene.clay_world();
+        let seen = observe(&pr, &clay, &hand_pts, 100, &mut rng).unwrap();
+        let worst_clay = seen.iter().map(|p| clay.iter().map(|c| d(p, c)).fold(f32::MAX, f32::min)).fold(0.0, f32::max);
+        let nearest_hand = seen.iter().flat_map(|p| hand_pts.iter().map(move |h| d(p, h))).fold(f32::MAX, f32::min);
+        let far: Vec<_> = seen
+            .iter()
+            .filter(|p| clay.iter().map(|c| d(p, c)).fold(f32::MAX, f32::min) > 0.006)
+            .map(|p| hand_pts.iter().map(|h| d(p, h)).fold(f32::MAX, f32::min))
+            .collect();
+        assert!(worst_clay < 0.006, "a perceived point {worst_clay} m from the clay: {far:?}");
+        assert!(
+            nearest_hand >= pr.perception.exclude_radius as f32,
+            "a perceived point {nearest_hand} m from the hand"
+        );
+        scene.step_to(&target.iter().map(|&v| v as f64).collect::<Vec<_>>()).unwrap();
+    }
+}

@@ -139,9 +139,13 @@ def window_loss(net: torch.nn.Module, w: Window) -> torch.Tensor:
 
 
 def do_nothing_loss(w: Window) -> float:
-    """The loss of predicting no object motion: the baseline a model must beat."""
+    """The loss of predicting no object motion, with the window's own loss (MSE,
+    or CD + EMD without correspondence): the baseline a model must beat."""
     seq = len(w.action)
-    return float(np.mean([np.mean((w.obj[0] - w.obj[t + 1]) ** 2) for t in range(seq)])) if w.correspondence else float("nan")
+    if w.correspondence:
+        return float(np.mean([np.mean((w.obj[0] - w.obj[t + 1]) ** 2) for t in range(seq)]))
+    still = torch.from_numpy(w.obj[0])
+    return float(np.mean([(0.5 * chamfer(still, torch.from_numpy(w.obj[t + 1])) + 0.5 * emd(still, torch.from_numpy(w.obj[t + 1]))).item() for t in range(seq)]))
 
 
 def evaluate(net: torch.nn.Module, windows: list[Window]) -> float:
