@@ -227,3 +227,36 @@ fn eval_reports_per_hand_metrics() {
     let o = dexwm(&["eval", "--model", data.to_str().unwrap(), "--data", data.to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("not a safetensors file"), "{}", text(&o));
 }
+
+#[test]
+fn collect_in_the_pseudo_real_domain_writes_perceived_real_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("small.toml");
+    std::fs::write(
+        &config,
+        "[reshaping]\nblock_size = [0.04, 0.04, 0.03]\nsubsteps_per_step = 30\nn_object = 100\nn_hand = 50\n\
+         [pseudo_real]\nnoise_per_metre = 0.003\n",
+    )
+    .unwrap();
+    let out = dir.path().join("pr.mcap");
+    let args = |domain: &str, task: &str| -> Vec<String> {
+        ["collect", "--hand", "ability", "--task", task, "--domain", domain, "--episodes", "2", "--steps", "3", "--quiet"]
+            .iter()
+            .map(|s| s.to_string())
+            .chain(["--config".into(), config.to_str().unwrap().into(), "--out".into(), out.to_str().unwrap().into()])
+            .collect()
+    };
+    let run = |a: Vec<String>| dexwm(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    let o = run(args("pseudo-real", "reshaping"));
+    assert!(o.status.success(), "{}", text(&o));
+    let r = DatasetReader::open(&out).unwrap();
+    let e = r.episode(0).unwrap();
+    assert_eq!(e.info.domain, dexwm_data::Domain::Real);
+    assert!(!e.info.object_correspondence);
+    assert_eq!(e.info.params["pseudo_real"]["noise_per_metre"], 0.003);
+    assert_eq!(e.object.points(0).unwrap().len(), 100);
+    for (domain, task, needle) in [("pseudo-real", "pushing", "reshaping only"), ("lab", "reshaping", "unknown domain")] {
+        let o = run(args(domain, task));
+        assert!(!o.status.success() && text(&o).contains(needle), "{}", text(&o));
+    }
+}
