@@ -7,6 +7,7 @@ mod error;
 mod eval;
 mod hands;
 mod hw;
+mod import;
 mod inspect;
 mod perceive;
 mod plan;
@@ -44,6 +45,11 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+    },
+    /// Import recorded real data as a dexwm dataset.
+    Import {
+        #[command(subcommand)]
+        command: import::ImportCommand,
     },
     /// Object particles from one frame of fixed depth cameras (back-project, fuse, crop, drop the table,
     /// remove outliers, even the density, FPS).
@@ -127,6 +133,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Eval { model, data, horizon, json } => eval::eval(&model, &data, horizon.max(1), json),
         Command::Plan(args) => plan::plan(&args),
         Command::Perceive(args) => perceive::perceive(&args),
+        Command::Import { command } => import::import(&command),
         Command::Target { command } => target::run(&command),
         Command::Hw { command } => hw::run(&command),
         Command::Hands { json } => hands::list(json),

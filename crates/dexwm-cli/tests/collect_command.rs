@@ -240,11 +240,24 @@ fn collect_in_the_pseudo_real_domain_writes_perceived_real_episodes() {
     .unwrap();
     let out = dir.path().join("pr.mcap");
     let args = |domain: &str, task: &str| -> Vec<String> {
-        ["collect", "--hand", "ability", "--task", task, "--domain", domain, "--episodes", "2", "--steps", "3", "--quiet"]
-            .iter()
-            .map(|s| s.to_string())
-            .chain(["--config".into(), config.to_str().unwrap().into(), "--out".into(), out.to_str().unwrap().into()])
-            .collect()
+        [
+            "collect",
+            "--hand",
+            "ability",
+            "--task",
+            task,
+            "--domain",
+            domain,
+            "--episodes",
+            "2",
+            "--steps",
+            "3",
+            "--quiet",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(["--config".into(), config.to_str().unwrap().into(), "--out".into(), out.to_str().unwrap().into()])
+        .collect()
     };
     let run = |a: Vec<String>| dexwm(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>());
     let o = run(args("pseudo-real", "reshaping"));
@@ -255,7 +268,8 @@ fn collect_in_the_pseudo_real_domain_writes_perceived_real_episodes() {
     assert!(!e.info.object_correspondence);
     assert_eq!(e.info.params["pseudo_real"]["noise_per_metre"], 0.003);
     assert_eq!(e.object.points(0).unwrap().len(), 100);
-    for (domain, task, needle) in [("pseudo-real", "pushing", "reshaping only"), ("lab", "reshaping", "unknown domain")] {
+    for (domain, task, needle) in [("pseudo-real", "pushing", "reshaping only"), ("lab", "reshaping", "unknown domain")]
+    {
         let o = run(args(domain, task));
         assert!(!o.status.success() && text(&o).contains(needle), "{}", text(&o));
     }

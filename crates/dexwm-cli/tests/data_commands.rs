@@ -175,3 +175,109 @@ fn perceive_turns_depth_frames_into_particles_on_the_surface() {
     let o = dexwm(&["perceive", "--frames", "nowhere", "--cameras", "nope.json", "--out", out.to_str().unwrap()]);
     assert!(!o.status.success() && text(&o).contains("nope.json"), "{}", text(&o));
 }
+
+#[test]
+fn a_human_demonstration_imports_with_actions_equal_to_vertex_displacements() {
+    use dexwm_data::perception::{look_at, render_depth, write_depth_png};
+    let dir = tempfile::tempdir().unwrap();
+    let (meshes, frames) = (dir.path().join("meshes"), dir.path().join("frames"));
+    std::fs::create_dir_all(&meshes).unwrap();
+    // A "hand": a 4 x 4 x 2 grid of vertices 10 cm above the table, moving and bending over three frames.
+    let verts = |t: usize| -> Vec<[f64; 3]> {
+        let mut v = Vec::new();
+        for i in 0..4 {
+            for j in 0..4 {
+                for k in 0..2 {
+                    let x = -0.03 + 0.02 * i as f64 + 0.005 * t as f64;
+                    v.push([x, -0.03 + 0.02 * j as f64, 0.1 + 0.01 * k as f64 - 0.002 * (t * i) as f64]);
+                }
+            }
+        }
+        v
+    };
+    for t in 0..3 {
+        let mut obj = String::new();
+        for p in verts(t) {
+            obj += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+        }
+        obj += "f 1 2 3\nf 2 3 4\n";
+        std::fs::write(meshes.join(format!("frame{t:03}.obj")), obj).unwrap();
+    }
+    // The object: a 3 cm sphere on the table, seen by three cameras in every frame.
+    let hit = |o: [f64; 3], d: [f64; 3]| {
+        let oc = [o[0], o[1], o[2] - 0.03];
+        let b = oc[0] * d[0] + oc[1] * d[1] + oc[2] * d[2];
+        let disc = b * b - (oc.iter().map(|v| v * v).sum::<f64>() - 0.03f64.powi(2));
+        let sphere = (disc >= 0.0).then(|| -b - disc.sqrt());
+        let table = (d[2] < 0.0).then(|| -o[2] / d[2]);
+        match (sphere, table) {
+            (Some(a), Some(t)) => Some(a.min(t)),
+            (a, t) => a.or(t),
+        }
+    };
+    let cams: Vec<_> = (0..3)
+        .map(|i| {
+            let a = i as f64 * 2.1;
+            look_at(&format!("c{i}"), [0.3 * a.cos(), 0.3 * a.sin(), 0.2], [0.0, 0.0, 0.02], 128, 96, 120.0, 0.0001)
+        })
+        .collect();
+    for t in 0..3 {
+        let f = frames.join(format!("{t:03}"));
+        std::fs::create_dir_all(&f).unwrap();
+        for c in &cams {
+            write_depth_png(f.join(format!("{}.png", c.name)), &render_depth(c, &hit)).unwrap();
+        }
+    }
+    let cams_json = dir.path().join("cams.json");
+    std::fs::write(&cams_json, serde_json::to_string(&cams).unwrap()).unwrap();
+    let out = dir.path().join("human.mcap");
+    let args = |meshes: &Path| {
+        vec![
+            "import".to_string(),
+            "human".into(),
+            "--hand-meshes".into(),
+            meshes.to_str().unwrap().into(),
+            "--frames".into(),
+            frames.to_str().unwrap().into(),
+            "--cameras".into(),
+            cams_json.to_str().unwrap().into(),
+            "--n-hand".into(),
+            "12".into(),
+            "--n-object".into(),
+            "150".into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+        ]
+    };
+    let run = |a: Vec<String>| dexwm(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    let o = run(args(&meshes));
+    assert!(o.status.success(), "{}", text(&o));
+    let r = dexwm_data::DatasetReader::open(&out).unwrap();
+    let e = r.episode(0).unwrap();
+    assert_eq!((e.info.domain, e.info.object_correspondence, e.info.hand.as_str()), (Domain::Real, false, "human"));
+    let chosen: Vec<usize> = serde_json::from_value(e.info.params["hand_vertices"].clone()).unwrap();
+    assert_eq!(chosen.len(), 12);
+    for t in 0..3 {
+        let hand = e.hand.points(t).unwrap();
+        for (p, &i) in hand.iter().zip(&chosen) {
+            let v = verts(t)[i];
+            assert!((0..3).all(|k| (p[k] as f64 - v[k]).abs() < 1e-6));
+        }
+        if t < 2 {
+            let action = e.particle_action.points(t).unwrap();
+            for (a, &i) in action.iter().zip(&chosen) {
+                let (v0, v1) = (verts(t)[i], verts(t + 1)[i]);
+                assert!((0..3).all(|k| (a[k] as f64 - (v1[k] - v0[k])).abs() < 1e-6), "{a:?}");
+            }
+        }
+        assert_eq!(e.object.points(t).unwrap().len(), 150);
+    }
+    // Two meshes for three frames: refused with both counts.
+    std::fs::remove_file(meshes.join("frame002.obj")).unwrap();
+    let o = run(args(&meshes));
+    assert!(
+        !o.status.success() && text(&o).contains("3 frame folders") && text(&o).contains("2 hand meshes"),
+        "{}",
+        text(&o)
+    );
+}

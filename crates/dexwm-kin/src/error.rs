@@ -14,6 +14,14 @@ pub enum KinError {
         /// Underlying error.
         source: std::io::Error,
     },
+    /// A recorded hand-mesh sequence is unreadable or its topology changes.
+    #[error("{path}: hand mesh sequence: {reason}")]
+    MeshSequence {
+        /// The folder or frame file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// The URDF is not well-formed XML or does not follow the URDF schema.
     #[error("{path}: invalid URDF: {reason}")]
     UrdfSyntax {
