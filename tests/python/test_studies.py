@@ -80,3 +80,23 @@ def test_the_sweep_runs_on_a_local_ray_instance(tmp_path: Path) -> None:
     results = rows(out / "results.csv")
     assert len(results) == 8 and {r["arch"] for r in results} == {"dpi", "pt"}
     assert json.loads((out / "config.json").read_text())["sizes"] == [1]
+
+
+def test_the_cotraining_study_writes_its_table_figure_and_report(tmp_path: Path) -> None:
+    config = tmp_path / "tiny.toml"
+    config.write_text(
+        "real_episodes = 4\nreal_test_episodes = 2\nratios = [0.0, 1.0]\nseeds = [0, 1]\nsteps = 3\n"
+        "epochs = 1\nmax_windows = 10\nhorizon = 2\nhidden = 16\n"
+    )
+    out = tmp_path / "cotrain"
+    assert studies.main(["cotrain", "--config", str(config), "--out", str(out), "--quiet"]) == 0
+    results = rows(out / "results.csv")
+    assert [r["kind"] for r in results] == ["real_only", "cotrain", "sim_only"] * 2
+    assert all(float(r["cd_emd_1"]) > 0 and float(r["cd_emd_2"]) > 0 for r in results)
+    summary = rows(out / "summary.csv")
+    assert {r["kind"] for r in summary} == {"real_only", "cotrain", "sim_only"}
+    assert all(int(r["n"]) == 2 for r in summary)
+    assert (out / "cotrain.png").stat().st_size > 5000
+    assert "| real + 1x sim | 2 |" in (out / "report.md").read_text()
+    with pytest.raises(ValueError, match="multiple of 0.5"):
+        studies.cotrain_runs(studies.CotrainConfig(ratios=[0.3]))

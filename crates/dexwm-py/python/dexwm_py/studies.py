@@ -1,7 +1,9 @@
-"""The paper's studies as commands. So far Q1, embodiment scaling:
+"""The paper's studies as commands: Q1, embodiment scaling, and Q2, the
+co-training recipe:
 
     python -m dexwm_py.studies scaling [--preset small|paper] [--config c.toml] [--out runs/scaling]
                                        [--workers 2] [--ray local|ADDRESS]
+    python -m dexwm_py.studies cotrain [same options]                       (see `cotrain --help`)
 
 For each target hand, hold it out and train world models on subsets of the
 other hands (every subset of each size, or at most `max_subsets` of them),
@@ -31,7 +33,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, fields
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -191,7 +193,7 @@ def train_and_evaluate(run: dict[str, Any], c: dict[str, Any], files: dict[str, 
     """One run: train on the run's hands, evaluate on the target's test episodes (a worker's job)."""
     from dexwm_py import train
 
-    r, cfg, root = Run(**run), ScalingConfig(**c), Path(out)
+    r, cfg, root = Run(**{k: v for k, v in run.items() if k != "id"}), ScalingConfig(**c), Path(out)
     started = time.time()
     split = "equal" if r.kind == "equal_data" else "train"
     data = [files[f"{h}_{split}"] for h in r.hands]
@@ -304,25 +306,26 @@ def report(path: Path, c: ScalingConfig, summary: list[dict[str, Any]], argv: li
     path.write_text("\n".join(lines) + "\n")
 
 
-def run_all(runs: list[Run], c: ScalingConfig, files: dict[str, Path], out: Path, workers: int, ray_address: str | None,
-            quiet: bool) -> list[dict[str, Any]]:
+def run_all(specs: list[dict[str, Any]], job: Callable[..., dict[str, Any]], args: tuple[Any, ...], out: Path,
+            workers: int, ray_address: str | None, threads: int, quiet: bool) -> list[dict[str, Any]]:
+    """Runs `job(spec, *args)` for every spec (each has an `id`) not yet in `out/runs`, over
+    local processes or Ray; a failed run is retried once. Returns the results in spec order."""
     done = {}
     for p in (out / "runs").glob("*.json") if (out / "runs").exists() else []:
         r = json.loads(p.read_text())
         done[r["id"]] = r
-    todo = [r for r in runs if r.id not in done]
-    args = (asdict(c), {k: str(v) for k, v in files.items()}, str(out))
+    todo = [sp for sp in specs if sp["id"] not in done]
     from tqdm import tqdm
 
-    bar = tqdm(total=len(runs), initial=len(runs) - len(todo), disable=quiet, desc="runs")
-    results = [done[r.id] for r in runs if r.id in done]
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), disable=quiet, desc="runs")
+    results = [done[sp["id"]] for sp in specs if sp["id"] in done]
     if ray_address is not None:
         import ray
 
         ray.init(address=None if ray_address == "local" else ray_address, include_dashboard=False,
                  log_to_driver=False, ignore_reinit_error=True)
-        remote = ray.remote(num_cpus=c.threads, max_retries=1)(train_and_evaluate)
-        pending = {remote.remote(asdict(r), *args): r for r in todo}
+        remote = ray.remote(num_cpus=threads, max_retries=1)(job)
+        pending = {remote.remote(sp, *args): sp for sp in todo}
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             pending.pop(ready[0])
@@ -330,22 +333,22 @@ def run_all(runs: list[Run], c: ScalingConfig, files: dict[str, Path], out: Path
             bar.update()
     else:
         with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(train_and_evaluate, asdict(r), *args): r for r in todo}
+            futures = {pool.submit(job, sp, *args): sp for sp in todo}
             retried: set[str] = set()
             while futures:
                 for f in as_completed(list(futures)):
-                    r = futures.pop(f)
+                    sp = futures.pop(f)
                     try:
                         results.append(f.result())
                         bar.update()
                     except Exception as e:  # one retry, then the sweep fails with the cause
-                        if r.id in retried:
-                            raise RuntimeError(f"run {r.id} failed twice") from e
-                        retried.add(r.id)
-                        futures[pool.submit(train_and_evaluate, asdict(r), *args)] = r
+                        if sp["id"] in retried:
+                            raise RuntimeError(f"run {sp['id']} failed twice") from e
+                        retried.add(sp["id"])
+                        futures[pool.submit(job, sp, *args)] = sp
                     break
     bar.close()
-    order = {r.id: i for i, r in enumerate(runs)}
+    order = {sp["id"]: i for i, sp in enumerate(specs)}
     return sorted(results, key=lambda r: order.get(r["id"], len(order)))
 
 
@@ -368,7 +371,9 @@ def scaling(argv: list[str]) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
     files = data_files(a.out, c)
-    results = run_all(runs, c, files, a.out, a.workers, a.ray, a.quiet)
+    specs = [{**asdict(r), "id": r.id} for r in runs]
+    job_args = (asdict(c), {k: str(v) for k, v in files.items()}, str(a.out))
+    results = run_all(specs, train_and_evaluate, job_args, a.out, a.workers, a.ray, c.threads, a.quiet)
     write_csv(a.out / "results.csv", results)
     summary = summarise(results, c.horizon)
     write_csv(a.out / "summary.csv", summary)
@@ -379,9 +384,238 @@ def scaling(argv: list[str]) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- Q2: co-training
+
+COTRAIN_DOC = """Q2, the co-training recipe: a fixed amount of real data (the pseudo-real
+human domain: the built-in human hand's skills on clay with a material gap,
+seen through virtual depth cameras and perception, no correspondence) plus
+simulated robot data (all six robot hands, tracked particles) at ratios
+0 (real only), 0.5, 1, 2, 4 of the real amount, and simulation only; every
+run has the same number of optimiser steps. Metric: CD, EMD and CD + EMD of
+predictions against the perceived clouds of held-out real episodes (one
+step and `horizon` steps), mean and 95% interval over seeds. Results:
+results.csv, summary.csv, cotrain.png, report.md."""
+
+SMALL_CLAY = {"block_size": [0.04, 0.04, 0.03], "substeps_per_step": 30, "n_object": 100, "n_hand": 50}
+
+
+@dataclass
+class CotrainConfig:
+    """Parameters of the co-training study (the keys of `--config`)."""
+
+    real_hand: str = "human"
+    sim_hands: list[str] = field(default_factory=lambda: list(ROBOT_HANDS))
+    real_episodes: int = 16
+    real_test_episodes: int = 6
+    ratios: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0, 2.0, 4.0])
+    sim_only: bool = True
+    seeds: list[int] = field(default_factory=lambda: [0, 1])
+    steps: int | None = 6  # model steps per episode
+    reshaping: dict[str, Any] = field(default_factory=lambda: dict(SMALL_CLAY))
+    horizon: int = 3
+    epochs: int = 12
+    hidden: int = 32
+    batch: int = 8
+    seq: int = 1
+    lr: float = 1e-3
+    length_scale: float = 100.0
+    max_windows: int | None = 240
+    threads: int = 1
+
+    @staticmethod
+    def preset(name: str) -> "CotrainConfig":
+        if name == "small":
+            return CotrainConfig()
+        if name == "paper":
+            return CotrainConfig(real_episodes=200, real_test_episodes=40, seeds=[0, 1, 2], steps=None, reshaping={},
+                                 epochs=60, hidden=150, batch=16, lr=1e-4, length_scale=1.0, max_windows=None, threads=2)
+        raise ValueError(f"preset: unknown {name!r}; use small or paper")
+
+    def updated(self, table: dict[str, Any]) -> "CotrainConfig":
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(table) - known)
+        if unknown:
+            raise ValueError(f"config: unknown keys {unknown}; known: {sorted(known)}")
+        return CotrainConfig(**{**asdict(self), **table})
+
+    def blocks(self) -> int:
+        """Simulation data comes in blocks of half the real amount."""
+        return int(round(2 * max(self.ratios))) if self.ratios else 0
+
+
+def cotrain_runs(c: CotrainConfig) -> list[dict[str, Any]]:
+    specs = []
+    for seed in c.seeds:
+        for r in c.ratios:
+            if r < 0 or abs(2 * r - round(2 * r)) > 1e-9:
+                raise ValueError(f"ratios: {r} is not a non-negative multiple of 0.5")
+            specs.append({"id": f"cotrain__r{r:g}__s{seed}", "kind": "real_only" if r == 0 else "cotrain",
+                          "ratio": r, "real": True, "blocks": int(round(2 * r)), "seed": seed})
+        if c.sim_only:
+            specs.append({"id": f"sim_only__s{seed}", "kind": "sim_only", "ratio": max(c.ratios), "real": False,
+                          "blocks": c.blocks(), "seed": seed})
+    return specs
+
+
+def cotrain_data(out: Path, c: CotrainConfig) -> dict[str, str]:
+    import dexwm_py
+
+    data = out / "data"
+    data.mkdir(parents=True, exist_ok=True)
+    sim = {"reshaping": c.reshaping}
+    real = {"reshaping": c.reshaping, "pseudo_real": {}}
+    block = max(1, c.real_episodes // 2)
+    jobs = [("real_train", c.real_hand, c.real_episodes, 11, real), ("real_test", c.real_hand, c.real_test_episodes, 12, real)]
+    jobs += [(f"sim_{b}", c.sim_hands[b % len(c.sim_hands)], block, 20 + b, sim) for b in range(c.blocks())]
+    files = {}
+    for name, hand, episodes, seed, config in jobs:
+        path = data / f"{name}.mcap"
+        dexwm_py.collect(hand, "reshaping", episodes, path, seed=seed, steps=c.steps, config=config, resume=path.exists())
+        files[name] = str(path)
+    return files
+
+
+def cloud_errors(model_path: Path, test: Path, horizon: int) -> dict[str, float]:
+    """CD, EMD and their sum of one-step and `horizon`-step predictions against the perceived clouds."""
+    import dexwm_py
+
+    model, ds = dexwm_py.WorldModel(model_path), dexwm_py.Dataset(test)
+    acc: dict[str, list[float]] = {k: [] for k in ("cd_1", "emd_1", f"cd_{horizon}", f"emd_{horizon}")}
+    for i in range(len(ds)):
+        e = ds.episode(i)
+        obj, hand = e["object"], e["hand"]
+        act = np.diff(hand, axis=0)
+        for t in range(len(obj) - 1):
+            pred = model.step(obj[t], hand[t], act[t])
+            acc["cd_1"].append(dexwm_py.chamfer(pred, obj[t + 1]))
+            acc["emd_1"].append(dexwm_py.emd(pred, obj[t + 1])[0])
+        for t in range(0, len(obj) - horizon, horizon):
+            pred = model.rollout(obj[t], hand[t], act[t : t + horizon])[-1]
+            acc[f"cd_{horizon}"].append(dexwm_py.chamfer(pred, obj[t + horizon]))
+            acc[f"emd_{horizon}"].append(dexwm_py.emd(pred, obj[t + horizon])[0])
+    out = {k: float(np.mean(v)) if v else math.nan for k, v in acc.items()}
+    out["cd_emd_1"] = out["cd_1"] + out["emd_1"]
+    out[f"cd_emd_{horizon}"] = out[f"cd_{horizon}"] + out[f"emd_{horizon}"]
+    return out
+
+
+def cotrain_job(spec: dict[str, Any], c: dict[str, Any], files: dict[str, str], out: str) -> dict[str, Any]:
+    from dexwm_py import train
+
+    cfg, root = CotrainConfig(**c), Path(out)
+    started = time.time()
+    data = ([files["real_train"]] if spec["real"] else []) + [files[f"sim_{b}"] for b in range(spec["blocks"])]
+    model = root / "models" / f"{spec['id']}.safetensors"
+    model.parent.mkdir(parents=True, exist_ok=True)
+    args = ["--data", *data, "--task", "reshaping", "--out", str(model), "--epochs", str(cfg.epochs),
+            "--batch", str(cfg.batch), "--hidden", str(cfg.hidden), "--seq", str(cfg.seq), "--lr", str(cfg.lr),
+            "--length-scale", str(cfg.length_scale), "--seed", str(spec["seed"]), "--threads", str(cfg.threads), "--quiet"]
+    if cfg.max_windows is not None:
+        args += ["--max-windows", str(cfg.max_windows)]
+    with (model.with_suffix(".train.txt")).open("w") as log, contextlib.redirect_stdout(log):
+        status = train.main(args)
+    if status != 0:
+        raise RuntimeError(f"training of {spec['id']} failed")
+    errors = cloud_errors(model, Path(files["real_test"]), cfg.horizon)
+    result = {"id": spec["id"], "kind": spec["kind"], "ratio": spec["ratio"], "seed": spec["seed"], **errors,
+              "seconds": round(time.time() - started, 1)}
+    (root / "runs").mkdir(exist_ok=True)
+    (root / "runs" / f"{spec['id']}.json").write_text(json.dumps(result))
+    return result
+
+
+def cotrain_summary(results: list[dict[str, Any]], horizon: int) -> list[dict[str, Any]]:
+    keys: list[tuple[str, float]] = []
+    for r in results:
+        k = (r["kind"], float(r["ratio"]))
+        if k not in keys:
+            keys.append(k)
+    rows = []
+    for kind, ratio in keys:
+        group = [r for r in results if (r["kind"], float(r["ratio"])) == (kind, ratio)]
+        row: dict[str, Any] = {"kind": kind, "ratio": ratio, "n": len(group)}
+        for m in ("cd_1", "emd_1", "cd_emd_1", f"cd_{horizon}", f"emd_{horizon}", f"cd_emd_{horizon}"):
+            v = np.array([g[m] for g in group], dtype=float)
+            sd = float(v.std(ddof=1)) if len(v) > 1 else 0.0
+            row[f"{m}_mean"] = float(v.mean())
+            row[f"{m}_ci95"] = t_quantile(len(v)) * sd / math.sqrt(len(v))
+        rows.append(row)
+    return rows
+
+
+def cotrain_label(r: dict[str, Any]) -> str:
+    return {"real_only": "real only", "sim_only": "sim only"}.get(r["kind"], f"real + {r['ratio']:g}x sim")
+
+
+def cotrain_plot(path: Path, summary: list[dict[str, Any]], horizon: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    labels = [cotrain_label(r) for r in summary]
+    for ax, (metric, name) in zip(axes, [("cd", "CD"), ("emd", "EMD"), ("cd_emd", "CD + EMD")]):
+        for h, offset, colour in ((1, -0.18, "tab:blue"), (horizon, 0.18, "tab:orange")):
+            ax.bar(np.arange(len(summary)) + offset, [r[f"{metric}_{h}_mean"] for r in summary], width=0.36,
+                   yerr=[r[f"{metric}_{h}_ci95"] for r in summary], capsize=3, color=colour, label=f"{h}-step")
+        ax.set_xticks(np.arange(len(summary)), labels, rotation=30, ha="right", fontsize=8)
+        ax.set_ylabel(f"{name} on held-out real episodes (m)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def cotrain_report(path: Path, c: CotrainConfig, summary: list[dict[str, Any]], argv: list[str],
+                   results: list[dict[str, Any]]) -> None:
+    h = c.horizon
+    minutes = sum(float(r["seconds"]) for r in results) / 60
+    lines = ["# Co-training recipe (Q2)", "",
+             f"`python -m dexwm_py.studies {' '.join(argv)}`: {len(results)} runs, {minutes:.0f} worker-minutes.", "",
+             f"Real data: {c.real_episodes} pseudo-real episodes of the {c.real_hand} hand ({c.real_test_episodes} held "
+             f"out); simulation: blocks of {max(1, c.real_episodes // 2)} episodes from {', '.join(c.sim_hands)}; "
+             f"DPI-Net width {c.hidden}, {c.epochs} epochs of at most {c.max_windows} windows; seeds {c.seeds}.", "",
+             "![cotrain](cotrain.png)", "",
+             f"| training data | runs | CD + EMD, one step | CD + EMD, {h} steps | CD, one step | EMD, one step |",
+             "|---|---|---|---|---|---|"]
+    for r in summary:
+        lines.append(f"| {cotrain_label(r)} | {r['n']} | {r['cd_emd_1_mean']:.4f} ± {r['cd_emd_1_ci95']:.4f} | "
+                     f"{r[f'cd_emd_{h}_mean']:.4f} ± {r[f'cd_emd_{h}_ci95']:.4f} | {r['cd_1_mean']:.4f} | {r['emd_1_mean']:.4f} |")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def cotrain(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="python -m dexwm_py.studies cotrain", description=COTRAIN_DOC,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--preset", default="small", choices=["small", "paper"])
+    p.add_argument("--config", type=Path, help="TOML of CotrainConfig keys, applied over the preset")
+    p.add_argument("--out", type=Path, default=Path("runs/cotrain"))
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--ray", default=None, help="run on Ray: 'local' or a cluster address")
+    p.add_argument("--quiet", action="store_true")
+    a = p.parse_args(argv)
+    c = CotrainConfig.preset(a.preset)
+    if a.config is not None:
+        c = c.updated(tomllib.loads(a.config.read_text()))
+    specs = cotrain_runs(c)
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
+    files = cotrain_data(a.out, c)
+    results = run_all(specs, cotrain_job, (asdict(c), files, str(a.out)), a.out, a.workers, a.ray, c.threads, a.quiet)
+    write_csv(a.out / "results.csv", results)
+    summary = cotrain_summary(results, c.horizon)
+    write_csv(a.out / "summary.csv", summary)
+    cotrain_plot(a.out / "cotrain.png", summary, c.horizon)
+    cotrain_report(a.out / "report.md", c, summary, ["cotrain", *argv], results)
+    if not a.quiet:
+        print(f"{a.out}: {len(results)} runs; results.csv, summary.csv, cotrain.png, report.md")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    studies = {"scaling": scaling}
+    studies = {"scaling": scaling, "cotrain": cotrain}
     if not argv or argv[0] not in studies:
         print(f"usage: python -m dexwm_py.studies {{{'|'.join(studies)}}} [options]  (--help after the study)",
               file=sys.stderr)
