@@ -91,11 +91,11 @@ def test_the_cotraining_study_writes_its_table_figure_and_report(tmp_path: Path)
     out = tmp_path / "cotrain"
     assert studies.main(["cotrain", "--config", str(config), "--out", str(out), "--quiet"]) == 0
     results = rows(out / "results.csv")
-    assert [r["kind"] for r in results] == ["real_only", "cotrain", "sim_only"] * 2
+    assert [r["kind"] for r in results] == ["real_only", "cotrain", "sim_only"] * 2 + ["do_nothing"]
     assert all(float(r["cd_emd_1"]) > 0 and float(r["cd_emd_2"]) > 0 for r in results)
     summary = rows(out / "summary.csv")
-    assert {r["kind"] for r in summary} == {"real_only", "cotrain", "sim_only"}
-    assert all(int(r["n"]) == 2 for r in summary)
+    assert {r["kind"] for r in summary} == {"real_only", "cotrain", "sim_only", "do_nothing"}
+    assert all(int(r["n"]) == 2 for r in summary if r["kind"] != "do_nothing")
     assert (out / "cotrain.png").stat().st_size > 5000
     assert "| real + 1x sim | 2 |" in (out / "report.md").read_text()
     with pytest.raises(ValueError, match="multiple of 0.5"):

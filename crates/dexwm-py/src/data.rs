@@ -14,7 +14,49 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<DatasetWriter>()?;
     m.add_function(wrap_pyfunction!(read_ply, m)?)?;
     m.add_function(wrap_pyfunction!(write_ply, m)?)?;
+    m.add_function(wrap_pyfunction!(perceive, m)?)?;
     Ok(())
+}
+
+/// Object particles from one frame of fixed depth cameras, as `dexwm perceive`:
+/// `cameras` is the cameras JSON, `frames` the folder of `<camera>.png` depth
+/// images; `config` a dict of the pipeline's parameters; `exclude` `(M, 3)`
+/// points of the hand to mask out; `dump` a folder for every stage's PLY.
+/// Returns `(particles (n, 3) float32, report)` with the stage counts and the
+/// coverage of each camera.
+#[pyfunction]
+#[pyo3(signature = (cameras, frames, n = 300, *, config = None, exclude = None, dump = None))]
+fn perceive(
+    py: Python<'_>,
+    cameras: PathBuf,
+    frames: PathBuf,
+    n: usize,
+    config: Option<Bound<'_, PyAny>>,
+    exclude: Option<Bound<'_, PyAny>>,
+    dump: Option<PathBuf>,
+) -> PyResult<(Py<PyAny>, Py<PyAny>)> {
+    use data::perception;
+    let config: perception::PerceptionConfig = match config {
+        Some(c) => serde_json::from_value(crate::convert::to_json(py, &c)?)
+            .map_err(|e| pyo3::exceptions::PyValueError::new_err(format!("config: {e}")))?,
+        None => perception::PerceptionConfig::default(),
+    };
+    let exclude = match exclude {
+        Some(e) => crate::convert::points(&e, "exclude", None)?,
+        None => Vec::new(),
+    };
+    let out = py
+        .detach(|| -> data::Result<perception::Perceived> {
+            let cams = perception::read_cameras(&cameras)?;
+            let images = cams
+                .iter()
+                .map(|c| perception::read_depth_png(frames.join(format!("{}.png", c.name))))
+                .collect::<data::Result<Vec<_>>>()?;
+            perception::perceive(&cams, &images, n, &config, &frames, dump.as_deref(), &exclude)
+        })
+        .map_err(data_err)?;
+    let report = serde_json::json!({"stages": out.stages, "coverage": out.coverage});
+    Ok((crate::convert::points_array(py, out.particles)?, crate::convert::from_json(py, &report)?))
 }
 
 fn info_dict<'py>(py: Python<'py>, e: &data::EpisodeEntry) -> PyResult<Bound<'py, PyDict>> {

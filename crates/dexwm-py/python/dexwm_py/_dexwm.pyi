@@ -105,6 +105,15 @@ def write_ply(
     ascii: bool = False,
 ) -> None: ...
 
+def perceive(
+    cameras: StrPath,
+    frames: StrPath,
+    n: int = 300,
+    *,
+    config: Mapping[str, Any] | None = None,
+    exclude: FloatArray | None = None,
+    dump: StrPath | None = None,
+) -> tuple[npt.NDArray[np.float32], dict[str, Any]]: ...
 def builtin_hands() -> list[str]: ...
 def farthest_point_sampling(points: FloatArray, k: int, start: int = 0) -> npt.NDArray[np.int64]: ...
 

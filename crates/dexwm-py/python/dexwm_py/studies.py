@@ -405,21 +405,21 @@ class CotrainConfig:
 
     real_hand: str = "human"
     sim_hands: list[str] = field(default_factory=lambda: list(ROBOT_HANDS))
-    real_episodes: int = 16
+    real_episodes: int = 24
     real_test_episodes: int = 6
     ratios: list[float] = field(default_factory=lambda: [0.0, 0.5, 1.0, 2.0, 4.0])
     sim_only: bool = True
     seeds: list[int] = field(default_factory=lambda: [0, 1])
-    steps: int | None = 6  # model steps per episode
+    steps: int | None = 8  # model steps per episode
     reshaping: dict[str, Any] = field(default_factory=lambda: dict(SMALL_CLAY))
-    horizon: int = 3
-    epochs: int = 12
+    horizon: int = 4
+    epochs: int = 30
     hidden: int = 32
     batch: int = 8
     seq: int = 1
     lr: float = 1e-3
     length_scale: float = 100.0
-    max_windows: int | None = 240
+    max_windows: int | None = 400
     threads: int = 1
 
     @staticmethod
@@ -475,11 +475,23 @@ def cotrain_data(out: Path, c: CotrainConfig) -> dict[str, str]:
     return files
 
 
-def cloud_errors(model_path: Path, test: Path, horizon: int) -> dict[str, float]:
-    """CD, EMD and their sum of one-step and `horizon`-step predictions against the perceived clouds."""
+class StillModel:
+    """Predicts no motion: the reference every model must beat."""
+
+    def step(self, obj: np.ndarray, hand: np.ndarray, action: np.ndarray) -> np.ndarray:
+        return obj
+
+    def rollout(self, obj: np.ndarray, hand: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return np.repeat(obj[None], len(actions), axis=0)
+
+
+def cloud_errors(model_path: Path | None, test: Path, horizon: int) -> dict[str, float]:
+    """CD, EMD and their sum of one-step and `horizon`-step predictions against the
+    perceived clouds (`model_path` None: predicting no motion)."""
     import dexwm_py
 
-    model, ds = dexwm_py.WorldModel(model_path), dexwm_py.Dataset(test)
+    model: Any = StillModel() if model_path is None else dexwm_py.WorldModel(model_path)
+    ds = dexwm_py.Dataset(test)
     acc: dict[str, list[float]] = {k: [] for k in ("cd_1", "emd_1", f"cd_{horizon}", f"emd_{horizon}")}
     for i in range(len(ds)):
         e = ds.episode(i)
@@ -544,7 +556,8 @@ def cotrain_summary(results: list[dict[str, Any]], horizon: int) -> list[dict[st
 
 
 def cotrain_label(r: dict[str, Any]) -> str:
-    return {"real_only": "real only", "sim_only": "sim only"}.get(r["kind"], f"real + {r['ratio']:g}x sim")
+    fixed = {"real_only": "real only", "sim_only": "sim only", "do_nothing": "(predict no motion)"}
+    return fixed.get(r["kind"], f"real + {r['ratio']:g}x sim")
 
 
 def cotrain_plot(path: Path, summary: list[dict[str, Any]], horizon: int) -> None:
@@ -603,6 +616,9 @@ def cotrain(argv: list[str]) -> int:
     (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
     files = cotrain_data(a.out, c)
     results = run_all(specs, cotrain_job, (asdict(c), files, str(a.out)), a.out, a.workers, a.ray, c.threads, a.quiet)
+    still = {"id": "do_nothing", "kind": "do_nothing", "ratio": 0.0, "seed": 0,
+             **cloud_errors(None, Path(files["real_test"]), c.horizon), "seconds": 0.0}
+    results.append(still)
     write_csv(a.out / "results.csv", results)
     summary = cotrain_summary(results, c.horizon)
     write_csv(a.out / "summary.csv", summary)
