@@ -7,28 +7,11 @@ fpsample on the same 10,000 points, then the criterion benchmark `kin`, then the
 
 from __future__ import annotations
 
-import json
 import subprocess
-import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def best_per_call(fn, calls: int, repeats: int = 7) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn(calls)
-        best = min(best, (time.perf_counter() - t) / calls)
-    return best
-
-
-def criterion(name: str) -> float:
-    est = json.loads((ROOT / "target" / "criterion" / name / "new" / "estimates.json").read_text())
-    return est["median"]["point_estimate"] * 1e-9
+from timing import ROOT, best_per_call, criterion
 
 
 def main() -> None:

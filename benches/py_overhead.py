@@ -9,28 +9,11 @@ timed by the criterion benchmark `kin`; plus the floor of any call (a property r
 
 from __future__ import annotations
 
-import json
 import subprocess
-import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def best_per_call(fn, calls: int, repeats: int = 7) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn(calls)
-        best = min(best, (time.perf_counter() - t) / calls)
-    return best
-
-
-def criterion(name: str) -> float:
-    est = json.loads((ROOT / "target" / "criterion" / name / "new" / "estimates.json").read_text())
-    return est["median"]["point_estimate"] * 1e-9
+from timing import ROOT, best_per_call, criterion
 
 
 def main() -> None:

@@ -125,28 +125,43 @@ fn bad_files_give_an_error_and_exit_code_not_a_panic() {
     assert!(!o.status.success() && text(&o).contains("no episode 0"), "{}", text(&o));
 }
 
-#[test]
-fn perceive_turns_depth_frames_into_particles_on_the_surface() {
-    use dexwm_data::perception::{look_at, render_depth, write_depth_png};
-    let dir = tempfile::tempdir().unwrap();
-    // A 3 cm sphere on the table, seen by three cameras.
-    let hit = |o: [f64; 3], d: [f64; 3]| {
-        let oc = [o[0], o[1], o[2] - 0.03];
-        let b = oc[0] * d[0] + oc[1] * d[1] + oc[2] * d[2];
-        let disc = b * b - (oc.iter().map(|v| v * v).sum::<f64>() - 0.03f64.powi(2));
-        let sphere = (disc >= 0.0).then(|| -b - disc.sqrt());
-        let table = (d[2] < 0.0).then(|| -o[2] / d[2]);
-        match (sphere, table) {
-            (Some(a), Some(t)) => Some(a.min(t)),
-            (a, t) => a.or(t),
-        }
-    };
-    let cams: Vec<_> = (0..3)
+/// Ray distance to a 3 cm sphere resting on the table, or to the table.
+fn sphere_on_table(o: [f64; 3], d: [f64; 3]) -> Option<f64> {
+    let oc = [o[0], o[1], o[2] - 0.03];
+    let b = oc[0] * d[0] + oc[1] * d[1] + oc[2] * d[2];
+    let disc = b * b - (oc.iter().map(|v| v * v).sum::<f64>() - 0.03f64.powi(2));
+    let sphere = (disc >= 0.0).then(|| -b - disc.sqrt());
+    let table = (d[2] < 0.0).then(|| -o[2] / d[2]);
+    match (sphere, table) {
+        (Some(a), Some(t)) => Some(a.min(t)),
+        (a, t) => a.or(t),
+    }
+}
+
+/// Three cameras around the origin, 30 cm out and 20 cm up.
+fn three_cameras() -> Vec<dexwm_data::perception::Camera> {
+    (0..3)
         .map(|i| {
             let a = i as f64 * 2.1;
-            look_at(&format!("c{i}"), [0.3 * a.cos(), 0.3 * a.sin(), 0.2], [0.0, 0.0, 0.02], 128, 96, 120.0, 0.0001)
+            dexwm_data::perception::look_at(
+                &format!("c{i}"),
+                [0.3 * a.cos(), 0.3 * a.sin(), 0.2],
+                [0.0, 0.0, 0.02],
+                128,
+                96,
+                120.0,
+                0.0001,
+            )
         })
-        .collect();
+        .collect()
+}
+
+#[test]
+fn perceive_turns_depth_frames_into_particles_on_the_surface() {
+    use dexwm_data::perception::{render_depth, write_depth_png};
+    let dir = tempfile::tempdir().unwrap();
+    // A 3 cm sphere on the table, seen by three cameras.
+    let (hit, cams) = (sphere_on_table, three_cameras());
     for c in &cams {
         write_depth_png(dir.path().join(format!("{}.png", c.name)), &render_depth(c, &hit)).unwrap();
     }
@@ -178,7 +193,7 @@ fn perceive_turns_depth_frames_into_particles_on_the_surface() {
 
 #[test]
 fn a_human_demonstration_imports_with_actions_equal_to_vertex_displacements() {
-    use dexwm_data::perception::{look_at, render_depth, write_depth_png};
+    use dexwm_data::perception::{render_depth, write_depth_png};
     let dir = tempfile::tempdir().unwrap();
     let (meshes, frames) = (dir.path().join("meshes"), dir.path().join("frames"));
     std::fs::create_dir_all(&meshes).unwrap();
@@ -204,23 +219,7 @@ fn a_human_demonstration_imports_with_actions_equal_to_vertex_displacements() {
         std::fs::write(meshes.join(format!("frame{t:03}.obj")), obj).unwrap();
     }
     // The object: a 3 cm sphere on the table, seen by three cameras in every frame.
-    let hit = |o: [f64; 3], d: [f64; 3]| {
-        let oc = [o[0], o[1], o[2] - 0.03];
-        let b = oc[0] * d[0] + oc[1] * d[1] + oc[2] * d[2];
-        let disc = b * b - (oc.iter().map(|v| v * v).sum::<f64>() - 0.03f64.powi(2));
-        let sphere = (disc >= 0.0).then(|| -b - disc.sqrt());
-        let table = (d[2] < 0.0).then(|| -o[2] / d[2]);
-        match (sphere, table) {
-            (Some(a), Some(t)) => Some(a.min(t)),
-            (a, t) => a.or(t),
-        }
-    };
-    let cams: Vec<_> = (0..3)
-        .map(|i| {
-            let a = i as f64 * 2.1;
-            look_at(&format!("c{i}"), [0.3 * a.cos(), 0.3 * a.sin(), 0.2], [0.0, 0.0, 0.02], 128, 96, 120.0, 0.0001)
-        })
-        .collect();
+    let (hit, cams) = (sphere_on_table, three_cameras());
     for t in 0..3 {
         let f = frames.join(format!("{t:03}"));
         std::fs::create_dir_all(&f).unwrap();

@@ -107,6 +107,21 @@ pub enum Ending {
     Stopped,
 }
 
+impl Ending {
+    /// Why a loop ended, in order of precedence: stopped, reached, out of patience, out of budget.
+    pub fn of(stopped: bool, success: bool, out_of_patience: bool) -> Self {
+        if stopped {
+            Self::Stopped
+        } else if success {
+            Self::Success
+        } else if out_of_patience {
+            Self::NoImprovement
+        } else {
+            Self::Budget
+        }
+    }
+}
+
 /// What a closed-loop run did.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ClosedLoopReport {
@@ -226,14 +241,6 @@ pub fn closed_loop(
         report.updates.push(record);
         warm = Some(carry);
     }
-    report.ending = if report.stopped {
-        Ending::Stopped
-    } else if report.success {
-        Ending::Success
-    } else if idle >= config.patience.max(1) {
-        Ending::NoImprovement
-    } else {
-        Ending::Budget
-    };
+    report.ending = Ending::of(report.stopped, report.success, idle >= config.patience.max(1));
     Ok(report)
 }

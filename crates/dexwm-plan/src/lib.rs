@@ -26,8 +26,8 @@ pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution
 pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update, plan_update_in};
 pub use predictor::{MAX_PLACEMENT_LIFT, ModelPredictor, ModelScratch, Predictor, SimPredictor, Timing, execute_skill};
 pub use pushing::{
-    BoxPose, PushDynamics, PushLoopReport, PushModelPredictor, PushModelScratch, PushSimPredictor, PushUpdateRecord,
-    fit_box_pose, push_closed_loop,
+    BoxPose, PushDynamics, PushLoopReport, PushModelPredictor, PushSimPredictor, PushUpdateRecord, fit_box_pose,
+    push_closed_loop,
 };
 pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, wrap_unit};
 pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};

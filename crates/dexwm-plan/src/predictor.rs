@@ -77,7 +77,40 @@ impl<'a> ModelPredictor<'a> {
     }
 }
 
-/// Buffers of one thread of [`ModelPredictor`].
+/// Moves `object` by the world model through the hand's motion from `q0` along
+/// `targets`: joint targets → FK → particle actions → one rollout (into the
+/// scratch buffers). Shared by the reshaping and pushing model predictors.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn roll_out_joint_targets(
+    model: &DpiNet,
+    hand: &dexwm_kin::Hand,
+    set: &dexwm_kin::ParticleSet,
+    q0: &[f64],
+    targets: &[Vec<f64>],
+    object: &mut [[f32; 3]],
+    scratch: &mut ModelScratch,
+    timing: &mut Timing,
+) -> Result<()> {
+    let t = Instant::now();
+    let start = hand.particles(set, q0)?;
+    scratch.actions.clear();
+    let mut prev = q0;
+    for target in targets {
+        let u: Vec<f64> = target.iter().zip(prev).map(|(a, b)| a - b).collect();
+        scratch.actions.extend(hand.particle_action(set, prev, &u)?);
+        prev = target;
+    }
+    timing.fk += t.elapsed();
+    let t = Instant::now();
+    let (n, no) = (targets.len(), object.len());
+    scratch.out.resize(n * no, [0.0; 3]);
+    model.rollout_in(object, &start, &scratch.actions, n, &mut scratch.ws, &mut scratch.out)?;
+    object.copy_from_slice(&scratch.out[(n - 1) * no..]);
+    timing.model += t.elapsed();
+    Ok(())
+}
+
+/// Buffers of one thread of [`ModelPredictor`] (and the pushing model predictor).
 #[derive(Default)]
 pub struct ModelScratch {
     ws: Workspace,
@@ -106,23 +139,7 @@ impl Predictor for ModelPredictor<'_> {
             let t = Instant::now();
             let plan = place_skill(self.setup, &Obstacle::Cloud(&object), placement, steps)?;
             timing.placement += t.elapsed();
-            let t = Instant::now();
-            let start = hand.particles(set, &plan.q0)?;
-            scratch.actions.clear();
-            let mut prev = plan.q0.as_slice();
-            for target in &plan.targets {
-                let u: Vec<f64> = target.iter().zip(prev).map(|(a, b)| a - b).collect();
-                scratch.actions.extend(hand.particle_action(set, prev, &u)?);
-                prev = target;
-            }
-            timing.fk += t.elapsed();
-            let t = Instant::now();
-            let n = plan.targets.len();
-            scratch.out.resize(n * object.len(), [0.0; 3]);
-            self.model.rollout_in(&object, &start, &scratch.actions, n, &mut scratch.ws, &mut scratch.out)?;
-            let no = object.len();
-            object.copy_from_slice(&scratch.out[(n - 1) * no..]);
-            timing.model += t.elapsed();
+            roll_out_joint_targets(self.model, hand, set, &plan.q0, &plan.targets, &mut object, scratch, timing)?;
         }
         Ok(Some(object))
     }

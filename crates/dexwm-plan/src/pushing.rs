@@ -5,10 +5,10 @@
 use crate::closed_loop::{ClosedLoopConfig, Distances, Ending};
 use crate::error::{PlanError, Result};
 use crate::planner::{PlanUpdate, WarmStart, plan_update_in};
-use crate::predictor::{Predictor, Timing};
+use crate::predictor::{ModelScratch, Predictor, Timing, roll_out_joint_targets};
 use crate::space::PushSpace;
 use dexwm_data::Task;
-use dexwm_graph::{DpiNet, Workspace};
+use dexwm_graph::DpiNet;
 use dexwm_sim::{EpisodeData, PushPlacement, PushPlan, PushingScene, PushingSetup, place_push};
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -74,21 +74,13 @@ impl<'a> PushModelPredictor<'a> {
     }
 }
 
-/// Buffers of one thread of [`PushModelPredictor`].
-#[derive(Default)]
-pub struct PushModelScratch {
-    ws: Workspace,
-    actions: Vec<[f32; 3]>,
-    out: Vec<[f32; 3]>,
-}
-
 fn placed(setup: &PushingSetup, object: &[[f32; 3]], p: &PushPlacement, steps: usize) -> Result<PushPlan> {
     let pose = fit_box_pose(setup, object)?;
     Ok(place_push(setup, pose.xy, pose.yaw, p, steps)?)
 }
 
 impl Predictor for PushModelPredictor<'_> {
-    type Scratch = PushModelScratch;
+    type Scratch = ModelScratch;
     type Placement = PushPlacement;
 
     fn object(&self) -> &[[f32; 3]] {
@@ -99,7 +91,7 @@ impl Predictor for PushModelPredictor<'_> {
         &self,
         pushes: &[PushPlacement],
         steps: usize,
-        scratch: &mut PushModelScratch,
+        scratch: &mut ModelScratch,
         timing: &mut Timing,
     ) -> Result<Option<Vec<[f32; 3]>>> {
         let (hand, set) = (self.setup.hand(), &self.setup.hand_particles);
@@ -108,23 +100,7 @@ impl Predictor for PushModelPredictor<'_> {
             let t = Instant::now();
             let plan = placed(self.setup, &object, push, steps)?;
             timing.placement += t.elapsed();
-            let t = Instant::now();
-            let start = hand.particles(set, &plan.q0)?;
-            scratch.actions.clear();
-            let mut prev = plan.q0.as_slice();
-            for target in &plan.targets {
-                let u: Vec<f64> = target.iter().zip(prev).map(|(a, b)| a - b).collect();
-                scratch.actions.extend(hand.particle_action(set, prev, &u)?);
-                prev = target;
-            }
-            timing.fk += t.elapsed();
-            let t = Instant::now();
-            let n = plan.targets.len();
-            scratch.out.resize(n * object.len(), [0.0; 3]);
-            self.model.rollout_in(&object, &start, &scratch.actions, n, &mut scratch.ws, &mut scratch.out)?;
-            let no = object.len();
-            object.copy_from_slice(&scratch.out[(n - 1) * no..]);
-            timing.model += t.elapsed();
+            roll_out_joint_targets(self.model, hand, set, &plan.q0, &plan.targets, &mut object, scratch, timing)?;
         }
         Ok(Some(object))
     }
@@ -167,6 +143,7 @@ impl Predictor for PushSimPredictor<'_> {
             let plan = place_push(self.setup, pose.xy, pose.yaw, push, steps)?;
             timing.placement += t.elapsed();
             let t = Instant::now();
+            // The box at rest at its fitted pose: pushes end with it nearly still.
             let mut scene = self.setup.scene(&plan.q0, pose.xy, pose.yaw)?;
             for target in &plan.targets {
                 scene.step_to(target);
@@ -318,14 +295,6 @@ pub fn push_closed_loop(
         report.updates.push(record);
         warm = Some(carry);
     }
-    report.ending = if stopped {
-        Ending::Stopped
-    } else if report.success {
-        Ending::Success
-    } else if idle >= config.patience.max(1) {
-        Ending::NoImprovement
-    } else {
-        Ending::Budget
-    };
+    report.ending = Ending::of(stopped, report.success, idle >= config.patience.max(1));
     Ok(report)
 }

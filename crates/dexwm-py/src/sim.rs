@@ -84,13 +84,25 @@ fn joint_target(hand: &dexwm_kin::Hand, q: &Bound<'_, PyAny>) -> PyResult<Vec<f6
     Ok(hand.clamp(&q))
 }
 
-/// The default start of a scene: the rest pose raised 0.2 m (clear of the object).
-fn raised_rest(hand: &dexwm_kin::Hand) -> Vec<f64> {
+/// A scene's start: `q` as given (checked and clamped), or the rest pose raised
+/// 0.2 m, clear of the object.
+fn start_q(hand: &dexwm_kin::Hand, q: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<f64>> {
+    if let Some(q) = q {
+        return joint_target(hand, q);
+    }
     let mut q = hand.rest_q();
     if let Some(iz) = hand.q_index("mount_z") {
         q[iz] += 0.2;
     }
-    q
+    Ok(q)
+}
+
+/// A scene's hand: the argument (see [`hand_arg`]), or the Ability Hand.
+fn hand_or_ability(hand: Option<&Bound<'_, PyAny>>) -> PyResult<dexwm_kin::Hand> {
+    match hand {
+        Some(h) => hand_arg(h),
+        None => dexwm_kin::builtin_hand("ability").map_err(crate::errors::kin_err),
+    }
 }
 
 type Reshaping<'a> = dexwm_sim::ReshapingScene<'a>;
@@ -134,15 +146,9 @@ impl ReshapingScene {
         q: Option<&Bound<'_, PyAny>>,
         config: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let hand = match hand {
-            Some(h) => hand_arg(h)?,
-            None => dexwm_kin::builtin_hand("ability").map_err(crate::errors::kin_err)?,
-        };
+        let hand = hand_or_ability(hand)?;
         let config: dexwm_sim::ReshapingConfig = config_arg(py, config, "config")?;
-        let q = match q {
-            Some(q) => joint_target(&hand, q)?,
-            None => raised_rest(&hand),
-        };
+        let q = start_q(&hand, q)?;
         let setup = py.detach(|| dexwm_sim::ReshapingSetup::new(&hand, config)).map_err(sim_err)?;
         let cell = ReshapingCell::try_new(Arc::new(setup), |s| s.scene(&q)).map_err(sim_err)?;
         Ok(Self { cell })
@@ -284,20 +290,14 @@ impl PushingScene {
         box_yaw: f64,
         config: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let hand = match hand {
-            Some(h) => hand_arg(h)?,
-            None => dexwm_kin::builtin_hand("ability").map_err(crate::errors::kin_err)?,
-        };
+        let hand = hand_or_ability(hand)?;
         if !(box_xy.0.is_finite() && box_xy.1.is_finite() && box_yaw.is_finite()) {
             return Err(PyValueError::new_err(format!(
                 "box_xy, box_yaw: expected finite numbers, got {box_xy:?}, {box_yaw}"
             )));
         }
         let config: dexwm_sim::PushingConfig = config_arg(py, config, "config")?;
-        let mut q = match q {
-            Some(q) => joint_target(&hand, q)?,
-            None => raised_rest(&hand),
-        };
+        let mut q = start_q(&hand, q)?;
         let setup = dexwm_sim::PushingSetup::new(&hand, config).map_err(sim_err)?;
         setup.clamp_above_table(&mut q, &mut hand.scratch());
         let cell = PushingCell::try_new(setup, |s| s.scene(&q, [box_xy.0, box_xy.1], box_yaw)).map_err(sim_err)?;

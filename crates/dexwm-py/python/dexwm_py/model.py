@@ -64,6 +64,17 @@ def node_inputs(obj: torch.Tensor, hand: torch.Tensor, action: torch.Tensor, sca
     return torch.cat([types, act, offset], dim=1)
 
 
+def rollout(step: nn.Module, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """Object positions after each of `actions` `(H, Nh, 3)` under the one-step model
+    `step(obj, hand, action)`: `(H, No, 3)`; the hand moves by each action."""
+    out = []
+    for a in actions:
+        obj = step(obj, hand, a)
+        hand = hand + a
+        out.append(obj)
+    return torch.stack(out)
+
+
 class DPINet(nn.Module):
     """f(X_t, a_t) -> X_{t+1} for the object particles; hand particles move by the action."""
 
@@ -120,12 +131,7 @@ class DPINet(nn.Module):
 
     def rollout(self, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Object positions after each of `actions` `(H, Nh, 3)`: `(H, No, 3)`; edges rebuilt every step."""
-        out = []
-        for a in actions:
-            obj = self(obj, hand, a)
-            hand = hand + a
-            out.append(obj)
-        return torch.stack(out)
+        return rollout(self, obj, hand, actions)
 
 
 def save(model: nn.Module, path: str | Path, extra: dict[str, Any] | None = None) -> None:

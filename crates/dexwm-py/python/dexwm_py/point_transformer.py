@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from dexwm_py.model import Mlp, node_inputs
+from dexwm_py.model import Mlp, node_inputs, rollout
 
 
 @dataclass
@@ -74,9 +74,4 @@ class PointTransformer(nn.Module):
 
     def rollout(self, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Object positions after each of `actions` `(H, Nh, 3)`: `(H, No, 3)`."""
-        out = []
-        for a in actions:
-            obj = self(obj, hand, a)
-            hand = hand + a
-            out.append(obj)
-        return torch.stack(out)
+        return rollout(self, obj, hand, actions)

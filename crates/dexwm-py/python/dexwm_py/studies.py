@@ -40,6 +40,15 @@ import numpy as np
 ROBOT_HANDS = ["ability", "allegro", "xhand", "leap", "shadow", "shadow-noforearm"]
 
 
+def updated(config: Any, table: dict[str, Any]) -> Any:
+    """A copy of the dataclass `config` with the entries of `table` (a `--config` file); unknown keys are refused."""
+    known = {f.name for f in fields(config)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ValueError(f"config: unknown keys {unknown}; known: {sorted(known)}")
+    return type(config)(**{**asdict(config), **table})
+
+
 @dataclass
 class ScalingConfig:
     """Parameters of the embodiment-scaling study (the keys of `--config`)."""
@@ -78,11 +87,7 @@ class ScalingConfig:
         raise ValueError(f"preset: unknown {name!r}; use small or paper")
 
     def updated(self, table: dict[str, Any]) -> "ScalingConfig":
-        known = {f.name for f in fields(self)}
-        unknown = sorted(set(table) - known)
-        if unknown:
-            raise ValueError(f"config: unknown keys {unknown}; known: {sorted(known)}")
-        return ScalingConfig(**{**asdict(self), **table})
+        return updated(self, table)
 
 
 @dataclass
@@ -432,11 +437,7 @@ class CotrainConfig:
         raise ValueError(f"preset: unknown {name!r}; use small or paper")
 
     def updated(self, table: dict[str, Any]) -> "CotrainConfig":
-        known = {f.name for f in fields(self)}
-        unknown = sorted(set(table) - known)
-        if unknown:
-            raise ValueError(f"config: unknown keys {unknown}; known: {sorted(known)}")
-        return CotrainConfig(**{**asdict(self), **table})
+        return updated(self, table)
 
     def blocks(self) -> int:
         """Simulation data comes in blocks of half the real amount."""
