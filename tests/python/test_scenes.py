@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import _thread
 import pickle
+import signal
 import threading
 from pathlib import Path
 
@@ -179,15 +180,19 @@ def test_hands_models_and_particle_sets_pickle(tmp_path: Path) -> None:
 def test_ctrl_c_stops_a_long_collection_and_keeps_the_finished_episodes(tmp_path: Path) -> None:
     out = tmp_path / "long.mcap"
     config = {"reshaping": SMALL_CLAY, "reshape_sampler": {"steps": 4}}
+    # A process started in the background ignores SIGINT, and then interrupt_main does
+    # nothing: install Python's handler for the test.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(3.0, _thread.interrupt_main)
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            dexwm_py.collect("ability", "reshaping", 10_000, out, config=config)
+            dexwm_py.collect("ability", "reshaping", 400, out, config=config)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     ds = dexwm_py.Dataset(out)
-    assert 0 < len(ds) < 10_000
+    assert 0 < len(ds) < 400
     assert ds.recovery is None
     assert ds.episode(len(ds) - 1)["object"].shape[1:] == (100, 3)
 
