@@ -352,21 +352,22 @@ pub fn perceive(
     // Statistical outlier removal: mean distance to the k nearest neighbours.
     let k = config.outlier_neighbours;
     let grid = Grid::new(&points, config.voxel * 2.0);
-    let mean_knn: Vec<f64> = points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let mut d: Vec<f64> = Vec::new();
-            let mut rings = 1;
-            while d.len() < k && rings <= 8 {
-                d = grid.around(p, rings).filter(|&j| j != i).map(|j| dist2(p, &points[j])).collect();
-                rings *= 2;
-            }
-            d.sort_by(f64::total_cmp);
-            let m = d.len().min(k).max(1);
-            d.iter().take(m).map(|x| x.sqrt()).sum::<f64>() / m as f64 + if d.len() < k { 1.0 } else { 0.0 }
-        })
-        .collect();
+    // One neighbour buffer for every point: no allocation per point.
+    let mut d: Vec<f64> = Vec::new();
+    let mut mean_knn = Vec::with_capacity(points.len());
+    for (i, p) in points.iter().enumerate() {
+        let mut rings = 1;
+        d.clear();
+        while d.len() < k && rings <= 8 {
+            d.clear();
+            d.extend(grid.around(p, rings).filter(|&j| j != i).map(|j| dist2(p, &points[j])));
+            rings *= 2;
+        }
+        d.sort_by(f64::total_cmp);
+        let m = d.len().min(k).max(1);
+        // Points with fewer than k neighbours in reach are penalised as isolated.
+        mean_knn.push(d.iter().take(m).map(|x| x.sqrt()).sum::<f64>() / m as f64 + if d.len() < k { 1.0 } else { 0.0 });
+    }
     let mean = mean_knn.iter().sum::<f64>() / mean_knn.len() as f64;
     let sd = (mean_knn.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / mean_knn.len() as f64).sqrt();
     let limit = mean + config.outlier_std * sd;

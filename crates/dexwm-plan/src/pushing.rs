@@ -74,9 +74,10 @@ impl<'a> PushModelPredictor<'a> {
     }
 }
 
-fn placed(setup: &PushingSetup, object: &[[f32; 3]], p: &PushPlacement, steps: usize) -> Result<PushPlan> {
+/// `p` placed against the box pose fitted to `object`: the pose and the push.
+fn placed(setup: &PushingSetup, object: &[[f32; 3]], p: &PushPlacement, steps: usize) -> Result<(BoxPose, PushPlan)> {
     let pose = fit_box_pose(setup, object)?;
-    Ok(place_push(setup, pose.xy, pose.yaw, p, steps)?)
+    Ok((pose, place_push(setup, pose.xy, pose.yaw, p, steps)?))
 }
 
 impl Predictor for PushModelPredictor<'_> {
@@ -98,7 +99,7 @@ impl Predictor for PushModelPredictor<'_> {
         let mut object = self.object.clone();
         for push in pushes {
             let t = Instant::now();
-            let plan = placed(self.setup, &object, push, steps)?;
+            let (_, plan) = placed(self.setup, &object, push, steps)?;
             timing.placement += t.elapsed();
             roll_out_joint_targets(self.model, hand, set, &plan.q0, &plan.targets, &mut object, scratch, timing)?;
         }
@@ -139,8 +140,7 @@ impl Predictor for PushSimPredictor<'_> {
         let mut object = self.object.clone();
         for push in pushes {
             let t = Instant::now();
-            let pose = fit_box_pose(self.setup, &object)?;
-            let plan = place_push(self.setup, pose.xy, pose.yaw, push, steps)?;
+            let (pose, plan) = placed(self.setup, &object, push, steps)?;
             timing.placement += t.elapsed();
             let t = Instant::now();
             // The box at rest at its fitted pose: pushes end with it nearly still.
@@ -254,8 +254,7 @@ pub fn push_closed_loop(
         let budget = if improves { config.planner.execute.min(config.max_skills - pushes) } else { 0 };
         let mut executed = Vec::new();
         for push in plan.placements.iter().take(budget) {
-            let pose = fit_box_pose(setup, &scene.object_particles())?;
-            let placed = place_push(setup, pose.xy, pose.yaw, push, space.steps)?;
+            let (_, placed) = placed(setup, &scene.object_particles(), push, space.steps)?;
             let mut episode = EpisodeData::new(
                 hand,
                 set,

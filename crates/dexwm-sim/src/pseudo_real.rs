@@ -117,7 +117,7 @@ impl Spheres {
         Self { centres, radius, cell, lo, dims, cells }
     }
 
-    /// Nearest hit along the ray: distance and whether it is a hand sphere's (index ≥ `first_hand`).
+    /// Nearest hit along the ray: its distance and the index of the sphere hit.
     fn cast(&self, o: [f64; 3], d: [f64; 3]) -> Option<(f64, usize)> {
         // Clip the ray to the grid's box, then walk its cells (Amanatides–Woo).
         let hi = [0, 1, 2].map(|k| self.lo[k] + self.dims[k] as f64 * self.cell);
