@@ -54,7 +54,7 @@ def main() -> None:
     actions = (rng.normal(0, 1e-3, (args.batch, args.steps, 1, 3)) * np.ones((1, 1, 200, 1))).astype(np.float32)
     src, _, _ = dexwm_py.radius_graph(np.concatenate([obj, hand]), [False] * 300 + [True] * 200, 0.025, 0.04)
     edges = len(src)
-    macs = rust.multiply_adds(500, edges)
+    macs = rust.multiply_adds(300, 200, edges)
 
     t = time.perf_counter()
     out = rust.rollout_batch(obj, hand, actions)

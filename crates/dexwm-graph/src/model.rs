@@ -5,7 +5,7 @@
 use crate::config::DpiConfig;
 use crate::error::{GraphError, Result};
 use crate::graph::{Edges, GraphScratch, radius_graph};
-use crate::nn::{Linear, Mlp, WeightBlock, add_bias, matmul_wt};
+use crate::nn::{Linear, Mlp, WeightBlock, add_bias, add_endpoint_rows, matmul_wt, scatter_relu_messages};
 use rayon::prelude::*;
 use safetensors::SafeTensors;
 use std::collections::HashMap;
@@ -241,20 +241,31 @@ impl DpiNet {
         Self::from_named(config, &mut values)
     }
 
-    /// Multiply-adds of one forward pass with `nodes` particles and `edges` edges.
-    pub fn multiply_adds(&self, nodes: usize, edges: usize) -> u64 {
-        let (n, e, h) = (nodes as u64, edges as u64, self.config.hidden as u64);
-        let mlp = |m: &Mlp, rows: u64| m.layers.iter().map(|l| rows * (l.inputs * l.outputs) as u64).sum::<u64>();
-        let edge_first = self.edge_encoder.layers[0].outputs as u64;
-        let edge_rest: u64 = self.edge_encoder.layers.iter().skip(1).map(|l| e * (l.inputs * l.outputs) as u64).sum();
-        mlp(&self.node_encoder, n)
-            + 2 * n * NODE_INPUTS as u64 * edge_first
-            + e * 4 * edge_first
-            + edge_rest
-            + e * h * h
-            + n * h * h
-            + self.config.propagation_steps as u64 * (2 * n * h * h + n * h * h)
-            + mlp(&self.predictor, n)
+    /// The dense products of one forward pass with `object` + `hand` particles
+    /// and `edges` edges, as (rows, inputs, outputs), in the order
+    /// [`Self::step_into`] runs them (propagation's first step skips the effect
+    /// products: the effects start at zero).
+    pub fn dense_shapes(&self, object: usize, hand: usize, edges: usize) -> Vec<(usize, usize, usize)> {
+        let (n, e, h) = (object + hand, edges, self.config.hidden);
+        let layer = |rows: usize, l: &Linear| (rows, l.inputs, l.outputs);
+        let mut out: Vec<_> = self.node_encoder.layers.iter().map(|l| layer(n, l)).collect();
+        let w1 = self.edge_encoder.layers[0].outputs;
+        out.extend([(n, NODE_INPUTS, w1), (n, NODE_INPUTS, w1), (e, 4, w1)]);
+        out.extend(self.edge_encoder.layers.iter().skip(1).map(|l| layer(e, l)));
+        out.extend([(e, h, h), (n, h, h)]);
+        for step in 0..self.config.propagation_steps {
+            if step > 0 {
+                out.extend([(n, h, h), (n, h, h)]);
+            }
+            out.push((n, h, h));
+        }
+        out.extend(self.predictor.layers.iter().map(|l| layer(object, l)));
+        out
+    }
+
+    /// Multiply-adds of the dense layers of one forward pass ([`Self::dense_shapes`]).
+    pub fn multiply_adds(&self, object: usize, hand: usize, edges: usize) -> u64 {
+        self.dense_shapes(object, hand, edges).iter().map(|&(r, k, m)| (r * k * m) as u64).sum()
     }
 
     /// Edges of the last [`Self::step_into`] on `ws`.
@@ -374,22 +385,11 @@ impl DpiNet {
             ]);
         }
         matmul_wt(grow(&mut ws.edge_h, e * w1), &ws.edge_attr, e, WeightBlock::of(first, 2 * NODE_INPUTS, 4), false);
-        {
-            let edge_h = &mut ws.edge_h[..e * w1];
-            for k in 0..e {
-                let (s, t) = (ws.edges.source[k] as usize, ws.edges.target[k] as usize);
-                let row = &mut edge_h[k * w1..(k + 1) * w1];
-                let (a, b) = (&ws.proj_a[s * w1..(s + 1) * w1], &ws.proj_b[t * w1..(t + 1) * w1]);
-                for j in 0..w1 {
-                    let v = row[j] + a[j] + b[j] + first.bias[j];
-                    row[j] = if v < 0.0 && (self.edge_encoder.layers.len() > 1 || self.edge_encoder.final_relu) {
-                        0.0
-                    } else {
-                        v
-                    };
-                }
-            }
-        }
+        // The bias rides on the source-side products (one row per node, not per edge).
+        add_bias(&mut ws.proj_a[..n * w1], &first.bias, false);
+        let relu = self.edge_encoder.layers.len() > 1 || self.edge_encoder.final_relu;
+        let endpoints = (&ws.edges.source[..], &ws.edges.target[..]);
+        add_endpoint_rows(&mut ws.edge_h[..e * w1], &ws.proj_a, &ws.proj_b, endpoints, w1, relu);
         let edge_code = self.edge_encoder.forward_from(1, &ws.edge_h[..e * w1], e, &mut ws.ping, &mut ws.pong);
         // The edge-code part of every message is the same at each propagation step: once.
         let wm = &self.edge_propagator;
@@ -410,20 +410,12 @@ impl DpiNet {
                 matmul_wt(recv, &ws.effect, n, WeightBlock::of(wm, h, h), false);
                 matmul_wt(send, &ws.effect, n, WeightBlock::of(wm, 2 * h, h), false);
             }
+            // Likewise the message bias, on the receivers' products.
+            add_bias(recv, &wm.bias, false);
             let agg = grow(&mut ws.agg, n * h);
             agg.fill(0.0);
-            for k in 0..e {
-                let (s, t) = (ws.edges.source[k] as usize, ws.edges.target[k] as usize);
-                let m = &ws.edge_message[k * h..(k + 1) * h];
-                let (r, sd) = (&ws.recv[t * h..(t + 1) * h], &ws.send[s * h..(s + 1) * h]);
-                let dst = &mut agg[t * h..(t + 1) * h];
-                for j in 0..h {
-                    let v = m[j] + r[j] + sd[j] + wm.bias[j];
-                    if v > 0.0 {
-                        dst[j] += v;
-                    }
-                }
-            }
+            let endpoints = (&ws.edges.source[..], &ws.edges.target[..]);
+            scatter_relu_messages(agg, &ws.edge_message[..e * h], &ws.recv, &ws.send, endpoints, h);
             let next = grow(&mut ws.next_effect, n * h);
             next.copy_from_slice(&ws.code_update[..n * h]);
             matmul_wt(next, &ws.agg, n, WeightBlock::of(wu, h, h), true);

@@ -1,5 +1,6 @@
 //! Hand-written dense layers over contiguous row-major f32 buffers, with
-//! faer's matmul writing into caller-owned outputs.
+//! faer's matmul writing into caller-owned outputs, and the per-edge gathers
+//! and scatters of message passing, vectorised for the CPU at run time.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -62,14 +63,17 @@ impl Linear {
 /// Adds `bias` to every row of `out` (row width = bias length), then ReLU if `relu`.
 #[inline]
 pub fn add_bias(out: &mut [f32], bias: &[f32], relu: bool) {
-    for row in out.chunks_exact_mut(bias.len()) {
-        for (v, b) in row.iter_mut().zip(bias) {
-            *v += b;
-            if relu && *v < 0.0 {
-                *v = 0.0;
+    vectorised(
+        #[inline(always)]
+        || {
+            for row in out.chunks_exact_mut(bias.len()) {
+                for (v, b) in row.iter_mut().zip(bias) {
+                    let x = *v + b;
+                    *v = if relu && x < 0.0 { 0.0 } else { x };
+                }
             }
-        }
-    }
+        },
+    );
 }
 
 /// A stack of linear layers with ReLU between them (and after the last if `final_relu`).
@@ -134,4 +138,69 @@ impl Mlp {
         }
         if in_a { &a[..rows * width] } else { &b[..rows * width] }
     }
+}
+
+/// Runs `op` compiled for the best instruction set the CPU has (AVX2 + FMA or
+/// baseline, detected at run time), so that its plain loops are vectorised that
+/// wide; `op` and what it calls must be `#[inline(always)]` to be compiled so.
+#[inline(always)]
+fn vectorised<R>(op: impl FnOnce() -> R) -> R {
+    struct Op<F>(F);
+    impl<R, F: FnOnce() -> R> pulp::WithSimd for Op<F> {
+        type Output = R;
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> R {
+            (self.0)()
+        }
+    }
+    pulp::Arch::new().dispatch(Op(op))
+}
+
+/// `rows[k] = rows[k] + a[source[k]] + b[target[k]]` for every edge `k`, then
+/// ReLU if `relu`: the first edge-encoder layer from its per-node products.
+/// Rows are `width` wide; `rows` holds one per edge.
+#[inline(always)]
+pub fn add_endpoint_rows(rows: &mut [f32], a: &[f32], b: &[f32], edges: (&[u32], &[u32]), width: usize, relu: bool) {
+    let (source, target) = edges;
+    vectorised(
+        #[inline(always)]
+        || {
+            for ((row, &s), &t) in rows.chunks_exact_mut(width).zip(source).zip(target) {
+                let (s, t) = (s as usize * width, t as usize * width);
+                let (a, b) = (&a[s..s + width], &b[t..t + width]);
+                for ((v, a), b) in row.iter_mut().zip(a).zip(b) {
+                    let x = *v + a + b;
+                    *v = if relu && x < 0.0 { 0.0 } else { x };
+                }
+            }
+        },
+    );
+}
+
+/// Message passing: `sums[target[k]] += relu(messages[k] + receiver[target[k]] +
+/// sender[source[k]])` for every edge `k`; rows are `width` wide.
+#[inline(always)]
+pub fn scatter_relu_messages(
+    sums: &mut [f32],
+    messages: &[f32],
+    receiver: &[f32],
+    sender: &[f32],
+    edges: (&[u32], &[u32]),
+    width: usize,
+) {
+    let (source, target) = edges;
+    vectorised(
+        #[inline(always)]
+        || {
+            for ((m, &s), &t) in messages.chunks_exact(width).zip(source).zip(target) {
+                let (s, t) = (s as usize * width, t as usize * width);
+                let (r, sd) = (&receiver[t..t + width], &sender[s..s + width]);
+                let dst = &mut sums[t..t + width];
+                for (((d, m), r), sd) in dst.iter_mut().zip(m).zip(r).zip(sd) {
+                    let x = m + r + sd;
+                    *d += if x > 0.0 { x } else { 0.0 };
+                }
+            }
+        },
+    );
 }

@@ -98,9 +98,23 @@ fn batched_rollouts_equal_single_rollouts() {
 #[test]
 fn multiply_adds_count_the_dense_layers() {
     let net = DpiNet::random(DpiConfig::reshaping(), 5);
-    // 500 nodes and 10k edges: dominated by the per-edge 150×150 products (3 of them).
-    let macs = net.multiply_adds(500, 10_000);
+    // 300 + 200 nodes and 10k edges: dominated by the per-edge 150×150 products (3 of them).
+    let macs = net.multiply_adds(300, 200, 10_000);
     assert!(macs > 3 * 10_000 * 150 * 150 && macs < 4 * 10_000 * 150 * 150, "{macs}");
+    // By hand: node encoder 500·(7·150 + 2·150²), edge encoder's split first layer
+    // 2·500·7·150 + 10k·4·150 and 2·10k·150², the edge-code and node-code parts of the
+    // propagators 10k·150² + 500·150², three node updates and two pairs of effect
+    // products 7·500·150², the head 300·(2·150² + 150·3).
+    let h2 = 150 * 150;
+    let by_hand = 500 * (7 * 150 + 2 * h2)
+        + 2 * 500 * 7 * 150
+        + 10_000 * 4 * 150
+        + 2 * 10_000 * h2
+        + 10_000 * h2
+        + 500 * h2
+        + 7 * 500 * h2
+        + 300 * (2 * h2 + 150 * 3);
+    assert_eq!(macs, by_hand as u64);
 }
 
 #[test]

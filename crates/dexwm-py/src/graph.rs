@@ -159,8 +159,9 @@ impl WorldModel {
         Ok(arr.into_pyarray(py).into_any().unbind())
     }
 
-    /// Multiply-adds of one forward pass with this many particles and edges.
-    fn multiply_adds(&self, nodes: usize, edges: usize) -> u64 {
-        self.inner.multiply_adds(nodes, edges)
+    /// Multiply-adds of the dense layers of one forward pass with this many
+    /// object and hand particles and edges.
+    fn multiply_adds(&self, object: usize, hand: usize, edges: usize) -> u64 {
+        self.inner.multiply_adds(object, hand, edges)
     }
 }

@@ -1,0 +1,97 @@
+//! Where a DPI-Net forward spends its time, on one core: the whole step against
+//! its dense layers alone (the same matmul shapes on the same buffers), and the
+//! rate both reach against a large square matmul of the same library, which
+//! stands for the core's attainable f32 peak.
+//!
+//!     cargo bench -p dexwm-benches --bench model
+//!
+//! The scene is `benches/model_vs_torch.py`'s: a 300-particle clay block and the
+//! 200-particle LEAP hand just above it, the reshaping config at width 150.
+
+use dexwm_graph::nn::{Linear, WeightBlock, matmul_wt};
+use dexwm_graph::{DpiConfig, DpiNet, Workspace};
+use std::time::Instant;
+
+fn time<F: FnMut()>(mut f: F) -> f64 {
+    f();
+    let reps = 20;
+    let t = Instant::now();
+    for _ in 0..reps {
+        f();
+    }
+    t.elapsed().as_secs_f64() / reps as f64
+}
+
+fn main() {
+    let mut net = DpiNet::random(DpiConfig::reshaping(), 7);
+    // A near-zero displacement head, as a trained model's (and PyTorch's initial one): random
+    // weights would scatter the clay in one step and leave later steps few edges to time.
+    if let Some(head) = net.predictor.layers.last_mut() {
+        head.weight.iter_mut().chain(head.bias.iter_mut()).for_each(|w| *w *= 1e-3);
+    }
+    let (object, hand) = dexwm_benches::clay_and_hand();
+    let action = vec![[0.0, 0.0, -1e-3]; hand.len()];
+    let mut ws = Workspace::default();
+    let mut out = vec![[0.0; 3]; object.len()];
+    let t_step = time(|| net.step_into(&object, &hand, &action, &mut ws, &mut out));
+    let e = net.last_edges(&ws).len();
+    let macs = net.multiply_adds(object.len(), hand.len(), e) as f64;
+
+    // The dense layers alone: every matmul of a step, with its shape, on zeroed buffers.
+    let h = net.config.hidden;
+    let shapes: Vec<(usize, usize, usize)> = net.dense_shapes(object.len(), hand.len(), e);
+    let rows_max = shapes.iter().map(|s| s.0).max().unwrap_or(0);
+    let width_max = shapes.iter().map(|s| s.1.max(s.2)).max().unwrap_or(0);
+    let x = vec![0.5f32; rows_max * width_max];
+    let mut y = vec![0.0f32; rows_max * width_max];
+    let layers: Vec<Linear> = shapes
+        .iter()
+        .map(|&(_, k, m)| Linear { weight: vec![0.01; k * m], bias: vec![0.0; m], inputs: k, outputs: m })
+        .collect();
+    let t_dense = time(|| {
+        for (&(rows, k, _), layer) in shapes.iter().zip(&layers) {
+            matmul_wt(&mut y, &x, rows, WeightBlock::of(layer, 0, k), false);
+        }
+    });
+    let dense_macs: f64 = shapes.iter().map(|&(r, k, m)| (r * k * m) as f64).sum();
+
+    // The attainable rate: a tall matmul with a wide inner dimension.
+    let (pm, pk) = (8192, 512);
+    let big = Linear { weight: vec![0.01; pk * pk], bias: vec![0.0; pk], inputs: pk, outputs: pk };
+    let px = vec![0.5f32; pm * pk];
+    let mut py = vec![0.0f32; pm * pk];
+    let t_peak = time(|| matmul_wt(&mut py, &px, pm, WeightBlock::of(&big, 0, pk), false));
+    let peak = 2.0 * (pm * pk * pk) as f64 / t_peak / 1e9;
+
+    println!("{} object + {} hand particles, {e} edges, width {h}, one thread", object.len(), hand.len());
+    println!("  large matmul ({pm} x {pk} x {pk}):   {peak:7.1} GFLOP/s (attainable single-core rate)");
+    println!(
+        "  dense layers alone:     {:8.2} ms  {:7.1} GFLOP/s  ({:.0} % of that rate)",
+        t_dense * 1e3,
+        2.0 * dense_macs / t_dense / 1e9,
+        100.0 * 2.0 * dense_macs / t_dense / 1e9 / peak
+    );
+    println!(
+        "  whole step:             {:8.2} ms  {:7.1} GFLOP/s  (dense {:.0} % of the time)",
+        t_step * 1e3,
+        2.0 * macs / t_step / 1e9,
+        100.0 * t_dense / t_step
+    );
+    println!("  multiply-adds per step: {:.3} G (dense-layer shapes: {:.3} G)", macs / 1e9, dense_macs / 1e9);
+
+    // Batched rollouts, as a planner runs them: every thread of the pool, one rollout each.
+    let (batch, steps) = (100, 4);
+    let actions: Vec<[f32; 3]> =
+        (0..batch * steps * hand.len()).map(|i| [1e-4 * ((i / hand.len()) % 7) as f32, 0.0, -1e-3]).collect();
+    let t = Instant::now();
+    let rolled = net.rollout_batch(&object, &hand, &actions, steps).expect("valid rollouts");
+    let t_batch = t.elapsed().as_secs_f64();
+    assert!(rolled.iter().all(|p| p.iter().all(|c| c.is_finite())));
+    let threads = rayon::current_num_threads();
+    let rate = 2.0 * macs * (batch * steps) as f64 / t_batch / 1e9;
+    println!(
+        "{batch} rollouts x {steps} steps on {threads} threads: {t_batch:.2} s, {rate:.1} GFLOP/s \
+         ({:.0} % of {threads} x the single-core rate)",
+        100.0 * rate / (threads as f64 * peak)
+    );
+}
