@@ -9,7 +9,7 @@
 //! 200-particle LEAP hand just above it, the reshaping config at width 150.
 
 use dexwm_graph::nn::{Linear, WeightBlock, matmul_wt};
-use dexwm_graph::{DpiConfig, DpiNet, Workspace};
+use dexwm_graph::{DpiConfig, DpiNet, EDGE_BLOCK, Workspace};
 use std::time::Instant;
 
 fn time<F: FnMut()>(mut f: F) -> f64 {
@@ -37,9 +37,18 @@ fn main() {
     let e = net.last_edges(&ws).len();
     let macs = net.multiply_adds(object.len(), hand.len(), e) as f64;
 
-    // The dense layers alone: every matmul of a step, with its shape, on zeroed buffers.
+    // The dense layers alone: every matmul of a step, with its shape, on constant buffers
+    // (the per-edge ones in blocks of EDGE_BLOCK rows, as the step runs them).
     let h = net.config.hidden;
-    let shapes: Vec<(usize, usize, usize)> = net.dense_shapes(object.len(), hand.len(), e);
+    let shapes: Vec<(usize, usize, usize)> = net
+        .dense_shapes(object.len(), hand.len(), e)
+        .into_iter()
+        .flat_map(|(rows, k, m)| {
+            let blocks = if rows == e { rows.div_ceil(EDGE_BLOCK) } else { 1 };
+            (0..blocks)
+                .map(move |b| if blocks == 1 { (rows, k, m) } else { ((rows - b * EDGE_BLOCK).min(EDGE_BLOCK), k, m) })
+        })
+        .collect();
     let rows_max = shapes.iter().map(|s| s.0).max().unwrap_or(0);
     let width_max = shapes.iter().map(|s| s.1.max(s.2)).max().unwrap_or(0);
     let x = vec![0.5f32; rows_max * width_max];
@@ -88,10 +97,19 @@ fn main() {
     let t_batch = t.elapsed().as_secs_f64();
     assert!(rolled.iter().all(|p| p.iter().all(|c| c.is_finite())));
     let threads = rayon::current_num_threads();
-    let rate = 2.0 * macs * (batch * steps) as f64 / t_batch / 1e9;
+    // The start's object–object edges are encoded once for the whole batch (see StartCache).
+    let shared_edges = net.object_cache(&object).map_or(0, |c| c.edges().len());
+    let shared = net.multiply_adds(0, 0, shared_edges) as f64;
+    let done = batch as f64 * (steps as f64 * macs - shared) + shared;
+    let rate = 2.0 * done / t_batch / 1e9;
     println!(
-        "{batch} rollouts x {steps} steps on {threads} threads: {t_batch:.2} s, {rate:.1} GFLOP/s \
-         ({:.0} % of {threads} x the single-core rate)",
-        100.0 * rate / (threads as f64 * peak)
+        "{batch} rollouts x {steps} steps on {threads} threads: {t_batch:.2} s; {shared_edges} of the first step's \
+         edges shared by the batch"
+    );
+    println!(
+        "  dense work done {:.0} GFLOP/s ({:.0} % of {threads} x the single-core rate); as if unshared {:.0} GFLOP/s",
+        rate,
+        100.0 * rate / (threads as f64 * peak),
+        2.0 * macs * (batch * steps) as f64 / t_batch / 1e9
     );
 }

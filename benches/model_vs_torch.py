@@ -52,9 +52,12 @@ def main() -> None:
     rust = dexwm_py.WorldModel.load(path)
     rng = np.random.default_rng(1)
     actions = (rng.normal(0, 1e-3, (args.batch, args.steps, 1, 3)) * np.ones((1, 1, 200, 1))).astype(np.float32)
-    src, _, _ = dexwm_py.radius_graph(np.concatenate([obj, hand]), [False] * 300 + [True] * 200, 0.025, 0.04)
+    src, dst, _ = dexwm_py.radius_graph(np.concatenate([obj, hand]), [False] * 300 + [True] * 200, 0.025, 0.04)
     edges = len(src)
     macs = rust.multiply_adds(300, 200, edges)
+    # Rust encodes the start's object-object edges once for the batch (dexwm_graph::ObjectCache).
+    shared_edges = int(np.sum((src < 300) & (dst < 300)))
+    shared = rust.multiply_adds(0, 0, shared_edges)
 
     t = time.perf_counter()
     out = rust.rollout_batch(obj, hand, actions)
@@ -66,11 +69,21 @@ def main() -> None:
             roll = net.rollout(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions[b]))
     t_torch = (time.perf_counter() - t) * args.batch / args.torch_batch
     np.testing.assert_allclose(out[args.torch_batch - 1], roll.numpy(), atol=1e-4)
-    forwards = args.batch * args.steps
+    # Multiply-adds of every forward that ran, from each step's own graph (edges change as
+    # the hand moves), less the shared object-edge work of the first steps.
+    total = 0
+    for b in range(args.batch):
+        obj_t, hand_t = obj, hand
+        for s in range(args.steps):
+            e = len(dexwm_py.radius_graph(np.concatenate([obj_t, hand_t]), [False] * 300 + [True] * 200, 0.025, 0.04)[0])
+            total += rust.multiply_adds(300, 200, e)
+            obj_t, hand_t = out[b, s], hand_t + actions[b, s]
+    done = total - (args.batch - 1) * shared
     print(f"{args.batch} rollouts x {args.steps} steps, 300 object + 200 hand particles, {edges} edges at the start")
-    print(f"  multiply-adds per forward: {macs / 1e9:.2f} G (dense layers)")
-    print(f"  Rust (2 threads, rollouts in parallel): {t_rust:8.1f} s  {2 * macs * forwards / t_rust / 1e9:6.1f} GFLOP/s")
-    print(f"  PyTorch CPU (2 threads, {args.torch_batch} rollouts timed): {t_torch:8.1f} s  {2 * macs * forwards / t_torch / 1e9:6.1f} GFLOP/s")
+    print(f"  multiply-adds per forward: {macs / 1e9:.2f} G at the start, {total / args.batch / args.steps / 1e9:.2f} G on average (dense layers)")
+    print(f"  {shared_edges} object-object edges at the start, encoded once for the batch in Rust")
+    print(f"  Rust (2 threads, rollouts in parallel): {t_rust:8.1f} s  {2 * done / t_rust / 1e9:6.1f} GFLOP/s")
+    print(f"  PyTorch CPU (2 threads, {args.torch_batch} rollouts timed): {t_torch:8.1f} s  {2 * total / t_torch / 1e9:6.1f} GFLOP/s")
     print(f"  ratio: {t_torch / t_rust:.2f}x")
 
 

@@ -34,6 +34,7 @@ pub struct GraphScratch {
     sorted_keys: Vec<u64>,
     candidates: Vec<(f32, u32, f32)>,
     incoming: Vec<(u32, u32, f32)>,
+    source_start: Vec<usize>,
 }
 
 fn cell_key(c: [i32; 3]) -> u64 {
@@ -68,7 +69,7 @@ pub fn radius_graph(
     scratch.keys.extend(positions.iter().map(|p| cell_key(coord(p))));
     scratch.order.clear();
     scratch.order.extend(0..n as u32);
-    let GraphScratch { order, keys, sorted_keys, candidates, incoming } = scratch;
+    let GraphScratch { order, keys, sorted_keys, candidates, incoming, source_start } = scratch;
     order.sort_unstable_by_key(|&i| (keys[i as usize], i));
     sorted_keys.clear();
     sorted_keys.extend(order.iter().map(|&i| keys[i as usize]));
@@ -109,10 +110,23 @@ pub fn radius_graph(
             incoming.push((s, t as u32, r));
         }
     }
-    incoming.sort_unstable_by_key(|&(s, t, _)| (s, t));
+    // `incoming` is in target order; a stable counting sort by source makes it (source, target).
+    let start = source_start;
+    start.clear();
+    start.resize(n + 1, 0);
+    for &(s, _, _) in incoming.iter() {
+        start[s as usize + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let e = incoming.len();
+    out.source.resize(e, 0);
+    out.target.resize(e, 0);
+    out.radius.resize(e, 0.0);
     for &(s, t, r) in incoming.iter() {
-        out.source.push(s);
-        out.target.push(t);
-        out.radius.push(r);
+        let k = start[s as usize];
+        start[s as usize] += 1;
+        (out.source[k], out.target[k], out.radius[k]) = (s, t, r);
     }
 }

@@ -9,4 +9,4 @@ pub mod nn;
 pub use config::DpiConfig;
 pub use error::{GraphError, Result};
 pub use graph::{Edges, GraphScratch, radius_graph};
-pub use model::{DpiNet, EDGE_INPUTS, NODE_INPUTS, Workspace};
+pub use model::{DpiNet, EDGE_BLOCK, EDGE_INPUTS, NODE_INPUTS, ObjectCache, Workspace};

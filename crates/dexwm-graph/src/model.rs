@@ -16,6 +16,10 @@ pub const NODE_INPUTS: usize = 7;
 /// Width of the per-edge input: both endpoint inputs (14), scaled displacement (3), its norm (1).
 pub const EDGE_INPUTS: usize = 18;
 
+/// Edges encoded together: 512 rows of width 150 are 300 kB, so a block's
+/// intermediate layers stay in a core's L2 cache.
+pub const EDGE_BLOCK: usize = 512;
+
 /// The weights, named as the PyTorch module's `state_dict`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DpiNet {
@@ -40,6 +44,11 @@ pub struct Workspace {
     is_hand: Vec<bool>,
     node_in: Vec<f32>,
     edges: Edges,
+    /// Edges between object particles come first in `edges`: this many.
+    object_edges: usize,
+    edges_rest: Edges,
+    object_proj_a: Vec<f32>,
+    object_proj_b: Vec<f32>,
     graph: GraphScratch,
     edge_attr: Vec<f32>,
     node_code: Vec<f32>,
@@ -50,6 +59,7 @@ pub struct Workspace {
     ping: Vec<f32>,
     pong: Vec<f32>,
     edge_message: Vec<f32>,
+    object_message: Vec<f32>,
     effect: Vec<f32>,
     recv: Vec<f32>,
     send: Vec<f32>,
@@ -59,6 +69,30 @@ pub struct Workspace {
     delta_b: Vec<f32>,
     roll_object: Vec<[f32; 3]>,
     roll_hand: Vec<[f32; 3]>,
+}
+
+/// The part of a step that depends on the object particles alone: the edges
+/// between them and the edge-code part of their messages (their inputs, type,
+/// zero action and offset from the object's centroid, do not involve the hand).
+/// Rollouts from one observed object — a batch, or a planner's candidates with
+/// different hand poses — share it at their first step ([`DpiNet::object_cache`]).
+#[derive(Debug, Clone, Default)]
+pub struct ObjectCache {
+    object: Vec<[f32; 3]>,
+    edges: Edges,
+    message: Vec<f32>,
+}
+
+impl ObjectCache {
+    /// The object particles it was built for.
+    pub fn object(&self) -> &[[f32; 3]] {
+        &self.object
+    }
+
+    /// The edges between object particles.
+    pub fn edges(&self) -> &Edges {
+        &self.edges
+    }
 }
 
 fn grow(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
@@ -308,7 +342,34 @@ impl DpiNet {
         ws: &mut Workspace,
         out: &mut [[f32; 3]],
     ) {
-        let h = self.config.hidden;
+        self.step_with(object, hand, hand_action, None, ws, out);
+    }
+
+    /// The object-only part of a step from `object`: see [`ObjectCache`]. With a
+    /// neighbour cap the object's edges depend on the hand, and nothing is shared.
+    pub fn object_cache(&self, object: &[[f32; 3]]) -> Option<ObjectCache> {
+        if self.config.max_neighbors.is_some() {
+            return None;
+        }
+        let mut ws = Workspace::default();
+        self.encode_inputs(object, &[], &[], None, &mut ws);
+        let mut message = Vec::new();
+        self.object_messages(&mut ws, &mut message);
+        let e = ws.object_edges;
+        message.truncate(e * self.config.hidden);
+        Some(ObjectCache { object: object.to_vec(), edges: std::mem::take(&mut ws.edges), message })
+    }
+
+    /// Node inputs, edges (object–object first), and the first edge layer's
+    /// per-node products with its bias, for all particles and for the object's alone.
+    fn encode_inputs(
+        &self,
+        object: &[[f32; 3]],
+        hand: &[[f32; 3]],
+        hand_action: &[[f32; 3]],
+        start: Option<&ObjectCache>,
+        ws: &mut Workspace,
+    ) {
         let (no, nh) = (object.len(), hand.len());
         let n = no + nh;
         ws.positions.clear();
@@ -353,14 +414,11 @@ impl DpiNet {
             &mut ws.graph,
             &mut ws.edges,
         );
-        let e = ws.edges.len();
-
-        // Node encoder.
-        let code = self.node_encoder.forward_from(0, &ws.node_in[..n * NODE_INPUTS], n, &mut ws.ping, &mut ws.pong);
-        grow(&mut ws.node_code, n * h).copy_from_slice(code);
-
+        // The object's edges (identical to the cache's, which was built from the same positions).
+        ws.object_edges = object_edges_first(&mut ws.edges, &ws.is_hand, &mut ws.edges_rest);
+        debug_assert!(start.is_none_or(|c| c.edges.len() == ws.object_edges));
         // Edge encoder, first layer split over [source input, target input, attributes]:
-        // per-node products gathered per edge, then the rest of the MLP per edge.
+        // per-node products here, gathered per edge in `edge_messages`.
         let first = &self.edge_encoder.layers[0];
         let w1 = first.outputs;
         matmul_wt(grow(&mut ws.proj_a, n * w1), &ws.node_in, n, WeightBlock::of(first, 0, NODE_INPUTS), false);
@@ -371,29 +429,95 @@ impl DpiNet {
             WeightBlock::of(first, NODE_INPUTS, NODE_INPUTS),
             false,
         );
-        let attr = grow(&mut ws.edge_attr, e * 4);
-        for k in 0..e {
-            let (s, t) = (ws.edges.source[k] as usize, ws.edges.target[k] as usize);
-            let r = ws.edges.radius[k];
-            let (ps, pt) = (ws.positions[s], ws.positions[t]);
-            let d = [(pt[0] - ps[0]) / r, (pt[1] - ps[1]) / r, (pt[2] - ps[2]) / r];
-            attr[k * 4..k * 4 + 4].copy_from_slice(&[
-                d[0],
-                d[1],
-                d[2],
-                (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
-            ]);
-        }
-        matmul_wt(grow(&mut ws.edge_h, e * w1), &ws.edge_attr, e, WeightBlock::of(first, 2 * NODE_INPUTS, 4), false);
         // The bias rides on the source-side products (one row per node, not per edge).
         add_bias(&mut ws.proj_a[..n * w1], &first.bias, false);
+        // The same for the object alone (its rows of the inputs), unless a cache has its messages.
+        if start.is_none() {
+            let (a, b) = (grow(&mut ws.object_proj_a, no * w1), grow(&mut ws.object_proj_b, no * w1));
+            let x = &ws.node_in[..no * NODE_INPUTS];
+            matmul_wt(a, x, no, WeightBlock::of(first, 0, NODE_INPUTS), false);
+            matmul_wt(b, x, no, WeightBlock::of(first, NODE_INPUTS, NODE_INPUTS), false);
+            add_bias(a, &first.bias, false);
+        }
+    }
+
+    /// The messages' edge part of the object's edges, from its own products (so
+    /// that a cache and a step compute them alike), into `out`.
+    fn object_messages(&self, ws: &mut Workspace, out: &mut Vec<f32>) {
+        let (a, b) = (std::mem::take(&mut ws.object_proj_a), std::mem::take(&mut ws.object_proj_b));
+        self.edge_messages(ws, 0..ws.object_edges, (&a, &b), out);
+        (ws.object_proj_a, ws.object_proj_b) = (a, b);
+    }
+
+    /// The edge-code part of the messages of edges `range` (the edge encoder, then
+    /// the propagator's edge block), into `out` (one row per edge of the range).
+    fn edge_messages(
+        &self,
+        ws: &mut Workspace,
+        range: std::ops::Range<usize>,
+        proj: (&[f32], &[f32]),
+        out: &mut Vec<f32>,
+    ) {
+        let h = self.config.hidden;
+        let first = &self.edge_encoder.layers[0];
+        let w1 = first.outputs;
         let relu = self.edge_encoder.layers.len() > 1 || self.edge_encoder.final_relu;
-        let endpoints = (&ws.edges.source[..], &ws.edges.target[..]);
-        add_endpoint_rows(&mut ws.edge_h[..e * w1], &ws.proj_a, &ws.proj_b, endpoints, w1, relu);
-        let edge_code = self.edge_encoder.forward_from(1, &ws.edge_h[..e * w1], e, &mut ws.ping, &mut ws.pong);
-        // The edge-code part of every message is the same at each propagation step: once.
+        let out = grow(out, range.len() * h);
+        // In blocks of edges, so that the encoder's intermediate rows stay in the core's
+        // cache and only the messages go out to memory.
+        for (block, dst) in range.clone().step_by(EDGE_BLOCK).zip(out.chunks_mut(EDGE_BLOCK * h)) {
+            let rows = block..(block + EDGE_BLOCK).min(range.end);
+            let e = rows.len();
+            let attr = grow(&mut ws.edge_attr, e * 4);
+            for (row, k) in attr.chunks_exact_mut(4).zip(rows.clone()) {
+                let (s, t) = (ws.edges.source[k] as usize, ws.edges.target[k] as usize);
+                let r = ws.edges.radius[k];
+                let (ps, pt) = (ws.positions[s], ws.positions[t]);
+                let d = [(pt[0] - ps[0]) / r, (pt[1] - ps[1]) / r, (pt[2] - ps[2]) / r];
+                row.copy_from_slice(&[d[0], d[1], d[2], (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()]);
+            }
+            let edge_h = grow(&mut ws.edge_h, e * w1);
+            matmul_wt(edge_h, &ws.edge_attr, e, WeightBlock::of(first, 2 * NODE_INPUTS, 4), false);
+            let endpoints = (&ws.edges.source[rows.clone()], &ws.edges.target[rows]);
+            add_endpoint_rows(edge_h, proj.0, proj.1, endpoints, w1, relu);
+            let edge_code = self.edge_encoder.forward_from(1, &ws.edge_h[..e * w1], e, &mut ws.ping, &mut ws.pong);
+            // The edge-code part of every message is the same at each propagation step: once.
+            matmul_wt(dst, edge_code, e, WeightBlock::of(&self.edge_propagator, 0, h), false);
+        }
+    }
+
+    /// One step, taking the first step's shared work from `start` when given.
+    fn step_with(
+        &self,
+        object: &[[f32; 3]],
+        hand: &[[f32; 3]],
+        hand_action: &[[f32; 3]],
+        start: Option<&ObjectCache>,
+        ws: &mut Workspace,
+        out: &mut [[f32; 3]],
+    ) {
+        let h = self.config.hidden;
+        let (no, n) = (object.len(), object.len() + hand.len());
+        self.encode_inputs(object, hand, hand_action, start, ws);
+        let (e, e_object) = (ws.edges.len(), ws.object_edges);
+        // Node encoder.
+        let code = self.node_encoder.forward_from(0, &ws.node_in[..n * NODE_INPUTS], n, &mut ws.ping, &mut ws.pong);
+        grow(&mut ws.node_code, n * h).copy_from_slice(code);
+        // Messages' edge parts: the object's edges from the cache or computed, then the rest.
+        let (mut own, a, b) =
+            (std::mem::take(&mut ws.edge_message), std::mem::take(&mut ws.proj_a), std::mem::take(&mut ws.proj_b));
+        self.edge_messages(ws, e_object..e, (&a, &b), &mut own);
+        (ws.edge_message, ws.proj_a, ws.proj_b) = (own, a, b);
+        if start.is_none() {
+            let mut object_message = std::mem::take(&mut ws.object_message);
+            self.object_messages(ws, &mut object_message);
+            ws.object_message = object_message;
+        }
+        let object_message = match start {
+            Some(cache) => &cache.message[..e_object * h],
+            None => &ws.object_message[..e_object * h],
+        };
         let wm = &self.edge_propagator;
-        matmul_wt(grow(&mut ws.edge_message, e * h), edge_code, e, WeightBlock::of(wm, 0, h), false);
         // Likewise the node-code part of the node update.
         let wu = &self.node_propagator;
         matmul_wt(grow(&mut ws.code_update, n * h), &ws.node_code, n, WeightBlock::of(wu, 0, h), false);
@@ -414,8 +538,11 @@ impl DpiNet {
             add_bias(recv, &wm.bias, false);
             let agg = grow(&mut ws.agg, n * h);
             agg.fill(0.0);
-            let endpoints = (&ws.edges.source[..], &ws.edges.target[..]);
-            scatter_relu_messages(agg, &ws.edge_message[..e * h], &ws.recv, &ws.send, endpoints, h);
+            let (source, target) = (&ws.edges.source, &ws.edges.target);
+            let objects = (&source[..e_object], &target[..e_object]);
+            scatter_relu_messages(agg, object_message, &ws.recv, &ws.send, objects, h);
+            let rest = (&source[e_object..e], &target[e_object..e]);
+            scatter_relu_messages(agg, &ws.edge_message[..(e - e_object) * h], &ws.recv, &ws.send, rest, h);
             let next = grow(&mut ws.next_effect, n * h);
             next.copy_from_slice(&ws.code_update[..n * h]);
             matmul_wt(next, &ws.agg, n, WeightBlock::of(wu, h, h), true);
@@ -450,18 +577,22 @@ impl DpiNet {
         steps: usize,
     ) -> Result<Vec<[f32; 3]>> {
         let mut out = vec![[0.0; 3]; steps * object.len()];
-        self.rollout_in(object, hand, actions, steps, &mut Workspace::default(), &mut out)?;
+        self.rollout_in(object, hand, actions, steps, None, &mut Workspace::default(), &mut out)?;
         Ok(out)
     }
 
     /// [`Self::rollout`] into caller-owned buffers (`out`: `steps × object.len()` points),
     /// reusing `ws` so that repeated rollouts (a planner's candidates) do not allocate.
+    /// `shared` is [`Self::object_cache`] of `object`, for callers that roll out from
+    /// one object many times (`None`: computed here).
+    #[allow(clippy::too_many_arguments)]
     pub fn rollout_in(
         &self,
         object: &[[f32; 3]],
         hand: &[[f32; 3]],
         actions: &[[f32; 3]],
         steps: usize,
+        shared: Option<&ObjectCache>,
         ws: &mut Workspace,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
@@ -482,7 +613,14 @@ impl DpiNet {
             )));
         }
         self.check_rollout(object, hand, actions)?;
-        self.rollout_into(object, hand, actions, steps, ws, out);
+        if let Some(cache) = shared
+            && cache.object != object
+        {
+            return Err(GraphError::Input("the object cache was built for other object particles".into()));
+        }
+        // Whether shared or not, the object part is computed the same way, so a rollout
+        // equals its entry in a batch bit for bit.
+        self.rollout_into(object, hand, shared, actions, steps, ws, out);
         Ok(())
     }
 
@@ -495,10 +633,13 @@ impl DpiNet {
         Ok(())
     }
 
+    /// Rolls out from (object, hand), the first step's object part from `shared` when given.
+    #[allow(clippy::too_many_arguments)]
     fn rollout_into(
         &self,
         object: &[[f32; 3]],
         hand: &[[f32; 3]],
+        shared: Option<&ObjectCache>,
         actions: &[[f32; 3]],
         steps: usize,
         ws: &mut Workspace,
@@ -514,7 +655,7 @@ impl DpiNet {
         for t in 0..steps {
             let a = &actions[t * nh..(t + 1) * nh];
             let dst = &mut out[t * no..(t + 1) * no];
-            self.step_into(&obj, &hnd, a, ws, dst);
+            self.step_with(&obj, &hnd, a, if t == 0 { shared } else { None }, ws, dst);
             obj.copy_from_slice(dst);
             for (p, d) in hnd.iter_mut().zip(a) {
                 for k in 0..3 {
@@ -546,12 +687,40 @@ impl DpiNet {
         self.check_rollout(object, hand, actions)?;
         let batch = actions.len() / per;
         let mut out = vec![[0.0; 3]; batch * steps * object.len()];
+        let shared = self.object_cache(object);
         out.par_chunks_mut(steps * object.len()).zip(actions.par_chunks(per)).for_each_init(
             Workspace::default,
             |ws, (dst, a)| {
-                self.rollout_into(object, hand, a, steps, ws, dst);
+                self.rollout_into(object, hand, shared.as_ref(), a, steps, ws, dst);
             },
         );
         Ok(out)
     }
+}
+
+/// Reorders `edges` (stably) so that edges between two object particles come
+/// first, and returns how many there are; `rest` is scratch.
+fn object_edges_first(edges: &mut Edges, is_hand: &[bool], rest: &mut Edges) -> usize {
+    rest.source.clear();
+    rest.target.clear();
+    rest.radius.clear();
+    let mut kept = 0;
+    for k in 0..edges.len() {
+        let (s, t, r) = (edges.source[k], edges.target[k], edges.radius[k]);
+        if !is_hand[s as usize] && !is_hand[t as usize] {
+            (edges.source[kept], edges.target[kept], edges.radius[kept]) = (s, t, r);
+            kept += 1;
+        } else {
+            rest.source.push(s);
+            rest.target.push(t);
+            rest.radius.push(r);
+        }
+    }
+    edges.source.truncate(kept);
+    edges.target.truncate(kept);
+    edges.radius.truncate(kept);
+    edges.source.extend_from_slice(&rest.source);
+    edges.target.extend_from_slice(&rest.target);
+    edges.radius.extend_from_slice(&rest.radius);
+    kept
 }

@@ -82,6 +82,45 @@ fn batched_rollouts_equal_single_rollouts() {
         let single = net.rollout(&o, &h, a, steps).unwrap();
         assert_eq!(&batch[b * steps * o.len()..(b + 1) * steps * o.len()], single.as_slice(), "rollout {b}");
     }
+    // Rollouts share the start's object-edge work; the first step equals an unshared step.
+    for b in 0..5 {
+        let a = &actions[b * steps * h.len()..(b * steps + 1) * h.len()];
+        assert_eq!(net.step(&o, &h, a).unwrap(), &batch[b * steps * o.len()..(b * steps + 1) * o.len()], "{b}");
+    }
+    let cache = net.object_cache(&o).unwrap();
+    let all: Vec<[f32; 3]> = o.iter().chain(&h).copied().collect();
+    let is_hand: Vec<bool> = (0..all.len()).map(|i| i >= o.len()).collect();
+    let mut edges = Edges::default();
+    let config = &net.config;
+    radius_graph(
+        &all,
+        &is_hand,
+        config.radius_inner,
+        config.radius_outer,
+        None,
+        &mut GraphScratch::default(),
+        &mut edges,
+    );
+    let set = |e: &Edges| {
+        let mut v: Vec<(u32, u32)> = e.source.iter().copied().zip(e.target.iter().copied()).collect();
+        v.sort_unstable();
+        v
+    };
+    let object_only = |e: &Edges| {
+        set(e).into_iter().filter(|&(s, t)| !is_hand[s as usize] && !is_hand[t as usize]).collect::<Vec<_>>()
+    };
+    assert_eq!(set(cache.edges()), object_only(&edges));
+    assert!(!cache.edges().is_empty() && cache.edges().len() < edges.len());
+    // Shared by a caller: the same rollout; for other object particles: refused.
+    let a = &actions[..steps * h.len()];
+    let mut out = vec![[0.0; 3]; steps * o.len()];
+    let mut ws = dexwm_graph::Workspace::default();
+    net.rollout_in(&o, &h, a, steps, Some(&cache), &mut ws, &mut out).unwrap();
+    assert_eq!(out, net.rollout(&o, &h, a, steps).unwrap());
+    let moved: Vec<[f32; 3]> = o.iter().map(|p| [p[0] + 1e-3, p[1], p[2]]).collect();
+    assert!(net.rollout_in(&moved, &h, a, steps, Some(&cache), &mut ws, &mut out).is_err());
+    let capped = DpiNet::random(DpiConfig { max_neighbors: Some(8), ..DpiConfig::pushing() }, 4);
+    assert!(capped.object_cache(&o).is_none(), "a neighbour cap couples the object's edges to the hand");
     let e = net.rollout_batch(&o, &h, &actions[1..], steps).unwrap_err();
     assert!(matches!(e, GraphError::Input(_)), "{e}");
     let mut late = actions[..steps * h.len()].to_vec();

@@ -4,7 +4,7 @@
 //! known-dynamics reference of the tests).
 
 use crate::error::Result;
-use dexwm_graph::{DpiNet, Workspace};
+use dexwm_graph::{DpiNet, ObjectCache, Workspace};
 use dexwm_sim::{Obstacle, ReshapePlan, ReshapingScene, ReshapingSetup, SkillPlacement, place_skill};
 use std::time::{Duration, Instant};
 
@@ -68,21 +68,26 @@ pub struct ModelPredictor<'a> {
     setup: &'a ReshapingSetup,
     model: &'a DpiNet,
     object: Vec<[f32; 3]>,
+    /// The observed object's part of every candidate's first step, computed once.
+    shared: Option<ObjectCache>,
 }
 
 impl<'a> ModelPredictor<'a> {
     /// Predicts from the observed `object` particles with the hand of `setup`.
     pub fn new(setup: &'a ReshapingSetup, model: &'a DpiNet, object: Vec<[f32; 3]>) -> Self {
-        Self { setup, model, object }
+        let shared = model.object_cache(&object);
+        Self { setup, model, object, shared }
     }
 }
 
 /// Moves `object` by the world model through the hand's motion from `q0` along
 /// `targets`: joint targets → FK → particle actions → one rollout (into the
-/// scratch buffers). Shared by the reshaping and pushing model predictors.
+/// scratch buffers), the first step's object part from `shared` where it was
+/// built for `object`. Shared by the reshaping and pushing model predictors.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn roll_out_joint_targets(
     model: &DpiNet,
+    shared: Option<&ObjectCache>,
     hand: &dexwm_kin::Hand,
     set: &dexwm_kin::ParticleSet,
     q0: &[f64],
@@ -104,7 +109,8 @@ pub(crate) fn roll_out_joint_targets(
     let t = Instant::now();
     let (n, no) = (targets.len(), object.len());
     scratch.out.resize(n * no, [0.0; 3]);
-    model.rollout_in(object, &start, &scratch.actions, n, &mut scratch.ws, &mut scratch.out)?;
+    let shared = shared.filter(|c| c.object() == object);
+    model.rollout_in(object, &start, &scratch.actions, n, shared, &mut scratch.ws, &mut scratch.out)?;
     object.copy_from_slice(&scratch.out[(n - 1) * no..]);
     timing.model += t.elapsed();
     Ok(())
@@ -139,7 +145,18 @@ impl Predictor for ModelPredictor<'_> {
             let t = Instant::now();
             let plan = place_skill(self.setup, &Obstacle::Cloud(&object), placement, steps)?;
             timing.placement += t.elapsed();
-            roll_out_joint_targets(self.model, hand, set, &plan.q0, &plan.targets, &mut object, scratch, timing)?;
+            let shared = self.shared.as_ref();
+            roll_out_joint_targets(
+                self.model,
+                shared,
+                hand,
+                set,
+                &plan.q0,
+                &plan.targets,
+                &mut object,
+                scratch,
+                timing,
+            )?;
         }
         Ok(Some(object))
     }

@@ -8,7 +8,7 @@ use crate::planner::{PlanUpdate, WarmStart, plan_update_in};
 use crate::predictor::{ModelScratch, Predictor, Timing, roll_out_joint_targets};
 use crate::space::PushSpace;
 use dexwm_data::Task;
-use dexwm_graph::DpiNet;
+use dexwm_graph::{DpiNet, ObjectCache};
 use dexwm_sim::{EpisodeData, PushPlacement, PushPlan, PushingScene, PushingSetup, place_push};
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -65,12 +65,15 @@ pub struct PushModelPredictor<'a> {
     setup: &'a PushingSetup,
     model: &'a DpiNet,
     object: Vec<[f32; 3]>,
+    /// The observed box's part of every candidate's first step, computed once.
+    shared: Option<ObjectCache>,
 }
 
 impl<'a> PushModelPredictor<'a> {
     /// Predicts from the observed box `object` particles with the hand of `setup`.
     pub fn new(setup: &'a PushingSetup, model: &'a DpiNet, object: Vec<[f32; 3]>) -> Self {
-        Self { setup, model, object }
+        let shared = model.object_cache(&object);
+        Self { setup, model, object, shared }
     }
 }
 
@@ -101,7 +104,18 @@ impl Predictor for PushModelPredictor<'_> {
             let t = Instant::now();
             let (_, plan) = placed(self.setup, &object, push, steps)?;
             timing.placement += t.elapsed();
-            roll_out_joint_targets(self.model, hand, set, &plan.q0, &plan.targets, &mut object, scratch, timing)?;
+            let shared = self.shared.as_ref();
+            roll_out_joint_targets(
+                self.model,
+                shared,
+                hand,
+                set,
+                &plan.q0,
+                &plan.targets,
+                &mut object,
+                scratch,
+                timing,
+            )?;
         }
         Ok(Some(object))
     }
