@@ -197,6 +197,13 @@ pub struct PerceptionConfig {
     /// Points closer than this to a hand point (its particles or mesh vertices,
     /// passed to [`perceive`]) are the hand, not the object (m).
     pub exclude_radius: f64,
+    /// Surface reconstruction for an object resting on the table (clay, a box):
+    /// the seen cloud is taken as a height field over its footprint, and the
+    /// surfaces no camera sees are closed — the underside on the table, the
+    /// lower sides down to it, and unseen cells of the top (filled from their
+    /// neighbours). Off: particles lie on the seen surface only. Wrong for
+    /// shapes that overhang their footprint (a sphere's lower half).
+    pub close_resting: bool,
 }
 
 impl Default for PerceptionConfig {
@@ -211,6 +218,7 @@ impl Default for PerceptionConfig {
             voxel: 0.002,
             max_depth: 2.0,
             exclude_radius: 0.008,
+            close_resting: false,
         }
     }
 }
@@ -395,6 +403,17 @@ pub fn perceive(
         .collect();
     stages.push(("voxels".to_string(), even.len()));
     write("3_voxels.ply", even.clone())?;
+    let even = if config.close_resting {
+        let mut closed = even;
+        // Closed surfaces near the hand are masked like seen points there.
+        let hidden = close_resting(&closed, config.table_z, config.voxel);
+        closed.extend(hidden.into_iter().filter(|p| !near_hand(&p.map(|v| v as f64))));
+        stages.push(("closed on the table".to_string(), closed.len()));
+        write("3b_closed.ply", closed.clone())?;
+        closed
+    } else {
+        even
+    };
     if even.len() < n {
         return Err(bad(format!(
             "{} voxels of {} m hold the object; {n} particles were asked for (use a smaller voxel)",
@@ -476,4 +495,118 @@ pub fn look_at(
         depth_scale,
         world_from_camera: m,
     }
+}
+
+/// The surfaces of an object resting on the table that the cameras cannot see,
+/// as points `cell` apart. The object is taken as a height field over its
+/// footprint: the `cell`-sized columns holding seen points, with every hole the
+/// outside cannot reach (a flood fill that does not pass one-column gaps) filled
+/// in. Returns points for unseen top cells (their neighbours' mean top), the
+/// underside at `table_z`, and the sides of the footprint's border columns from
+/// the table up to where the cameras saw them.
+fn close_resting(seen: &[[f32; 3]], table_z: f64, cell: f64) -> Vec<[f32; 3]> {
+    let key = |p: &[f32; 3]| [(p[0] as f64 / cell).floor() as i64, (p[1] as f64 / cell).floor() as i64];
+    // Per column: highest and lowest seen point.
+    let mut columns: HashMap<[i64; 2], (f64, f64)> = HashMap::new();
+    for p in seen {
+        let z = p[2] as f64;
+        let e = columns.entry(key(p)).or_insert((z, z));
+        (e.0, e.1) = (e.0.max(z), e.1.min(z));
+    }
+    if columns.is_empty() {
+        return Vec::new();
+    }
+    let (lo, hi) = columns.keys().fold(([i64::MAX; 2], [i64::MIN; 2]), |(lo, hi), k| {
+        ([lo[0].min(k[0]), lo[1].min(k[1])], [hi[0].max(k[0]), hi[1].max(k[1])])
+    });
+    let (lo, hi) = ([lo[0] - 2, lo[1] - 2], [hi[0] + 2, hi[1] + 2]);
+    let (w, h) = ((hi[0] - lo[0] + 1) as usize, (hi[1] - lo[1] + 1) as usize);
+    let at = |k: [i64; 2]| (k[0] - lo[0]) as usize * h + (k[1] - lo[1]) as usize;
+    let seen_at: Vec<bool> =
+        (0..w * h).map(|i| columns.contains_key(&[lo[0] + (i / h) as i64, lo[1] + (i % h) as i64])).collect();
+    const SIDES: [[i64; 2]; 4] = [[-1, 0], [1, 0], [0, -1], [0, 1]];
+    let inside = |k: [i64; 2]| k[0] >= lo[0] && k[0] <= hi[0] && k[1] >= lo[1] && k[1] <= hi[1];
+    // The outside: flood fill from a corner through columns that neither hold seen points
+    // nor touch one (so it cannot slip through a one-column gap in the border) ...
+    let blocked = |k: [i64; 2]| {
+        seen_at[at(k)]
+            || SIDES.iter().any(|d| inside([k[0] + d[0], k[1] + d[1]]) && seen_at[at([k[0] + d[0], k[1] + d[1]])])
+    };
+    let mut outside = vec![false; w * h];
+    let mut stack = vec![lo];
+    outside[at(lo)] = true;
+    while let Some(k) = stack.pop() {
+        for d in SIDES {
+            let n = [k[0] + d[0], k[1] + d[1]];
+            if inside(n) && !outside[at(n)] && !blocked(n) {
+                outside[at(n)] = true;
+                stack.push(n);
+            }
+        }
+    }
+    // ... then grown back over the empty columns it touches (undoing the margin).
+    let touching: Vec<usize> = (0..w * h)
+        .filter(|&i| {
+            let k = [lo[0] + (i / h) as i64, lo[1] + (i % h) as i64];
+            !outside[i]
+                && !seen_at[i]
+                && SIDES.iter().any(|d| inside([k[0] + d[0], k[1] + d[1]]) && outside[at([k[0] + d[0], k[1] + d[1]])])
+        })
+        .collect();
+    for i in touching {
+        outside[i] = true;
+    }
+    // Holes: footprint columns with no seen point, their tops from known neighbours, inward.
+    let mut top: Vec<Option<f64>> =
+        (0..w * h).map(|i| columns.get(&[lo[0] + (i / h) as i64, lo[1] + (i % h) as i64]).map(|c| c.0)).collect();
+    let mut holes: Vec<usize> = (0..w * h).filter(|&i| !outside[i] && !seen_at[i]).collect();
+    while !holes.is_empty() {
+        let mut next = Vec::new();
+        let mut found = Vec::new();
+        for &i in &holes {
+            let k = [lo[0] + (i / h) as i64, lo[1] + (i % h) as i64];
+            let known: Vec<f64> = [[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]]
+                .iter()
+                .map(|d| [k[0] + d[0], k[1] + d[1]])
+                .filter(|&n| inside(n))
+                .filter_map(|n| top[at(n)].filter(|_| !outside[at(n)]))
+                .collect();
+            if known.is_empty() {
+                next.push(i);
+            } else {
+                found.push((i, known.iter().sum::<f64>() / known.len() as f64));
+            }
+        }
+        if found.is_empty() {
+            break;
+        }
+        for (i, t) in found {
+            top[i] = Some(t);
+        }
+        holes = next;
+    }
+    let mut out = Vec::new();
+    for i in (0..w * h).filter(|&i| !outside[i]) {
+        let k = [lo[0] + (i / h) as i64, lo[1] + (i % h) as i64];
+        let (x, y) = (((k[0] as f64 + 0.5) * cell) as f32, ((k[1] as f64 + 0.5) * cell) as f32);
+        let low = match (columns.get(&k), top[i]) {
+            (Some(&(_, low)), _) => low,
+            (None, Some(t)) => {
+                out.push([x, y, t as f32]);
+                t
+            }
+            (None, None) => continue,
+        };
+        // The underside rests on the table.
+        out.push([x, y, table_z as f32]);
+        // A border column's side, from the table up to its lowest seen point.
+        if SIDES.iter().any(|d| outside[at([k[0] + d[0], k[1] + d[1]])]) {
+            let mut z = table_z + cell;
+            while z < low - 0.5 * cell {
+                out.push([x, y, z as f32]);
+                z += cell;
+            }
+        }
+    }
+    out
 }

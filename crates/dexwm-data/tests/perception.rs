@@ -239,3 +239,47 @@ fn frames_round_trip_through_files_and_bad_inputs_are_named() {
     let e = read_cameras(dir.path().join("skew.json")).unwrap_err().to_string();
     assert!(e.contains("rigid"), "{e}");
 }
+
+#[test]
+fn closing_a_resting_box_recovers_the_faces_no_camera_sees() {
+    // The cameras never see the box's underside; with the resting-object closure the
+    // particles cover the whole surface, underside included, and stay on it.
+    let shape = Shape::Box;
+    let cameras = rig();
+    let frames: Vec<DepthImage> = cameras.iter().map(|c| render_depth(c, &|o, d| shape.hit(o, d))).collect();
+    let whole = shape.samples();
+    let config = PerceptionConfig { close_resting: true, ..PerceptionConfig::default() };
+    let closed = perceive(
+        &cameras,
+        &frames,
+        1000,
+        &config,
+        Path::new("synthetic"),
+        std::env::var("DUMP").ok().as_deref().map(Path::new),
+        &[],
+    )
+    .unwrap();
+    let open = perceive(&cameras, &frames, 1000, &PerceptionConfig::default(), Path::new("s"), None, &[]).unwrap();
+    let accuracy =
+        |ps: &[[f32; 3]]| ps.iter().map(|p| shape.distance(p.map(|v| v as f64))).sum::<f64>() / ps.len() as f64;
+    let (a_closed, c_closed) = (accuracy(&closed.particles), mean_nearest(&whole, &closed.particles));
+    let (a_open, c_open) = (accuracy(&open.particles), mean_nearest(&whole, &open.particles));
+    println!(
+        "box, whole surface: closed {:.2} + {:.2} mm, seen only {:.2} + {:.2} mm; stages {:?}",
+        a_closed * 1e3,
+        c_closed * 1e3,
+        a_open * 1e3,
+        c_open * 1e3,
+        closed.stages
+    );
+    assert!(a_closed + c_closed < 2e-3, "{a_closed} + {c_closed}");
+    assert!(c_closed < 0.7 * c_open, "{c_closed} vs {c_open}");
+    // The underside itself: covered when closed, about half the box away when not.
+    let bottom: Vec<[f64; 3]> = whole.iter().filter(|p| p[2] == 0.0).copied().collect();
+    let (b_closed, b_open) = (mean_nearest(&bottom, &closed.particles), mean_nearest(&bottom, &open.particles));
+    println!("underside: {:.2} mm closed, {:.2} mm seen only", b_closed * 1e3, b_open * 1e3);
+    assert!(b_closed < 2e-3 && b_open > 8e-3, "underside {b_closed} closed vs {b_open} seen only");
+    let underside = closed.particles.iter().filter(|p| p[2].abs() < 1e-3).count();
+    assert!(underside > 100, "{underside} particles on the underside");
+    assert!(open.particles.iter().all(|p| p[2] > 1e-3));
+}

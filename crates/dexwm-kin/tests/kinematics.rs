@@ -330,3 +330,36 @@ fn fps_matches_a_naive_reference() {
     assert_eq!(farthest_point_sampling(&points[..10], 50, 0).len(), 10);
     assert!(farthest_point_sampling(&[], 5, 0).is_empty());
 }
+
+#[test]
+fn hand_mesh_vertices_give_the_particles_a_recording_would() {
+    // The built-in human hand moving through three poses, written as one OBJ mesh per
+    // frame and read back as a recorded sequence: FPS on the first frame's vertices picks
+    // the same vertices, and every frame's particles equal the kinematic placement.
+    let hand = builtin_hand("human").unwrap();
+    let mesh = dexwm_kin::HandMesh::new(&hand).unwrap();
+    assert!(mesh.len() > 1000 && !mesh.triangles().is_empty(), "{} vertices", mesh.len());
+    let mut r = rng(11);
+    let frames: Vec<Vec<f64>> = (0..3).map(|_| random_q(&hand, &mut r)).collect();
+    let dir = tempfile::tempdir().unwrap();
+    for (t, q) in frames.iter().enumerate() {
+        mesh.write_obj(&hand, q, dir.path().join(format!("frame_{t:03}.obj"))).unwrap();
+    }
+    let recorded = dexwm_kin::MeshSequence::load(dir.path()).unwrap();
+    let picked = recorded.particle_vertices(200);
+    let (chosen, set) = mesh.vertex_particles(&hand, &frames[0], 200).unwrap();
+    assert_eq!(picked, chosen);
+    for (t, q) in frames.iter().enumerate() {
+        assert_eq!(recorded.particles(&picked, t), hand.particles(&set, q).unwrap(), "frame {t}");
+    }
+    // The action between frames is each vertex's displacement.
+    let u: Vec<f64> = frames[1].iter().zip(&frames[0]).map(|(a, b)| a - b).collect();
+    let action = hand.particle_action(&set, &frames[0], &u).unwrap();
+    let (p0, p1) = (recorded.particles(&picked, 0), recorded.particles(&picked, 1));
+    for ((a, x0), x1) in action.iter().zip(&p0).zip(&p1) {
+        for k in 0..3 {
+            assert!((a[k] - (x1[k] - x0[k])).abs() < 1e-6, "{a:?} vs {x0:?} -> {x1:?}");
+        }
+    }
+    assert!(mesh.vertex_particles(&hand, &frames[0], mesh.len() + 1).is_err());
+}

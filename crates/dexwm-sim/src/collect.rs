@@ -294,7 +294,16 @@ pub fn reshaping_episode_observed(
     let mut scene = setup.scene(&plan.q0)?;
     scene.settle(sampler.settle_steps)?;
     let steps = plan.targets.len() + 1;
-    let set = &setup.hand_particles;
+    // Observed demonstrations take their hand particles as recordings do: by FPS on the
+    // first frame's vertices of the hand's surface mesh, tracked by vertex.
+    let from_vertices = match observer {
+        Some(_) => {
+            let mesh = dexwm_kin::HandMesh::new(hand)?;
+            Some(mesh.vertex_particles(hand, scene.q(), setup.hand_particles.len())?.1)
+        }
+        None => None,
+    };
+    let set = from_vertices.as_ref().unwrap_or(&setup.hand_particles);
     let c = setup.config();
     let mut data =
         EpisodeData::new(hand, set, Task::Reshaping, c.n_object, c.solver.dt * c.substeps_per_step as f64, seed, steps);

@@ -66,7 +66,13 @@ impl Default for PseudoRealConfig {
             grazing_limit_deg: 80.0,
             dropout: 0.02,
             // The hand mask reaches past the hand spheres by four standard deviations of depth noise.
-            perception: PerceptionConfig { exclude_radius: 0.01, table_margin: 0.004, ..PerceptionConfig::default() },
+            // The clay rests on the table: its underside and hidden sides are closed.
+            perception: PerceptionConfig {
+                exclude_radius: 0.01,
+                table_margin: 0.004,
+                close_resting: true,
+                ..PerceptionConfig::default()
+            },
             youngs_modulus_scale: 0.8,
             yield_stress_scale: 1.3,
         }

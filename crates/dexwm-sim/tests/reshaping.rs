@@ -222,6 +222,14 @@ fn pseudo_real_episodes_are_perceived_clay_without_correspondence() {
     // The same simulation (the hand moves identically), only observed differently.
     assert_eq!(sim.q, e.q);
     assert!(e.object.iter().all(|o| o.len() == setup.config().n_object));
+    // Its hand particles are vertices of the hand's surface mesh at the first frame, as a
+    // recording's are; the simulated data's are area-uniform samples.
+    let q0: Vec<f64> = e.q[0].iter().map(|&v| v as f64).collect();
+    let vertices = dexwm_kin::HandMesh::new(&hand).unwrap().vertices(&hand, &q0).unwrap();
+    let on_vertex = |p: &[f32; 3]| vertices.iter().any(|v| (0..3).all(|k| (v[k] - p[k]).abs() < 1e-5));
+    assert_eq!(e.hand[0].len(), sim.hand[0].len());
+    assert!(e.hand[0].iter().all(on_vertex));
+    assert!(!sim.hand[0].iter().all(on_vertex));
     // Observed states: every perceived point lies on the clay's surface (within the
     // rendering radius plus noise of a clay particle) and none on the hand.
     let mut scene = setup.scene(&sim.q[0].iter().map(|&v| v as f64).collect::<Vec<_>>()).unwrap();
