@@ -100,3 +100,26 @@ def test_the_cotraining_study_writes_its_table_figure_and_report(tmp_path: Path)
     assert "| real + 1x sim | 2 |" in (out / "report.md").read_text()
     with pytest.raises(ValueError, match="multiple of 0.5"):
         studies.cotrain_runs(studies.CotrainConfig(ratios=[0.3]))
+
+
+def test_the_control_study_plans_with_both_models_and_writes_its_table(tmp_path: Path) -> None:
+    config = tmp_path / "tiny.toml"
+    config.write_text(
+        'hands = ["ability"]\nletters = ["X"]\nreal_episodes = 2\nsteps = 2\nepochs = 1\nmax_windows = 4\nhidden = 16\n'
+        "max_skills = 1\nsamples = 4\niterations = 1\n"
+        "[reshaping]\nblock_size = [0.04, 0.04, 0.03]\nsubsteps_per_step = 30\nn_object = 100\nn_hand = 50\n"
+    )
+    out = tmp_path / "control"
+    assert studies.main(["control", "--config", str(config), "--out", str(out), "--quiet"]) == 0
+    results = rows(out / "results.csv")
+    assert [r["model"] for r in results] == ["human_only", "cotrained"]
+    assert all(r["hand"] == "ability" and r["letter"] == "X" and int(r["skills"]) <= 1 for r in results)
+    assert all(float(r["cd"]) > 0 and float(r["emd"]) > 0 and r["success"] in ("True", "False") for r in results)
+    summary = rows(out / "summary.csv")
+    assert {(r["model"], r["letter"]) for r in summary} == {(m, x) for m in ("human_only", "cotrained") for x in ("X", "all")}
+    assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in summary)
+    assert (out / "control.png").stat().st_size > 5000
+    report = (out / "report.md").read_text()
+    assert "| human only | ability | X | 1 |" in report and "| cotrained | ability | all | 1 |" in report
+    with pytest.raises(ValueError, match="multiple of 0.5"):
+        studies.control_model_specs(studies.ControlConfig(sim_ratio=0.3))

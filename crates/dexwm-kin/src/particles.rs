@@ -17,7 +17,7 @@ pub struct ParticleSet {
 }
 
 /// Samples closer than this inside another primitive are interior, not surface.
-const INTERIOR_MARGIN: f64 = 5e-4;
+pub(crate) const INTERIOR_MARGIN: f64 = 5e-4;
 
 impl ParticleSet {
     /// Draws `n` particles on `hand`: `spec.particles.surface_samples` points
@@ -56,9 +56,15 @@ impl ParticleSet {
         }
         let samples = spec.surface_samples.max(n);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(spec.seed);
+        // Mesh geometry has no inside test; its samples must instead be visible from
+        // outside the hand (vendor meshes model motors and brackets inside their shells).
+        let has_mesh =
+            pieces.iter().any(|(l, s, _, _)| matches!(model.links()[*l].shapes[*s].kind, ShapeKind::Mesh(_)));
+        let exterior = has_mesh.then(|| Exterior::new(pieces.iter().map(|(l, _, mesh, _)| (poses[*l], mesh))));
         let (mut link, mut local, mut world) = (Vec::new(), Vec::new(), Vec::new());
         for (l, s, mesh, area) in &pieces {
             let count = ((area / total) * samples as f64).round() as usize;
+            let on_mesh = matches!(model.links()[*l].shapes[*s].kind, ShapeKind::Mesh(_));
             for p in sample_surface(mesh, count, &mut rng) {
                 let w = poses[*l] * p;
                 let buried = model.links().iter().enumerate().any(|(ol, other)| {
@@ -67,7 +73,7 @@ impl ParticleSet {
                         let mesh = matches!(shape.kind, ShapeKind::Mesh(_));
                         !itself && !mesh && shape.contains(&poses[ol].inverse_transform_point(&w), INTERIOR_MARGIN)
                     })
-                });
+                }) || (on_mesh && exterior.as_ref().is_some_and(|e| !e.sees(&w)));
                 if !buried {
                     link.push(*l);
                     local.push(p);
@@ -119,5 +125,53 @@ impl ParticleSet {
     /// World positions in f64.
     pub fn place_f64(&self, poses: &[Isometry3<f64>]) -> Vec<[f64; 3]> {
         self.link.iter().zip(&self.local).map(|(&l, p)| (poses[l] * p).coords.into()).collect()
+    }
+}
+
+/// The hand's surfaces at the rest pose for a visibility test: a point is on
+/// the outside when a ray from it in one of a set of directions leaves the hand
+/// without meeting a surface.
+struct Exterior {
+    mesh: Option<parry3d::shape::TriMesh>,
+    directions: Vec<parry3d::math::Vector>,
+}
+
+impl Exterior {
+    /// Directions spread over the sphere (a Fibonacci lattice).
+    const DIRECTIONS: usize = 48;
+    /// Rays start this far along their direction, off the point's own surface (m).
+    const OFFSET: f64 = 2e-4;
+
+    fn new<'a>(pieces: impl Iterator<Item = (Isometry3<f64>, &'a crate::geometry::TriMesh)>) -> Self {
+        let (mut vertices, mut indices) = (Vec::new(), Vec::new());
+        for (pose, mesh) in pieces {
+            let base = vertices.len() as u32;
+            vertices.extend(mesh.vertices.iter().map(|p| {
+                let w = pose * p;
+                parry3d::math::Vector::new(w.x as f32, w.y as f32, w.z as f32)
+            }));
+            indices.extend(mesh.triangles.iter().map(|t| t.map(|v| v + base)));
+        }
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        let directions = (0..Self::DIRECTIONS)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f64 + 0.5) / Self::DIRECTIONS as f64;
+                let r = (1.0 - z * z).sqrt();
+                let a = golden * i as f64;
+                parry3d::math::Vector::new((r * a.cos()) as f32, (r * a.sin()) as f32, z as f32)
+            })
+            .collect();
+        // A mesh the builder refuses (no triangles) hides nothing.
+        Self { mesh: parry3d::shape::TriMesh::new(vertices, indices).ok(), directions }
+    }
+
+    fn sees(&self, p: &Point3<f64>) -> bool {
+        use parry3d::query::{Ray, RayCast};
+        let Some(mesh) = &self.mesh else { return true };
+        let origin = parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32);
+        self.directions.iter().any(|&d| {
+            let ray = Ray::new(origin + d * Self::OFFSET as f32, d);
+            mesh.cast_local_ray(&ray, f32::MAX, false).is_none()
+        })
     }
 }

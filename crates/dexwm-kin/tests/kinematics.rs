@@ -363,3 +363,37 @@ fn hand_mesh_vertices_give_the_particles_a_recording_would() {
     }
     assert!(mesh.vertex_particles(&hand, &frames[0], mesh.len() + 1).is_err());
 }
+
+#[test]
+fn particles_on_meshes_are_where_the_outside_sees_them() {
+    // A 10 cm cube mesh with a 2 cm cube mesh inside (a motor in a shell): every particle
+    // lies on the shell.
+    let cube = |h: f64| {
+        let mut s = String::new();
+        for i in 0..8 {
+            let c = |b: usize| if i & b != 0 { h } else { -h };
+            s += &format!("v {} {} {}\n", c(1), c(2), c(4));
+        }
+        // Twelve triangles, outward.
+        for f in ["1 3 4 2", "5 6 8 7", "1 2 6 5", "3 7 8 4", "1 5 7 3", "2 4 8 6"] {
+            let v: Vec<&str> = f.split(' ').collect();
+            s += &format!("f {} {} {}\nf {} {} {}\n", v[0], v[1], v[2], v[0], v[2], v[3]);
+        }
+        s
+    };
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("shell.obj"), cube(0.05)).unwrap();
+    std::fs::write(dir.path().join("motor.obj"), cube(0.01)).unwrap();
+    let urdf = r#"<robot name="shell"><link name="base">
+        <collision><geometry><mesh filename="shell.obj"/></geometry></collision></link>
+      <link name="motor"><collision><geometry><mesh filename="motor.obj"/></geometry></collision></link>
+      <joint name="j" type="revolute"><parent link="base"/><child link="motor"/><axis xyz="0 0 1"/>
+        <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
+    std::fs::write(dir.path().join("shell.urdf"), urdf).unwrap();
+    let hand = Hand::from_files(dir.path().join("shell.urdf"), None, &MeshResolver::default()).unwrap();
+    let set = ParticleSet::sample(&hand, 300).unwrap();
+    let points = hand.particles(&set, &hand.rest_q()).unwrap();
+    let on_shell = |p: &[f32; 3]| p.iter().map(|c| c.abs()).fold(0.0f32, f32::max) > 0.049;
+    assert!(points.iter().all(on_shell), "{:?}", points.iter().find(|p| !on_shell(p)));
+    assert!(set.links().iter().all(|&l| l == 0), "no particle on the enclosed motor");
+}

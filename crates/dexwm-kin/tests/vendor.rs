@@ -210,7 +210,7 @@ fn builtin_hands_match_vendor_kinematics_and_shape() {
         );
         worst_all = worst_all.max(worst);
         // The primitive geometry is a regression guard here; the 5 mm goal is not met yet (see the README).
-        assert!((ab + ba) < 12e-3, "{}: zero-pose Chamfer {:.2} mm", pair.builtin, (ab + ba) * 1e3);
+        assert!((ab + ba) < 10e-3, "{}: zero-pose Chamfer {:.2} mm", pair.builtin, (ab + ba) * 1e3);
     }
     assert!(worst_all < 5e-3, "worst fingertip error {:.3} mm", worst_all * 1e3);
 }
