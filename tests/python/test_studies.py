@@ -105,7 +105,7 @@ def test_the_cotraining_study_writes_its_table_figure_and_report(tmp_path: Path)
 def test_the_control_study_plans_with_both_models_and_writes_its_table(tmp_path: Path) -> None:
     config = tmp_path / "tiny.toml"
     config.write_text(
-        'hands = ["ability"]\nletters = ["X"]\nreal_episodes = 2\nsteps = 2\nepochs = 1\nmax_windows = 4\nhidden = 16\n'
+        'hands = ["ability"]\nletters = ["X"]\ntrials = 1\nreal_episodes = 2\nsteps = 2\nepochs = 1\nmax_windows = 4\nhidden = 16\n'
         "max_skills = 1\nsamples = 4\niterations = 1\n"
         "[reshaping]\nblock_size = [0.04, 0.04, 0.03]\nsubsteps_per_step = 30\nn_object = 100\nn_hand = 50\n"
     )

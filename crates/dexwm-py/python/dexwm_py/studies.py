@@ -651,16 +651,16 @@ class ControlConfig:
 
     hands: list[str] = field(default_factory=lambda: ["ability", "xhand"])
     letters: list[str] = field(default_factory=lambda: ["X", "R", "T", "A"])
-    trials: int = 1
+    trials: int = 2
     # The models' data (as in the co-training study, on the planner's default clay).
     real_hand: str = "human"
     sim_hands: list[str] = field(default_factory=lambda: list(ROBOT_HANDS))
-    real_episodes: int = 24
-    sim_ratio: float = 1.0
+    real_episodes: int = 32
+    sim_ratio: float = 2.0
     steps: int | None = 8
     reshaping: dict[str, Any] = field(default_factory=dict)
     epochs: int = 30
-    hidden: int = 32
+    hidden: int = 64
     batch: int = 8
     seq: int = 1
     lr: float = 1e-3
@@ -729,9 +729,11 @@ def control_summary(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
     groups: list[tuple[str, str, str]] = []
     for r in results:
-        for k in ((r["model"], r["hand"], r["letter"]), (r["model"], r["hand"], "all")):
-            if k not in groups:
-                groups.append(k)
+        if (r["model"], r["hand"], r["letter"]) not in groups:
+            groups.append((r["model"], r["hand"], r["letter"]))
+    # Each (model, hand)'s letters, then its aggregate.
+    pairs = list(dict.fromkeys((m, h) for m, h, _ in groups))
+    groups = [g for p in pairs for g in [*(g for g in groups if g[:2] == p), (*p, "all")]]
     for model, hand, letter in groups:
         g = [r for r in results if r["model"] == model and r["hand"] == hand and (letter == "all" or r["letter"] == letter)]
         row: dict[str, Any] = {"model": model, "hand": hand, "letter": letter, "n": len(g)}
@@ -745,7 +747,9 @@ def control_summary(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-def control_plot(path: Path, summary: list[dict[str, Any]]) -> None:
+def control_plot(path: Path, summary: list[dict[str, Any]], results: list[dict[str, Any]]) -> None:
+    """Mean final CD + EMD per (hand, letter) and model as bars, each trial as a dot, the
+    start and the success threshold as lines; log axis (the failures span a decade)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -757,12 +761,16 @@ def control_plot(path: Path, summary: list[dict[str, Any]]) -> None:
     fig, ax = plt.subplots(figsize=(max(6, 0.8 * len(cells) + 2), 3.8))
     width = 0.8 / max(1, len(models))
     for i, m in enumerate(models):
+        x = np.arange(len(cells)) + (i - (len(models) - 1) / 2) * width
         ys = [next((r for r in rows if r["model"] == m and (r["hand"], r["letter"]) == cell), None) for cell in cells]
-        ax.bar(np.arange(len(cells)) + (i - (len(models) - 1) / 2) * width, [y["cd_emd_mean"] if y else np.nan for y in ys],
-               width=width, yerr=[y["cd_emd_ci95"] if y else 0 for y in ys], capsize=3, label=m.replace("_", " "))
+        ax.bar(x, [y["cd_emd_mean"] if y else np.nan for y in ys], width=width, label=m.replace("_", " "))
+        for xi, cell in zip(x, cells):
+            trials = [t["cd_emd"] for t in results if t["model"] == m and (t["hand"], t["letter"]) == cell]
+            ax.scatter([xi] * len(trials), trials, s=12, color="black", alpha=0.6, zorder=3)
     starts = [next(r["start_cd_mean"] + r["start_emd_mean"] for r in rows if (r["hand"], r["letter"]) == cell) for cell in cells]
-    ax.scatter(np.arange(len(cells)), starts, marker="_", s=300, color="black", label="start", zorder=3)
+    ax.scatter(np.arange(len(cells)), starts, marker="_", s=400, color="tab:red", label="start", zorder=4)
     ax.axhline(0.0125, color="grey", linestyle="--", linewidth=1, label="success threshold")
+    ax.set_yscale("log")
     ax.set_xticks(np.arange(len(cells)), [f"{h}\n{letter}" for h, letter in cells], fontsize=8)
     ax.set_ylabel("final CD + EMD to the letter (m)")
     ax.legend(fontsize=8)
@@ -823,7 +831,7 @@ def control(argv: list[str]) -> int:
     write_csv(a.out / "results.csv", results)
     summary = control_summary(results)
     write_csv(a.out / "summary.csv", summary)
-    control_plot(a.out / "control.png", summary)
+    control_plot(a.out / "control.png", summary, results)
     control_report(a.out / "report.md", c, summary, trained, ["control", *argv], results)
     if not a.quiet:
         print(f"{a.out}: {len(results)} trials; results.csv, summary.csv, control.png, report.md")
