@@ -251,16 +251,8 @@ def ability() -> HandDef:
     h.joint(J("thumb_tip_joint", "thumb_tip", "thumb_distal", tt))
     h.segment("thumb_proximal", t1, t2, 0.011)
     h.segment("thumb_distal", t2, tt, 0.012)
-    # Palm shell x -0.040..0.041, rounded at the sides, tapering toward the knuckles: the
-    # palmar face (+y) runs from y 0.020 low on the palm (the thumb's base) to y 0.002 at
-    # the knuckles, the back stays near y -0.028. Two slabs, each a box between two
-    # cylinders as thick as the slab; wrist disc 0.040 diameter at the bottom.
-    for (z0, z1, y0, y1) in ((0.014, 0.055, -0.026, 0.018), (0.055, 0.098, -0.029, 0.006)):
-        thick, zc, yc = y1 - y0, (z0 + z1) / 2, (y0 + y1) / 2
-        core = 0.081 - thick
-        h.shape("base", Shape("box", (0.0005, yc, zc), (core, thick, z1 - z0)))
-        for side in (-1, 1):
-            h.shape("base", Shape("cylinder", (0.0005 + side * core / 2, yc, zc), (thick / 2, z1 - z0)))
+    # Palm shell x -0.040..0.041, y -0.030..0.023, z 0.014..0.092; wrist disc 0.040 diameter at the bottom.
+    h.shape("base", Shape("box", (0.0005, -0.0035, 0.053), (0.078, 0.050, 0.078)))
     h.shape("base", Shape("cylinder", (0.0, 0.0, 0.007), (0.020, 0.014)))
     h.fingers = [("thumb", ["thumb_q1", "thumb_q2"], "thumb_tip"), ("index", ["index_q1"], "index_tip"),
                  ("middle", ["middle_q1"], "middle_tip"), ("ring", ["ring_q1"], "ring_tip"), ("little", ["pinky_q1"], "pinky_tip")]
