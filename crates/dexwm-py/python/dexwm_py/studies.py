@@ -358,19 +358,28 @@ def run_all(specs: list[dict[str, Any]], job: Callable[..., dict[str, Any]], arg
     return sorted(results, key=lambda r: order.get(r["id"], len(order)))
 
 
-def scaling(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="python -m dexwm_py.studies scaling", description=__doc__,
+def study_arguments(name: str, doc: str, keys: str, argv: list[str]) -> argparse.Namespace:
+    """The options every study takes."""
+    p = argparse.ArgumentParser(prog=f"python -m dexwm_py.studies {name}", description=doc,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", default="small", choices=["small", "paper"])
-    p.add_argument("--config", type=Path, help="TOML of ScalingConfig keys, applied over the preset")
-    p.add_argument("--out", type=Path, default=Path("runs/scaling"))
-    p.add_argument("--workers", type=int, default=2, help="local worker processes (each trains one run)")
+    p.add_argument("--config", type=Path, help=f"TOML of {keys} keys, applied over the preset")
+    p.add_argument("--out", type=Path, default=Path(f"runs/{name}"))
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (each runs one job)")
     p.add_argument("--ray", default=None, help="run on Ray: 'local' or a cluster address")
     p.add_argument("--quiet", action="store_true")
-    a = p.parse_args(argv)
-    c = ScalingConfig.preset(a.preset)
-    if a.config is not None:
-        c = c.updated(tomllib.loads(a.config.read_text()))
+    return p.parse_args(argv)
+
+
+def configured(preset: Callable[[str], Any], a: argparse.Namespace) -> Any:
+    """The preset's config with the `--config` file's entries over it."""
+    c = preset(a.preset)
+    return c if a.config is None else c.updated(tomllib.loads(a.config.read_text()))
+
+
+def scaling(argv: list[str]) -> int:
+    a = study_arguments("scaling", __doc__ or "", "ScalingConfig", argv)
+    c: ScalingConfig = configured(ScalingConfig.preset, a)
     if c.task not in ("pushing", "reshaping"):
         raise SystemExit(f"config: task must be pushing or reshaping, got {c.task!r}")
     runs = plan_runs(c)
@@ -601,18 +610,8 @@ def cotrain_report(path: Path, c: CotrainConfig, summary: list[dict[str, Any]], 
 
 
 def cotrain(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="python -m dexwm_py.studies cotrain", description=COTRAIN_DOC,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--preset", default="small", choices=["small", "paper"])
-    p.add_argument("--config", type=Path, help="TOML of CotrainConfig keys, applied over the preset")
-    p.add_argument("--out", type=Path, default=Path("runs/cotrain"))
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--ray", default=None, help="run on Ray: 'local' or a cluster address")
-    p.add_argument("--quiet", action="store_true")
-    a = p.parse_args(argv)
-    c = CotrainConfig.preset(a.preset)
-    if a.config is not None:
-        c = c.updated(tomllib.loads(a.config.read_text()))
+    a = study_arguments("cotrain", COTRAIN_DOC, "CotrainConfig", argv)
+    c: CotrainConfig = configured(CotrainConfig.preset, a)
     specs = cotrain_runs(c)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
@@ -802,18 +801,8 @@ def control_report(path: Path, c: ControlConfig, summary: list[dict[str, Any]], 
 
 
 def control(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="python -m dexwm_py.studies control", description=CONTROL_DOC,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--preset", default="small", choices=["small", "paper"])
-    p.add_argument("--config", type=Path, help="TOML of ControlConfig keys, applied over the preset")
-    p.add_argument("--out", type=Path, default=Path("runs/control"))
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--ray", default=None, help="run on Ray: 'local' or a cluster address")
-    p.add_argument("--quiet", action="store_true")
-    a = p.parse_args(argv)
-    c = ControlConfig.preset_named(a.preset)
-    if a.config is not None:
-        c = c.updated(tomllib.loads(a.config.read_text()))
+    a = study_arguments("control", CONTROL_DOC, "ControlConfig", argv)
+    c: ControlConfig = configured(ControlConfig.preset_named, a)
     unknown = sorted(set(c.letters) - {"X", "R", "T", "A"})
     if unknown or c.trials < 1:
         raise SystemExit(f"config: letters must be among X, R, T, A (got {unknown}) and trials at least 1")
