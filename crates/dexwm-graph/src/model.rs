@@ -355,8 +355,7 @@ impl DpiNet {
         self.encode_inputs(object, &[], &[], None, &mut ws);
         let mut message = Vec::new();
         self.object_messages(&mut ws, &mut message);
-        let e = ws.object_edges;
-        message.truncate(e * self.config.hidden);
+        // `message` was empty, so it holds exactly one row per object edge.
         Some(ObjectCache { object: object.to_vec(), edges: std::mem::take(&mut ws.edges), message })
     }
 

@@ -108,10 +108,11 @@ impl HandMesh {
             });
         }
         let chosen = farthest_point_sampling(&self.vertices(hand, q0)?, n, 0);
-        let set = ParticleSet::from_parts(chosen.iter().map(|&i| self.link[i]).collect(), {
-            chosen.iter().map(|&i| self.local[i]).collect()
-        })
-        .ok_or_else(|| KinError::Particles { hand: hand.name().into(), reason: "vertex selection".into() })?;
+        let link = chosen.iter().map(|&i| self.link[i]).collect();
+        let local = chosen.iter().map(|&i| self.local[i]).collect();
+        // Equal lengths by construction.
+        let set = ParticleSet::from_parts(link, local)
+            .ok_or_else(|| KinError::Particles { hand: hand.name().into(), reason: "vertex selection".into() })?;
         Ok((chosen, set))
     }
 
