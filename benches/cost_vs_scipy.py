@@ -2,8 +2,9 @@
 """Exact EMD (300 x 300 assignment) and Chamfer (300 x 300) in dexwm against scipy, in one run.
 
 Both sides are called from Python on the same inputs: dexwm_py.linear_sum_assignment vs
-scipy.optimize.linear_sum_assignment on the same cost matrices, and dexwm_py.chamfer vs two
-scipy cKDTree queries on the same clouds.
+scipy.optimize.linear_sum_assignment on the same cost matrices, dexwm_py.emd vs scipy's cdist +
+linear_sum_assignment on the same clouds, and dexwm_py.chamfer vs two scipy cKDTree queries.
+Warm starts are timed in Rust (`cargo bench -p dexwm-benches --bench cost`): scipy has none.
 
     .venv/bin/python benches/cost_vs_scipy.py
 """
@@ -41,10 +42,13 @@ def main() -> None:
     k = iter(range(10**9))
     t_scipy = best(lambda: linear_sum_assignment(costs[next(k) % 8]))
     t_ours = best(lambda: dexwm_py.linear_sum_assignment(costs[next(k) % 8]))
+    t_emd_scipy = best(lambda: [linear_sum_assignment(cdist(a.astype(np.float64), b.astype(np.float64))) for a, b in pairs[:1]])
+    t_emd = best(lambda: [dexwm_py.emd(a, b) for a, b in pairs[:1]])
     t_kd = best(lambda: [cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean() for a, b in pairs[:1]])
     t_cd = best(lambda: [dexwm_py.chamfer(a, b) for a, b in pairs[:1]])
     print(f"{'benchmark':<36} {'dexwm':>10} {'scipy':>10}  ratio (scipy / dexwm)")
     print(f"{'assignment 300x300 (cold)':<36} {t_ours * 1e3:>8.3f}ms {t_scipy * 1e3:>8.3f}ms  {t_scipy / t_ours:.2f}x")
+    print(f"{'EMD 300 vs 300 (cold, with costs)':<36} {t_emd * 1e3:>8.3f}ms {t_emd_scipy * 1e3:>8.3f}ms  {t_emd_scipy / t_emd:.2f}x  (cdist + linear_sum_assignment)")
     print(f"{'Chamfer 300 vs 300':<36} {t_cd * 1e3:>8.3f}ms {t_kd * 1e3:>8.3f}ms  {t_kd / t_cd:.2f}x  (cKDTree build + 2 queries)")
 
 

@@ -5,8 +5,17 @@
 //! is optimal; a warm start reuses a previous solution's column potentials and
 //! keeps every previous pair that is still tight. Cold starts reduce columns
 //! and then rows (augmenting row reduction) before the shortest paths.
+//!
+//! The scans over a row (reduced costs, the tree's distance labels, their
+//! minimum) run on whole SIMD vectors, compiled for the best instruction set
+//! the CPU has (pulp's run-time dispatch). Among equal values the smallest
+//! column wins, whatever the vector width, so the assignment is the same on
+//! every machine.
 
 use crate::error::{PlanError, Result};
+use pulp::Simd;
+
+const NONE: usize = usize::MAX;
 
 /// An optimal assignment with the duals that certify it.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,119 +36,68 @@ pub fn solve(cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assign
     if let Some(i) = cost.iter().position(|c| !c.is_finite()) {
         return Err(PlanError::Input(format!("cost[{}][{}] is not finite", i / n, i % n)));
     }
-    let c = |i: usize, j: usize| cost[i * n + j];
+    pulp::Arch::new().dispatch(Solve { cost, n, warm })
+}
+
+struct Solve<'a> {
+    cost: &'a [f64],
+    n: usize,
+    warm: Option<&'a Assignment>,
+}
+
+impl pulp::WithSimd for Solve<'_> {
+    type Output = Result<Assignment>;
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) -> Self::Output {
+        solve_in(simd, self.cost, self.n, self.warm)
+    }
+}
+
+/// Row `i` of the row-major `n × n` matrix.
+#[inline(always)]
+fn row(cost: &[f64], n: usize, i: usize) -> &[f64] {
+    &cost[i * n..(i + 1) * n]
+}
+
+#[inline(always)]
+fn solve_in<S: Simd>(simd: S, cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assignment> {
     let mut v = vec![0.0f64; n];
-    let mut col_to_row = vec![usize::MAX; n];
-    let mut row_to_col = vec![usize::MAX; n];
     let mut u = vec![0.0f64; n];
+    let mut col_to_row = vec![NONE; n];
+    let mut row_to_col = vec![NONE; n];
+    let cols: Vec<u64> = (0..n as u64).collect();
     if let Some(w) = warm.filter(|w| w.row_to_col.len() == n && w.col_potential.len() == n) {
-        seed_from_previous(cost, n, w, &mut u, &mut v, &mut row_to_col, &mut col_to_row);
+        seed_from_previous(simd, cost, n, w, &mut u, &mut v, &mut row_to_col, &mut col_to_row);
     } else {
-        // Column reduction (Jonker–Volgenant): v_j = min_i c_ij keeps every reduced cost
-        // non-negative, and each column's cheapest row, if still free, takes it (tight).
-        for j in (0..n).rev() {
-            let (mut best, mut row) = (f64::INFINITY, 0);
-            for i in 0..n {
-                if c(i, j) < best {
-                    best = c(i, j);
-                    row = i;
-                }
-            }
-            v[j] = best;
-            if row_to_col[row] == usize::MAX {
-                row_to_col[row] = j;
-                col_to_row[j] = row;
-            }
-        }
-        augmenting_row_reduction(cost, n, &mut u, &mut v, &mut row_to_col, &mut col_to_row);
+        column_reduction(cost, n, &mut v, &mut row_to_col, &mut col_to_row);
+        augmenting_row_reduction(simd, cost, n, &cols, &mut u, &mut v, &mut row_to_col, &mut col_to_row);
     }
-    // Shortest augmenting path from each free row (Dijkstra on reduced costs).
-    let mut dist = vec![0.0f64; n];
-    let mut pred = vec![0usize; n];
-    let mut remaining: Vec<usize> = Vec::with_capacity(n);
-    let mut scanned: Vec<usize> = Vec::with_capacity(n);
-    for start in 0..n {
-        if row_to_col[start] != usize::MAX {
-            continue;
-        }
-        remaining.clear();
-        remaining.extend(0..n);
-        scanned.clear();
-        let row = &cost[start * n..(start + 1) * n];
-        for j in 0..n {
-            dist[j] = row[j] - u[start] - v[j];
-            pred[j] = start;
-        }
-        let sink;
-        let mut min_dist;
-        let mut i = start;
-        let mut first = true;
-        loop {
-            if !first {
-                // Extend the tree through row i (matched to the last scanned column, reduced cost 0).
-                let row = &cost[i * n..(i + 1) * n];
-                let base = min_dist_of(&scanned, &dist) - u[i];
-                for &j in &remaining {
-                    let d = base + row[j] - v[j];
-                    if d < dist[j] {
-                        dist[j] = d;
-                        pred[j] = i;
-                    }
-                }
-            }
-            first = false;
-            // The unscanned column nearest to the tree; among ties a free column ends the search.
-            let mut k_best = usize::MAX;
-            min_dist = f64::INFINITY;
-            for (k, &j) in remaining.iter().enumerate() {
-                let d = dist[j];
-                if d < min_dist
-                    || (d == min_dist
-                        && col_to_row[j] == usize::MAX
-                        && k_best != usize::MAX
-                        && col_to_row[remaining[k_best]] != usize::MAX)
-                {
-                    min_dist = d;
-                    k_best = k;
-                }
-            }
-            if k_best == usize::MAX {
-                return Err(PlanError::Input("assignment problem is infeasible".into()));
-            }
-            let j_best = remaining.swap_remove(k_best);
-            scanned.push(j_best);
-            i = col_to_row[j_best];
-            if i == usize::MAX {
-                sink = j_best;
-                break;
-            }
-        }
-        // Update the potentials so that the tree's edges become tight.
-        for &j in &scanned {
-            if j == sink {
-                continue;
-            }
-            let i = col_to_row[j];
-            v[j] += dist[j] - min_dist;
-            u[i] -= dist[j] - min_dist;
-        }
-        u[start] += min_dist;
-        // Augment along the path ending at `sink`.
-        let mut j = sink;
-        loop {
-            let i = pred[j];
-            col_to_row[j] = i;
-            let prev = row_to_col[i];
-            row_to_col[i] = j;
-            if i == start {
-                break;
-            }
-            j = prev;
-        }
-    }
-    // Make the row potentials exact for the final duals (u_i = c(i, σ(i)) − v_σ(i)).
-    let total = row_to_col.iter().enumerate().map(|(i, &j)| c(i, j)).sum();
+    shortest_augmenting_paths(simd, cost, n, &cols, &mut u, &mut v, &mut row_to_col, &mut col_to_row)?;
+    let total = row_to_col.iter().enumerate().map(|(i, &j)| cost[i * n + j]).sum();
     Ok(Assignment { row_to_col, cost: total, col_potential: v })
+}
+
+/// Jonker–Volgenant's column reduction: v_j = min_i c_ij keeps every reduced
+/// cost non-negative, and each column's cheapest row (the first among equals),
+/// if still free, takes it (tight).
+#[inline(always)]
+fn column_reduction(cost: &[f64], n: usize, v: &mut [f64], row_to_col: &mut [usize], col_to_row: &mut [usize]) {
+    let mut cheapest = vec![0u64; n];
+    v.fill(f64::INFINITY);
+    for i in 0..n {
+        for ((vj, rj), &c) in v.iter_mut().zip(cheapest.iter_mut()).zip(row(cost, n, i)) {
+            let better = c < *vj;
+            *vj = if better { c } else { *vj };
+            *rj = if better { i as u64 } else { *rj };
+        }
+    }
+    for j in (0..n).rev() {
+        let i = cheapest[j] as usize;
+        if row_to_col[i] == NONE {
+            row_to_col[i] = j;
+            col_to_row[j] = i;
+        }
+    }
 }
 
 /// Jonker–Volgenant's augmenting row reduction (two passes): each free row
@@ -149,15 +107,18 @@ pub fn solve(cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assign
 /// non-negative; afterwards matched rows get u = c − v (tight) and free rows
 /// u = 0, the invariants the shortest-path phase needs. Most rows end matched
 /// here, cheaply.
-fn augmenting_row_reduction(
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn augmenting_row_reduction<S: Simd>(
+    simd: S,
     cost: &[f64],
     n: usize,
+    cols: &[u64],
     u: &mut [f64],
     v: &mut [f64],
     row_to_col: &mut [usize],
     col_to_row: &mut [usize],
 ) {
-    const NONE: usize = usize::MAX;
     let mut free: Vec<usize> = (0..n).filter(|&i| row_to_col[i] == NONE).collect();
     for _ in 0..2 {
         let mut next_free = Vec::with_capacity(free.len());
@@ -168,22 +129,7 @@ fn augmenting_row_reduction(
             budget -= 1;
             let i = free[k];
             k += 1;
-            let row = &cost[i * n..(i + 1) * n];
-            let (mut u1, mut j1, mut u2, mut j2) = (f64::INFINITY, NONE, f64::INFINITY, NONE);
-            for (j, (&c, &vj)) in row.iter().zip(v.iter()).enumerate() {
-                let h = c - vj;
-                if h < u2 {
-                    if h >= u1 {
-                        u2 = h;
-                        j2 = j;
-                    } else {
-                        u2 = u1;
-                        j2 = j1;
-                        u1 = h;
-                        j1 = j;
-                    }
-                }
-            }
+            let (u1, mut j1, u2, j2) = two_smallest(simd, row(cost, n, i), v, cols);
             if j1 == NONE {
                 continue;
             }
@@ -218,15 +164,12 @@ fn augmenting_row_reduction(
     }
 }
 
-/// The tree distance of the column scanned last (the distance at which its row joined).
-#[inline]
-fn min_dist_of(scanned: &[usize], dist: &[f64]) -> f64 {
-    scanned.last().map_or(0.0, |&j| dist[j])
-}
-
 /// Starts from a previous solution: its column potentials, row potentials that keep every
 /// reduced cost non-negative, and every previous pair that is still tight.
-fn seed_from_previous(
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn seed_from_previous<S: Simd>(
+    simd: S,
     cost: &[f64],
     n: usize,
     w: &Assignment,
@@ -235,18 +178,270 @@ fn seed_from_previous(
     row_to_col: &mut [usize],
     col_to_row: &mut [usize],
 ) {
-    let c = |i: usize, j: usize| cost[i * n + j];
     v.copy_from_slice(&w.col_potential);
     for (i, ui) in u.iter_mut().enumerate() {
-        *ui = (0..n).map(|j| c(i, j) - v[j]).fold(f64::INFINITY, f64::min);
+        *ui = smallest_reduced(simd, row(cost, n, i), v);
     }
     for (i, &j) in w.row_to_col.iter().enumerate() {
-        if j >= n || col_to_row[j] != usize::MAX {
+        if j >= n || col_to_row[j] != NONE {
             continue;
         }
-        if (c(i, j) - u[i] - v[j]).abs() <= 1e-12 * (1.0 + c(i, j).abs()) {
+        let c = cost[i * n + j];
+        if (c - u[i] - v[j]).abs() <= 1e-12 * (1.0 + c.abs()) {
             row_to_col[i] = j;
             col_to_row[j] = i;
         }
+    }
+}
+
+/// Dijkstra on reduced costs from each free row to the nearest free column,
+/// then dual update (the tree's edges become tight) and augmentation.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn shortest_augmenting_paths<S: Simd>(
+    simd: S,
+    cost: &[f64],
+    n: usize,
+    cols: &[u64],
+    u: &mut [f64],
+    v: &mut [f64],
+    row_to_col: &mut [usize],
+    col_to_row: &mut [usize],
+) -> Result<()> {
+    // `label[j]`: tentative tree distance of an unscanned column; NaN once scanned
+    // (NaN neither improves nor wins a comparison). `dist[j]`: final distance of a
+    // scanned column. `pred[j]`: the row through which column j was reached.
+    let mut label = vec![0.0f64; n];
+    let mut dist = vec![0.0f64; n];
+    let mut pred = vec![0u64; n];
+    let mut scanned: Vec<usize> = Vec::with_capacity(n);
+    for start in 0..n {
+        if row_to_col[start] != NONE {
+            continue;
+        }
+        scanned.clear();
+        let u_start = u[start];
+        for ((l, &c), &vj) in label.iter_mut().zip(row(cost, n, start)).zip(v.iter()) {
+            *l = c - u_start - vj;
+        }
+        pred.fill(start as u64);
+        let (mut min_dist, mut j) = relax_and_argmin(simd, &mut label, &mut pred, None, v, cols);
+        let sink = loop {
+            if j == NONE || min_dist.is_infinite() {
+                return Err(PlanError::Input("assignment problem is infeasible".into()));
+            }
+            dist[j] = min_dist;
+            label[j] = f64::NAN;
+            scanned.push(j);
+            let i = col_to_row[j];
+            if i == NONE {
+                break j;
+            }
+            // Extend the tree through row i (matched to column j, reduced cost 0).
+            let through = (row(cost, n, i), min_dist - u[i], i as u64);
+            (min_dist, j) = relax_and_argmin(simd, &mut label, &mut pred, Some(through), v, cols);
+        };
+        // Update the potentials so that the tree's edges become tight.
+        let min_dist = dist[sink];
+        for &j in &scanned {
+            if j != sink {
+                v[j] += dist[j] - min_dist;
+                u[col_to_row[j]] -= dist[j] - min_dist;
+            }
+        }
+        u[start] += min_dist;
+        // Augment along the path ending at `sink`.
+        let mut j = sink;
+        loop {
+            let i = pred[j] as usize;
+            col_to_row[j] = i;
+            let prev = row_to_col[i];
+            row_to_col[i] = j;
+            if i == start {
+                break;
+            }
+            j = prev;
+        }
+    }
+    Ok(())
+}
+
+// ---- Kernels over one row, on whole vectors, two accumulators to hide the
+// ---- compare-and-select latency.
+
+/// `(value, column)` pairs in order: smaller value, then smaller column.
+#[inline(always)]
+fn before(a: (f64, u64), b: (f64, u64)) -> bool {
+    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
+}
+
+/// The lanes of a vector.
+#[inline(always)]
+fn lanes<T: pulp::bytemuck::Pod, V: pulp::bytemuck::Pod>(v: &V) -> &[T] {
+    pulp::bytemuck::cast_slice(core::slice::from_ref(v))
+}
+
+/// With `through = Some((row, base, i))`, relaxes the labels through row `i`
+/// entered at distance `base`: `label[j] = min(label[j], base + row[j] - v[j])`,
+/// `pred[j] = i` where that improves. Returns the smallest label and its
+/// column (the first among equals; scanned columns are NaN and never win).
+#[inline(always)]
+fn relax_and_argmin<S: Simd>(
+    simd: S,
+    label: &mut [f64],
+    pred: &mut [u64],
+    through: Option<(&[f64], f64, u64)>,
+    v: &[f64],
+    cols: &[u64],
+) -> (f64, usize) {
+    let row = through.map_or(v, |t| t.0);
+    let (l_head, l_tail) = S::as_mut_simd_f64s(label);
+    let (p_head, p_tail) = S::as_mut_simd_u64s(pred);
+    let (r_head, r_tail) = S::as_simd_f64s(row);
+    let (v_head, v_tail) = S::as_simd_f64s(v);
+    let (c_head, c_tail) = S::as_simd_u64s(cols);
+    let inf = simd.splat_f64s(f64::INFINITY);
+    let (base, i) = through.map_or((inf, simd.splat_u64s(0)), |t| (simd.splat_f64s(t.1), simd.splat_u64s(t.2)));
+    let step = |l: &mut S::f64s, p: &mut S::u64s, r: S::f64s, vj: S::f64s, c: S::u64s, acc: &mut (S::f64s, S::u64s)| {
+        if through.is_some() {
+            let d = simd.sub_f64s(simd.add_f64s(base, r), vj);
+            let better = simd.less_than_f64s(d, *l);
+            *l = simd.select_f64s(better, d, *l);
+            *p = simd.select_u64s(better, i, *p);
+        }
+        let wins = simd.less_than_f64s(*l, acc.0);
+        acc.0 = simd.select_f64s(wins, *l, acc.0);
+        acc.1 = simd.select_u64s(wins, c, acc.1);
+    };
+    let mut acc = [(inf, simd.splat_u64s(u64::MAX)); 2];
+    let [a0, a1] = &mut acc;
+    let pairs = l_head.len() / 2 * 2;
+    let (l_pairs, l_last) = l_head.split_at_mut(pairs);
+    let (p_pairs, p_last) = p_head.split_at_mut(pairs);
+    for ((((l, p), r), vj), c) in l_pairs
+        .chunks_exact_mut(2)
+        .zip(p_pairs.chunks_exact_mut(2))
+        .zip(r_head.chunks_exact(2))
+        .zip(v_head.chunks_exact(2))
+        .zip(c_head.chunks_exact(2))
+    {
+        let ([l0, l1], [p0, p1]) = (l, p) else { unreachable!("chunks of two") };
+        step(l0, p0, r[0], vj[0], c[0], a0);
+        step(l1, p1, r[1], vj[1], c[1], a1);
+    }
+    for ((l, p), k) in l_last.iter_mut().zip(p_last.iter_mut()).zip(pairs..) {
+        step(l, p, r_head[k], v_head[k], c_head[k], a0);
+    }
+    let mut best = (f64::INFINITY, u64::MAX);
+    for (value, col) in acc {
+        for (&x, &c) in lanes::<f64, _>(&value).iter().zip(lanes::<u64, _>(&col)) {
+            if before((x, c), best) {
+                best = (x, c);
+            }
+        }
+    }
+    for ((((l, p), &r), &vj), &c) in l_tail.iter_mut().zip(p_tail.iter_mut()).zip(r_tail).zip(v_tail).zip(c_tail) {
+        if let Some((_, base, i)) = through {
+            let d = base + r - vj;
+            if d < *l {
+                *l = d;
+                *p = i;
+            }
+        }
+        if before((*l, c), best) {
+            best = (*l, c);
+        }
+    }
+    (best.0, if best.1 == u64::MAX { NONE } else { best.1 as usize })
+}
+
+/// The two smallest reduced costs `row[j] - v[j]` and their columns, in the
+/// order of [`before`]; a column is `NONE` where the row has fewer.
+#[inline(always)]
+fn two_smallest<S: Simd>(simd: S, row: &[f64], v: &[f64], cols: &[u64]) -> (f64, usize, f64, usize) {
+    let (r_head, r_tail) = S::as_simd_f64s(row);
+    let (v_head, v_tail) = S::as_simd_f64s(v);
+    let (c_head, c_tail) = S::as_simd_u64s(cols);
+    let (inf, none) = (simd.splat_f64s(f64::INFINITY), simd.splat_u64s(u64::MAX));
+    // Per lane: smallest (u1, j1) and second smallest (u2, j2).
+    type Lanes<S> = (<S as Simd>::f64s, <S as Simd>::u64s, <S as Simd>::f64s, <S as Simd>::u64s);
+    let step = |(u1, j1, u2, j2): &mut Lanes<S>, r: S::f64s, vj: S::f64s, c: S::u64s| {
+        let h = simd.sub_f64s(r, vj);
+        let lt1 = simd.less_than_f64s(h, *u1);
+        let lt2 = simd.less_than_f64s(h, *u2);
+        *u2 = simd.select_f64s(lt1, *u1, simd.select_f64s(lt2, h, *u2));
+        *j2 = simd.select_u64s(lt1, *j1, simd.select_u64s(lt2, c, *j2));
+        *u1 = simd.select_f64s(lt1, h, *u1);
+        *j1 = simd.select_u64s(lt1, c, *j1);
+    };
+    let mut acc = [(inf, none, inf, none); 2];
+    let [a0, a1] = &mut acc;
+    let pairs = r_head.len() / 2 * 2;
+    for ((r, vj), c) in r_head[..pairs].chunks_exact(2).zip(v_head.chunks_exact(2)).zip(c_head.chunks_exact(2)) {
+        step(a0, r[0], vj[0], c[0]);
+        step(a1, r[1], vj[1], c[1]);
+    }
+    for k in pairs..r_head.len() {
+        step(a0, r_head[k], v_head[k], c_head[k]);
+    }
+    let mut best = [(f64::INFINITY, u64::MAX); 2];
+    let mut offer = |x: f64, c: u64| {
+        if before((x, c), best[0]) {
+            best = [(x, c), best[0]];
+        } else if before((x, c), best[1]) {
+            best[1] = (x, c);
+        }
+    };
+    for (u1, j1, u2, j2) in acc {
+        for (values, cols) in [(u1, j1), (u2, j2)] {
+            for (&x, &c) in lanes::<f64, _>(&values).iter().zip(lanes::<u64, _>(&cols)) {
+                offer(x, c);
+            }
+        }
+    }
+    for ((&r, &vj), &c) in r_tail.iter().zip(v_tail).zip(c_tail) {
+        offer(r - vj, c);
+    }
+    let col = |c: u64| if c == u64::MAX { NONE } else { c as usize };
+    (best[0].0, col(best[0].1), best[1].0, col(best[1].1))
+}
+
+/// `min_j row[j] - v[j]`.
+#[inline(always)]
+fn smallest_reduced<S: Simd>(simd: S, row: &[f64], v: &[f64]) -> f64 {
+    let (r_head, r_tail) = S::as_simd_f64s(row);
+    let (v_head, v_tail) = S::as_simd_f64s(v);
+    let mut acc = simd.splat_f64s(f64::INFINITY);
+    for (&r, &vj) in r_head.iter().zip(v_head) {
+        acc = simd.min_f64s(acc, simd.sub_f64s(r, vj));
+    }
+    let lane_min = lanes::<f64, _>(&acc).iter().fold(f64::INFINITY, |m, &x| m.min(x));
+    r_tail.iter().zip(v_tail).fold(lane_min, |m, (&r, &vj)| m.min(r - vj))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The vectorised solver gives the same assignment as its one-lane
+    /// compilation, ties included (a lattice has many equal distances).
+    #[test]
+    fn every_vector_width_gives_the_same_assignment() {
+        let n = 27;
+        let points: Vec<[f64; 3]> = (0..n).map(|k| [(k % 3) as f64, ((k / 3) % 3) as f64, (k / 9) as f64]).collect();
+        let shifted: Vec<[f64; 3]> = points.iter().map(|p| [p[0] + 0.5, p[1], p[2] + 1.0]).collect();
+        let cost: Vec<f64> = points
+            .iter()
+            .flat_map(|p| {
+                shifted
+                    .iter()
+                    .map(move |q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
+            })
+            .collect();
+        let scalar = solve_in(pulp::Scalar::new(), &cost, n, None).expect("finite costs");
+        let vectorised = solve(&cost, n, None).expect("finite costs");
+        assert_eq!(scalar, vectorised);
+        let warm_scalar = solve_in(pulp::Scalar::new(), &cost, n, Some(&scalar)).expect("finite costs");
+        assert_eq!(warm_scalar, solve(&cost, n, Some(&scalar)).expect("finite costs"));
     }
 }

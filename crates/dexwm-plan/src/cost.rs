@@ -169,10 +169,34 @@ pub fn chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<f32> {
     Ok((ab + ba) as f32)
 }
 
-/// The Euclidean cost matrix, row-major `a.len() × b.len()`, in f64.
+/// The Euclidean cost matrix, row-major `a.len() × b.len()`, in f64 (each
+/// entry is [`dist`] of the f32 points, widened).
 pub fn cost_matrix(a: &[[f32; 3]], b: &[[f32; 3]], out: &mut Vec<f64>) {
-    out.clear();
-    out.extend(a.iter().flat_map(|p| b.iter().map(move |q| dist(p, q) as f64)));
+    pulp::Arch::new().dispatch(CostMatrix { a, b, out });
+}
+
+/// [`cost_matrix`] compiled for the CPU's widest vectors: `b` as
+/// structure-of-arrays so that a row is one vectorised loop.
+struct CostMatrix<'a> {
+    a: &'a [[f32; 3]],
+    b: &'a [[f32; 3]],
+    out: &'a mut Vec<f64>,
+}
+
+impl pulp::WithSimd for CostMatrix<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let m = self.b.len();
+        let [bx, by, bz] = [0, 1, 2].map(|k| self.b.iter().map(|q| q[k]).collect::<Vec<f32>>());
+        self.out.clear();
+        self.out.resize(self.a.len() * m, 0.0);
+        for (p, row) in self.a.iter().zip(self.out.chunks_exact_mut(m.max(1))) {
+            for (((o, &x), &y), &z) in row.iter_mut().zip(&bx).zip(&by).zip(&bz) {
+                *o = ((p[0] - x).powi(2) + (p[1] - y).powi(2) + (p[2] - z).powi(2)).sqrt() as f64;
+            }
+        }
+    }
 }
 
 /// Exact EMD of equal-size clouds and the optimal assignment (`a[i]` ↔ `b[assignment[i]]`).
