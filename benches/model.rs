@@ -9,7 +9,7 @@
 //! 200-particle LEAP hand just above it, the reshaping config at width 150.
 
 use dexwm_graph::nn::{Linear, WeightBlock, matmul_wt};
-use dexwm_graph::{DpiConfig, DpiNet, EDGE_BLOCK, Workspace};
+use dexwm_graph::{DpiConfig, DpiNet, EDGE_BLOCK, Edges, GraphScratch, Workspace, radius_graph};
 use std::time::Instant;
 
 fn time<F: FnMut()>(mut f: F) -> f64 {
@@ -87,6 +87,23 @@ fn main() {
         100.0 * t_dense / t_step
     );
     println!("  multiply-adds per step: {:.3} G (dense-layer shapes: {:.3} G)", macs / 1e9, dense_macs / 1e9);
+
+    // The step's radius graph: all pairs on vectors (what a step runs at this size) against
+    // the cell grid (forced by a neighbour cap no particle reaches), the same edges.
+    let positions: Vec<[f32; 3]> = object.iter().chain(&hand).copied().collect();
+    let is_hand: Vec<bool> = (0..positions.len()).map(|i| i >= object.len()).collect();
+    let (ri, ro) = (net.config.radius_inner, net.config.radius_outer);
+    let (mut scratch, mut edges, mut gridded) = (GraphScratch::default(), Edges::default(), Edges::default());
+    let t_pairs = time(|| radius_graph(&positions, &is_hand, ri, ro, None, &mut scratch, &mut edges));
+    let cap = Some(positions.len());
+    let t_grid = time(|| radius_graph(&positions, &is_hand, ri, ro, cap, &mut scratch, &mut gridded));
+    assert_eq!(edges, gridded);
+    println!(
+        "  radius graph ({} edges): all pairs {:.3} ms, cell grid {:.3} ms",
+        edges.len(),
+        t_pairs * 1e3,
+        t_grid * 1e3
+    );
 
     // Batched rollouts, as a planner runs them: every thread of the pool, one rollout each.
     let (batch, steps) = (100, 4);

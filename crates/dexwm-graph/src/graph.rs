@@ -1,7 +1,10 @@
-//! Radius graphs over particles, by a uniform cell grid: within each group
-//! at the inner radius, between object and hand at the outer radius in both
-//! directions, no self-loops. The Python training code builds its graphs
-//! with this same function (through dexwm_py), so both sides agree.
+//! Radius graphs over particles: within each group at the inner radius,
+//! between object and hand at the outer radius in both directions, no
+//! self-loops. Scenes of a model's size (hundreds of particles, most of them
+//! within a few radii of each other) test all pairs on whole SIMD vectors;
+//! larger ones go through a uniform cell grid. Both give the same edges in the
+//! same order. The Python training code builds its graphs with this same
+//! function (through dexwm_py), so both sides agree.
 
 /// Directed edges `source → target` with the radius that built each edge.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -35,6 +38,73 @@ pub struct GraphScratch {
     candidates: Vec<(f32, u32, f32)>,
     incoming: Vec<(u32, u32, f32)>,
     source_start: Vec<usize>,
+    /// Structure-of-arrays positions and groups for the all-pairs test.
+    lanes: [Vec<f32>; 4],
+}
+
+/// Particles up to which all pairs are tested (`cargo bench --bench model`,
+/// `radius_graph`: 500 particles of a reshaping scene, all pairs 0.05 ms, cells 0.8 ms).
+/// A neighbour cap needs the grid's per-target candidate lists.
+const ALL_PAIRS_LIMIT: usize = 2048;
+
+/// The all-pairs radius graph: for each source, its distance to every
+/// particle on whole vectors, then the edges of the lanes within radius, in
+/// (source, target) order. Distances are computed as the grid computes them,
+/// so both find the same edges.
+struct AllPairs<'a> {
+    positions: &'a [[f32; 3]],
+    lanes: &'a [Vec<f32>; 4],
+    radius_inner: f32,
+    radius_outer: f32,
+    out: &'a mut Edges,
+}
+
+impl pulp::WithSimd for AllPairs<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let Self { positions, lanes: [x, y, z, group], radius_inner, radius_outer, out } = self;
+        let (ri2, ro2) = (radius_inner * radius_inner, radius_outer * radius_outer);
+        let ((xh, xt), (yh, yt), (zh, zt), (gh, gt)) =
+            (S::as_simd_f32s(x), S::as_simd_f32s(y), S::as_simd_f32s(z), S::as_simd_f32s(group));
+        let lanes = S::F32_LANES;
+        // Lane l of a vector within radius sets bit l: the edges of a vector are its set bits.
+        let bit: Vec<u32> = (0..lanes as u32).map(|l| 1 << l).collect();
+        let (bits, _) = S::as_simd_u32s(&bit);
+        let (bits, zero) = (bits[0], simd.splat_u32s(0));
+        let mut push = |s: usize, t: usize| {
+            if s != t {
+                let r = if group[s] == group[t] { radius_inner } else { radius_outer };
+                out.source.push(s as u32);
+                out.target.push(t as u32);
+                out.radius.push(r);
+            }
+        };
+        for (s, a) in positions.iter().enumerate() {
+            let (ax, ay, az, ag) = (simd.splat_f32s(a[0]), simd.splat_f32s(a[1]), simd.splat_f32s(a[2]), group[s]);
+            let (inner, outer, g) = (simd.splat_f32s(ri2), simd.splat_f32s(ro2), simd.splat_f32s(ag));
+            for (c, (((&bx, &by), &bz), &bg)) in xh.iter().zip(yh).zip(zh).zip(gh).enumerate() {
+                let (dx, dy, dz) = (simd.sub_f32s(ax, bx), simd.sub_f32s(ay, by), simd.sub_f32s(az, bz));
+                let d2 =
+                    simd.add_f32s(simd.add_f32s(simd.mul_f32s(dx, dx), simd.mul_f32s(dy, dy)), simd.mul_f32s(dz, dz));
+                let r2 = simd.select_f32s(simd.equal_f32s(bg, g), inner, outer);
+                let within = simd.select_u32s(simd.less_than_f32s(d2, r2), bits, zero);
+                let flags: &[u32] = pulp::bytemuck::cast_slice(core::slice::from_ref(&within));
+                let mut mask = flags.iter().fold(0u32, |m, &f| m | f);
+                while mask != 0 {
+                    push(s, c * lanes + mask.trailing_zeros() as usize);
+                    mask &= mask - 1;
+                }
+            }
+            let base = xh.len() * lanes;
+            for (k, (((&bx, &by), &bz), &bg)) in xt.iter().zip(yt).zip(zt).zip(gt).enumerate() {
+                let d2 = (a[0] - bx).powi(2) + (a[1] - by).powi(2) + (a[2] - bz).powi(2);
+                if d2 < if bg == ag { ri2 } else { ro2 } {
+                    push(s, base + k);
+                }
+            }
+        }
+    }
 }
 
 fn cell_key(c: [i32; 3]) -> u64 {
@@ -63,13 +133,50 @@ pub fn radius_graph(
     if n == 0 || cell.is_nan() || cell <= 0.0 {
         return;
     }
+    if n <= ALL_PAIRS_LIMIT && max_neighbors.is_none() {
+        all_pairs(positions, is_hand, radius_inner, radius_outer, scratch, out);
+    } else {
+        grid(positions, is_hand, [radius_inner, radius_outer], max_neighbors, scratch, out);
+    }
+}
+
+/// [`radius_graph`] by testing all pairs (no neighbour cap).
+fn all_pairs(
+    positions: &[[f32; 3]],
+    is_hand: &[bool],
+    radius_inner: f32,
+    radius_outer: f32,
+    scratch: &mut GraphScratch,
+    out: &mut Edges,
+) {
+    let [x, y, z, group] = &mut scratch.lanes;
+    for (v, k) in [(&mut *x, 0), (&mut *y, 1), (&mut *z, 2)] {
+        v.clear();
+        v.extend(positions.iter().map(|p| p[k]));
+    }
+    group.clear();
+    group.extend(is_hand.iter().map(|&h| if h { 1.0 } else { 0.0 }));
+    pulp::Arch::new().dispatch(AllPairs { positions, lanes: &scratch.lanes, radius_inner, radius_outer, out });
+}
+
+/// [`radius_graph`] through a cell grid with cells of the larger radius.
+fn grid(
+    positions: &[[f32; 3]],
+    is_hand: &[bool],
+    [radius_inner, radius_outer]: [f32; 2],
+    max_neighbors: Option<usize>,
+    scratch: &mut GraphScratch,
+    out: &mut Edges,
+) {
+    let n = positions.len();
+    let cell = radius_inner.max(radius_outer);
     let coord =
         |p: &[f32; 3]| [(p[0] / cell).floor() as i32, (p[1] / cell).floor() as i32, (p[2] / cell).floor() as i32];
     scratch.keys.clear();
     scratch.keys.extend(positions.iter().map(|p| cell_key(coord(p))));
     scratch.order.clear();
     scratch.order.extend(0..n as u32);
-    let GraphScratch { order, keys, sorted_keys, candidates, incoming, source_start } = scratch;
+    let GraphScratch { order, keys, sorted_keys, candidates, incoming, source_start, .. } = scratch;
     order.sort_unstable_by_key(|&i| (keys[i as usize], i));
     sorted_keys.clear();
     sorted_keys.extend(order.iter().map(|&i| keys[i as usize]));
@@ -128,5 +235,36 @@ pub fn radius_graph(
         let k = start[s as usize];
         start[s as usize] += 1;
         (out.source[k], out.target[k], out.radius[k]) = (s, t, r);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The all-pairs path and the grid find the same edges in the same order,
+    /// on clustered scenes with duplicates and points exactly a radius apart.
+    #[test]
+    fn all_pairs_and_grid_agree() {
+        let mut seed = 7u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for (n, spread) in [(1, 0.05), (37, 0.05), (500, 0.06), (700, 0.3)] {
+            let mut positions: Vec<[f32; 3]> =
+                (0..n).map(|_| [next() * spread, next() * spread, next() * 0.04]).collect();
+            if n > 2 {
+                positions[1] = positions[0];
+                positions[2] = [positions[0][0] + 0.025, positions[0][1], positions[0][2]];
+            }
+            let is_hand: Vec<bool> = (0..n).map(|i| i % 3 == 0).collect();
+            let (mut a, mut b) = (Edges::default(), Edges::default());
+            let mut scratch = GraphScratch::default();
+            all_pairs(&positions, &is_hand, 0.025, 0.04, &mut scratch, &mut a);
+            grid(&positions, &is_hand, [0.025, 0.04], None, &mut scratch, &mut b);
+            assert_eq!(a, b, "{n} particles");
+            assert!(n < 100 || !a.is_empty());
+        }
     }
 }

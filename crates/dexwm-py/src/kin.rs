@@ -63,6 +63,13 @@ pub struct ParticleSet {
     inner: kin::ParticleSet,
 }
 
+impl ParticleSet {
+    /// Wraps a Rust particle set.
+    pub fn from_inner(inner: kin::ParticleSet) -> Self {
+        Self { inner }
+    }
+}
+
 #[pymethods]
 impl ParticleSet {
     /// A particle set from its parts: the link index of each particle and its

@@ -212,6 +212,41 @@ impl ReshapingScene {
         .map_err(crate::plan::closed_loop_err)
     }
 
+    /// Places one skill (a dict as in `Planner.plan(...)["placements"]`) next to
+    /// `object` `(N, 3)` (default: the clay as observed now) over `steps` model
+    /// steps, as the planner does for every candidate: returns the start
+    /// configuration `(dof,)` and the joint target of each step `(steps, dof)`,
+    /// float64. With `Hand.particles(scene.hand_particle_set, q)` this is what a
+    /// planner written in Python needs to turn a skill into particle actions.
+    #[pyo3(signature = (placement, steps = 8, object = None))]
+    fn place_skill<'py>(
+        &self,
+        py: Python<'py>,
+        placement: &Bound<'py, PyAny>,
+        steps: usize,
+        object: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<(Py<PyAny>, Py<PyAny>)> {
+        let placement: dexwm_sim::SkillPlacement = from_dict(py, placement, "placement")?;
+        let setup = self.scene().setup();
+        let object = match object {
+            Some(o) => crate::convert::points(o, "object", None)?,
+            None => self.scene().object_particles(),
+        };
+        let plan =
+            dexwm_sim::place_skill(setup, &dexwm_sim::Obstacle::Cloud(&object), &placement, steps).map_err(sim_err)?;
+        let dof = plan.q0.len();
+        let targets = numpy::ndarray::Array2::from_shape_vec((plan.targets.len(), dof), plan.targets.concat())
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok((plan.q0.into_pyarray(py).into_any().unbind(), targets.into_pyarray(py).into_any().unbind()))
+    }
+
+    /// The particle set the scene's hand particles follow (links and local
+    /// points): `Hand.particles(set, q)` gives them at any configuration.
+    #[getter]
+    fn hand_particle_set(&self) -> crate::kin::ParticleSet {
+        crate::kin::ParticleSet::from_inner(self.scene().setup().hand_particles.clone())
+    }
+
     /// The tracked object particles `(N, 3)` float32 (the model's and the planner's view).
     fn object_particles<'py>(&self, py: Python<'py>) -> PyResult<Py<PyAny>> {
         points_array(py, self.scene().object_particles())
