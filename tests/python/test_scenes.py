@@ -125,6 +125,28 @@ def test_one_planning_update_from_python_matches_the_cost_functions_and_carries_
     assert dexwm_py.Planner(config=planner.config).config == planner.config
 
 
+def test_a_skill_placed_from_python_gives_the_planners_particle_actions() -> None:
+    scene = dexwm_py.ReshapingScene("ability")
+    hand = dexwm_py.Hand.builtin(scene.hand)
+    pinch = {"skill": "fingers_pinch", "yaw0": 0.3, "yaw": 0.2, "close": 0.6, "depth": 0.0, "offset": [0.004, 0.0], "clearance": 0.002}
+    q0, targets = scene.place_skill(pinch, 8)
+    assert q0.shape == (hand.dof,) and targets.shape == (8, hand.dof)
+    # Next to a higher object the same skill starts higher.
+    raised = scene.object_particles() + np.float32([0.0, 0.0, 0.01])
+    q_high, _ = scene.place_skill(pinch, 8, raised)
+    iz = hand.joint_names.index("mount_z")
+    assert q_high[iz] > q0[iz] + 0.005
+    # The particle set is the scene's: FK of it is where the scene puts its hand particles.
+    branch = scene.copy()
+    branch.place_hand(q0)
+    np.testing.assert_allclose(hand.particles(scene.hand_particle_set, q0), branch.hand_particles(), atol=1e-6)
+    assert len(scene.hand_particle_set) == branch.hand_particles().shape[0]
+    with pytest.raises(ValueError, match="placement"):
+        scene.place_skill({"skill": "wave"})
+    with pytest.raises(ValueError, match="object"):
+        scene.place_skill(pinch, 8, np.zeros((5, 2), np.float32))
+
+
 def test_planner_refuses_bad_settings_and_targets() -> None:
     with pytest.raises(ValueError, match="unknown field"):
         dexwm_py.Planner(config={"sample": 3})
@@ -226,6 +248,8 @@ def test_a_pushing_planner_moves_the_box_toward_a_target_pose() -> None:
     start = dexwm_py.chamfer(scene.object_particles(), target) + dexwm_py.emd(scene.object_particles(), target)[0]
     planner = dexwm_py.Planner(task="pushing", dynamics="simulator", samples=16, iterations=3, seed=1)
     assert planner.task == "pushing"
+    # Pushing's quick preset plans pairs of pushes and carries out both.
+    assert (planner.config["horizon"], planner.config["execute"]) == (2, 2)
     update = planner.plan(scene, target)
     assert update["current_cost"] == pytest.approx(start, rel=1e-5)
     assert update["cost"] < update["current_cost"]

@@ -10,8 +10,7 @@ use dexwm_graph::DpiNet;
 use dexwm_kin::Hand;
 use dexwm_kin::farthest_point_sampling;
 use dexwm_plan::{
-    ClosedLoopConfig, Distances, Dynamics, Ending, Optimizer, PlannerConfig, PushDynamics, PushSpace, closed_loop,
-    push_closed_loop,
+    ClosedLoopConfig, Distances, Dynamics, Ending, Optimizer, PushDynamics, PushSpace, closed_loop, push_closed_loop,
 };
 use dexwm_sim::{EpisodeData, PushingConfig, PushingSetup, ReshapingConfig, ReshapingSetup};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -51,7 +50,8 @@ pub struct PlanArgs {
     /// Task: reshaping (clay toward a shape) or pushing (the box toward a pose).
     #[arg(long, default_value = "reshaping")]
     pub task: Task,
-    /// Planner preset: quick (minutes on two cores) or paper (500 samples, horizon 4, 10 iterations, execute 2).
+    /// Planner preset: quick (minutes on two cores; pushing: 96 samples, pairs of pushes, 5 iterations, both
+    /// pushes carried out) or paper (500 samples, horizon 4, 10 iterations, execute 2).
     #[arg(long, default_value = "quick")]
     pub preset: String,
     /// TOML of a closed-loop configuration (`max_skills`, `success_threshold`, `[planner]`, `[planner.space]`,
@@ -94,12 +94,8 @@ fn closed_loop_config(args: &PlanArgs) -> Result<ClosedLoopConfig, CliError> {
                 .map_err(|e| CliError::Output { path: path.clone(), reason: e.to_string() })?;
             toml::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?
         }
-        None => {
-            let planner = PlannerConfig::preset(&args.preset)
-                .ok_or_else(|| CliError::Usage(format!("unknown preset {:?}; use quick or paper", args.preset)))?;
-            let max_skills = if args.preset == "paper" { 8 } else { ClosedLoopConfig::default().max_skills };
-            ClosedLoopConfig { planner, max_skills, ..Default::default() }
-        }
+        None => ClosedLoopConfig::preset(&args.preset, args.task)
+            .ok_or_else(|| CliError::Usage(format!("unknown preset {:?}; use quick or paper", args.preset)))?,
     };
     match args.optimizer.as_deref() {
         None => {}

@@ -38,6 +38,20 @@ impl Default for ClosedLoopConfig {
     }
 }
 
+impl ClosedLoopConfig {
+    /// A preset by name for `task` (see [`PlannerConfig::preset_for`]) with its
+    /// budget: quick, 4 reshaping skills or 6 pushes; paper, 8.
+    pub fn preset(name: &str, task: Task) -> Option<Self> {
+        let planner = PlannerConfig::preset_for(name, task)?;
+        let max_skills = match (name, task) {
+            ("paper", _) => 8,
+            (_, Task::Pushing) => 6,
+            _ => 4,
+        };
+        Some(Self { planner, max_skills, ..Self::default() })
+    }
+}
+
 /// Which model the planner predicts with.
 #[derive(Clone, Copy)]
 pub enum Dynamics<'m> {

@@ -9,6 +9,7 @@ use crate::error::{PlanError, Result};
 use crate::optimizer::{Optimizer, SkillDistribution, refit};
 use crate::predictor::{Predictor, Timing};
 use crate::space::{ActionSpace, PARAMS_PER_SKILL, SkillChoice, SkillSpace};
+use dexwm_data::Task;
 use dexwm_sim::SkillPlacement;
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -60,11 +61,25 @@ impl PlannerConfig {
         Self { samples: 500, horizon: 4, iterations: 10, execute: 2, ..Self::default() }
     }
 
-    /// A preset by name: `quick` or `paper`.
+    /// The quick preset of pushing: pairs of pushes, both carried out before
+    /// replanning. Turning the box in place takes two: the first turns it about
+    /// the pusher and moves it, the second turns it on and brings it back.
+    pub fn pushing() -> Self {
+        Self { samples: 96, horizon: 2, iterations: 5, execute: 2, ..Self::default() }
+    }
+
+    /// A preset of reshaping by name: `quick` or `paper`.
     pub fn preset(name: &str) -> Option<Self> {
-        match name {
-            "quick" => Some(Self::default()),
-            "paper" => Some(Self::paper()),
+        Self::preset_for(name, Task::Reshaping)
+    }
+
+    /// A preset by name for `task`: `quick` ([`Self::default`] for reshaping,
+    /// [`Self::pushing`] for pushing) or `paper` (both tasks).
+    pub fn preset_for(name: &str, task: Task) -> Option<Self> {
+        match (name, task) {
+            ("quick", Task::Reshaping) => Some(Self::default()),
+            ("quick", Task::Pushing) => Some(Self::pushing()),
+            ("paper", _) => Some(Self::paper()),
             _ => None,
         }
     }

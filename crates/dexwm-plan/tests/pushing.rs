@@ -3,6 +3,7 @@
 //! moving the box toward a target pose.
 #![allow(clippy::unwrap_used)]
 
+use dexwm_data::Task;
 use dexwm_kin::builtin_hand;
 use dexwm_plan::{ClosedLoopConfig, PlannerConfig, PushDynamics, PushSpace, fit_box_pose, push_closed_loop};
 use dexwm_sim::{PushPlacement, PushingConfig, PushingSetup, place_push};
@@ -98,4 +99,35 @@ fn the_planner_with_known_dynamics_pushes_the_box_toward_a_target_pose() {
     for e in &report.episodes {
         assert_eq!(e.object.len(), 11);
     }
+}
+
+#[test]
+fn the_pushing_preset_turns_the_box_in_place_with_known_dynamics() {
+    let s = setup("ability");
+    let mut scene = s.scene(&raised(&s), [0.0, 0.0], 0.0).unwrap();
+    let target = s.box_particles_at([0.0, 0.0], 0.5);
+    let config = ClosedLoopConfig::preset("quick", Task::Pushing).unwrap();
+    assert_eq!((config.planner.horizon, config.planner.execute), (2, 2), "pairs of pushes");
+    let stop = AtomicBool::new(false);
+    let report = push_closed_loop(
+        &mut scene,
+        PushDynamics::Simulator,
+        &PushSpace::default(),
+        &target,
+        &config,
+        &stop,
+        &mut |_| {},
+    )
+    .unwrap();
+    let end = report.poses[1];
+    println!(
+        "turn in place: J {:.4} -> {:.4} in {} pushes; box ends at {:?}",
+        report.start.total,
+        report.end.total,
+        report.episodes.len(),
+        end
+    );
+    // A single push cannot do it: every push that turns the box also moves it.
+    assert!(report.success, "{:?} -> {:?}", report.start, report.end);
+    assert!((end.yaw - 0.5).abs() < 0.1 && end.xy[0].hypot(end.xy[1]) < 0.01, "{end:?}");
 }

@@ -70,9 +70,10 @@ fn plan_reshaping(
     let setup =
         dexwm_sim::ReshapingSetup::new(&kin, dexwm_sim::ReshapingConfig::default()).map_err(crate::errors::sim_err)?;
     let target = points(target, "target", Some(setup.config().n_object))?;
-    let planner = planner_config(py, preset, None, samples, iterations, optimizer, Some(seed))?;
-    let mut config = plan::ClosedLoopConfig { planner, ..Default::default() };
-    config.max_skills = max_skills.unwrap_or(config.max_skills);
+    let task = dexwm_data::Task::Reshaping;
+    let planner = planner_config(py, preset, task, None, samples, iterations, optimizer, Some(seed))?;
+    let budget = plan::ClosedLoopConfig::preset(preset, task).map_or(4, |c| c.max_skills);
+    let config = plan::ClosedLoopConfig { planner, max_skills: max_skills.unwrap_or(budget), ..Default::default() };
     let model = model.map(|p| p.into_pyobject(py)).transpose()?;
     let net = dynamics_model(model.as_ref().map(|m| m.as_any()), dynamics, dexwm_data::Task::Reshaping)?;
     let report = crate::threads::run_stoppable(py, |stop| -> plan::Result<(plan::ClosedLoopReport, Vec<[f32; 3]>)> {
@@ -101,16 +102,18 @@ fn plan_reshaping(
 
 /// A planner config: a preset, then the entries of `config` (a dict with the
 /// fields of the `[planner]` table of `dexwm plan --config`), then the keyword overrides.
+#[allow(clippy::too_many_arguments)]
 fn planner_config(
     py: Python<'_>,
     preset: &str,
+    task: dexwm_data::Task,
     config: Option<&Bound<'_, PyAny>>,
     samples: Option<usize>,
     iterations: Option<usize>,
     optimizer: Option<&str>,
     seed: Option<u64>,
 ) -> PyResult<plan::PlannerConfig> {
-    let mut planner = plan::PlannerConfig::preset(preset)
+    let mut planner = plan::PlannerConfig::preset_for(preset, task)
         .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {preset:?}; use quick or paper")))?;
     if let Some(c) = config {
         // Entries override the preset: merge them into its JSON form.
@@ -175,7 +178,9 @@ fn dynamics_model(
 /// start) until `reset()`. `scene.execute_skill(update["placements"][0])` carries
 /// out the first skill. Dynamics: the world model (`model`: a path, a
 /// `WorldModel`, or the embedded default) or the simulator itself
-/// (`dynamics="simulator"`, each candidate branches the scene).
+/// (`dynamics="simulator"`, each candidate branches the scene). `preset="quick"`
+/// is the task's quick preset (pushing: 96 samples, pairs of pushes, 5
+/// iterations, execute both), `"paper"` the paper's (both tasks).
 #[pyclass(module = "dexwm_py")]
 pub struct Planner {
     config: plan::PlannerConfig,
@@ -204,7 +209,7 @@ impl Planner {
         seed: Option<u64>,
     ) -> PyResult<Self> {
         let task = task.parse::<dexwm_data::Task>().map_err(PyValueError::new_err)?;
-        let config = planner_config(py, preset, config, samples, iterations, optimizer, seed)?;
+        let config = planner_config(py, preset, task, config, samples, iterations, optimizer, seed)?;
         let model = dynamics_model(model, dynamics, task)?;
         Ok(Self { config, task, push_space: plan::PushSpace::default(), model, warm: None, updates: 0 })
     }

@@ -228,6 +228,10 @@ impl PushingSetup {
         let params = IntegrationParameters {
             dt: c.dt as f32,
             num_solver_iterations: c.solver_iterations,
+            // One Coulomb constraint per contact point. rapier's default (Simplified) adds a
+            // twist constraint that holds the box's face on the table against turning: a
+            // push at a corner then slides the box straight instead of turning it.
+            friction_model: FrictionModel::Coulomb,
             ..IntegrationParameters::default()
         };
         Ok(PushingScene {

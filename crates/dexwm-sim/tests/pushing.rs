@@ -62,6 +62,40 @@ fn a_sweeping_hand_pushes_the_box_and_never_through_the_table() {
     assert!(lowest > -1e-3, "box went {lowest} m into the table");
 }
 
+/// Yaw of a `[x, y, z, qx, qy, qz, qw]` pose of a box standing upright.
+fn yaw_of(pose: &[f32; 7]) -> f32 {
+    2.0 * pose[5].atan2(pose[6])
+}
+
+#[test]
+fn a_push_at_a_corner_turns_the_box_and_one_through_its_centre_does_not() {
+    let s = setup("leap");
+    let hand = s.hand();
+    let (ix, iy) = (hand.q_index("mount_x").unwrap(), hand.q_index("mount_y").unwrap());
+    let mut turns = Vec::new();
+    // Fingers along +x, the fingertips' row (about 12 cm wide) centred on the box or
+    // shifted sideways until it overlaps the box's 10 cm face by about a centimetre.
+    for side in [0.0, 0.1] {
+        let mut q = q_at(hand, -0.2, side, 0.0, 0.0);
+        s.clamp_above_table(&mut q, &mut hand.scratch());
+        let x = hand.particles(&s.hand_particles, &q).unwrap();
+        q[ix] -= x.iter().map(|p| p[0] as f64).fold(f64::NEG_INFINITY, f64::max) + 0.06;
+        let mut scene = s.scene(&q, [0.0, 0.0], 0.0).unwrap();
+        for _ in 0..10 {
+            q[ix] += 0.01;
+            scene.step_to(&q);
+        }
+        let end = scene.box_pose();
+        assert!(end[0] > 0.03, "the box moved only {} m along the push", end[0]);
+        assert!((q[iy] - side).abs() < 1e-12);
+        turns.push(yaw_of(&end));
+    }
+    println!("box yaw after 10 cm pushes: centred {:.4} rad, at the corner {:.4} rad", turns[0], turns[1]);
+    assert!(turns[0].abs() < 0.02, "a centred push turned the box {} rad", turns[0]);
+    // The contact is on the +y side: the box turns clockwise about the pusher.
+    assert!(turns[1] < -0.2, "a push at the corner turned the box only {} rad", turns[1]);
+}
+
 #[test]
 fn a_still_hand_creates_no_momentum() {
     let s = setup("xhand");
