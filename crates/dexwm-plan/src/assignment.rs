@@ -53,49 +53,75 @@ impl pulp::WithSimd for Solve<'_> {
     }
 }
 
-/// Row `i` of the row-major `n × n` matrix.
-#[inline(always)]
-fn row(cost: &[f64], n: usize, i: usize) -> &[f64] {
-    &cost[i * n..(i + 1) * n]
+/// The problem: the row-major `n × n` cost matrix and the column indices
+/// (as vector lanes, for the argmin kernels).
+struct Problem<'a> {
+    cost: &'a [f64],
+    n: usize,
+    cols: Vec<u64>,
+}
+
+impl Problem<'_> {
+    /// Row `i` of the cost matrix.
+    #[inline(always)]
+    fn row(&self, i: usize) -> &[f64] {
+        &self.cost[i * self.n..(i + 1) * self.n]
+    }
+}
+
+/// A partial matching and the dual potentials (`u` of rows, `v` of columns)
+/// that keep every reduced cost c − u − v non-negative and matched pairs tight.
+struct State {
+    u: Vec<f64>,
+    v: Vec<f64>,
+    row_to_col: Vec<usize>,
+    col_to_row: Vec<usize>,
+}
+
+impl State {
+    fn empty(n: usize) -> Self {
+        Self { u: vec![0.0; n], v: vec![0.0; n], row_to_col: vec![NONE; n], col_to_row: vec![NONE; n] }
+    }
+
+    fn matched(&mut self, i: usize, j: usize) {
+        self.row_to_col[i] = j;
+        self.col_to_row[j] = i;
+    }
 }
 
 #[inline(always)]
 fn solve_in<S: Simd>(simd: S, cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assignment> {
-    let mut v = vec![0.0f64; n];
-    let mut u = vec![0.0f64; n];
-    let mut col_to_row = vec![NONE; n];
-    let mut row_to_col = vec![NONE; n];
-    let cols: Vec<u64> = (0..n as u64).collect();
+    let p = Problem { cost, n, cols: (0..n as u64).collect() };
+    let mut st = State::empty(n);
     if let Some(w) = warm.filter(|w| w.row_to_col.len() == n && w.col_potential.len() == n) {
-        seed_from_previous(simd, cost, n, w, &mut u, &mut v, &mut row_to_col, &mut col_to_row);
+        seed_from_previous(simd, &p, w, &mut st);
     } else {
-        column_reduction(cost, n, &mut v, &mut row_to_col, &mut col_to_row);
-        augmenting_row_reduction(simd, cost, n, &cols, &mut u, &mut v, &mut row_to_col, &mut col_to_row);
+        column_reduction(&p, &mut st);
+        augmenting_row_reduction(simd, &p, &mut st);
     }
-    shortest_augmenting_paths(simd, cost, n, &cols, &mut u, &mut v, &mut row_to_col, &mut col_to_row)?;
-    let total = row_to_col.iter().enumerate().map(|(i, &j)| cost[i * n + j]).sum();
-    Ok(Assignment { row_to_col, cost: total, col_potential: v })
+    shortest_augmenting_paths(simd, &p, &mut st)?;
+    let total = st.row_to_col.iter().enumerate().map(|(i, &j)| cost[i * n + j]).sum();
+    Ok(Assignment { row_to_col: st.row_to_col, cost: total, col_potential: st.v })
 }
 
 /// Jonker–Volgenant's column reduction: v_j = min_i c_ij keeps every reduced
 /// cost non-negative, and each column's cheapest row (the first among equals),
 /// if still free, takes it (tight).
 #[inline(always)]
-fn column_reduction(cost: &[f64], n: usize, v: &mut [f64], row_to_col: &mut [usize], col_to_row: &mut [usize]) {
-    let mut cheapest = vec![0u64; n];
-    v.fill(f64::INFINITY);
-    for i in 0..n {
-        for ((vj, rj), &c) in v.iter_mut().zip(cheapest.iter_mut()).zip(row(cost, n, i)) {
+fn column_reduction(p: &Problem<'_>, st: &mut State) {
+    let mut cheapest = vec![0u64; p.n];
+    st.v.fill(f64::INFINITY);
+    for i in 0..p.n {
+        for ((vj, rj), &c) in st.v.iter_mut().zip(cheapest.iter_mut()).zip(p.row(i)) {
             let better = c < *vj;
             *vj = if better { c } else { *vj };
             *rj = if better { i as u64 } else { *rj };
         }
     }
-    for j in (0..n).rev() {
+    for j in (0..p.n).rev() {
         let i = cheapest[j] as usize;
-        if row_to_col[i] == NONE {
-            row_to_col[i] = j;
-            col_to_row[j] = i;
+        if st.row_to_col[i] == NONE {
+            st.matched(i, j);
         }
     }
 }
@@ -107,18 +133,10 @@ fn column_reduction(cost: &[f64], n: usize, v: &mut [f64], row_to_col: &mut [usi
 /// non-negative; afterwards matched rows get u = c − v (tight) and free rows
 /// u = 0, the invariants the shortest-path phase needs. Most rows end matched
 /// here, cheaply.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn augmenting_row_reduction<S: Simd>(
-    simd: S,
-    cost: &[f64],
-    n: usize,
-    cols: &[u64],
-    u: &mut [f64],
-    v: &mut [f64],
-    row_to_col: &mut [usize],
-    col_to_row: &mut [usize],
-) {
+fn augmenting_row_reduction<S: Simd>(simd: S, p: &Problem<'_>, st: &mut State) {
+    let n = p.n;
+    let State { u, v, row_to_col, col_to_row } = st;
     let mut free: Vec<usize> = (0..n).filter(|&i| row_to_col[i] == NONE).collect();
     for _ in 0..2 {
         let mut next_free = Vec::with_capacity(free.len());
@@ -129,7 +147,7 @@ fn augmenting_row_reduction<S: Simd>(
             budget -= 1;
             let i = free[k];
             k += 1;
-            let (u1, mut j1, u2, j2) = two_smallest(simd, row(cost, n, i), v, cols);
+            let (u1, mut j1, u2, j2) = two_smallest(simd, p.row(i), v, &p.cols);
             if j1 == NONE {
                 continue;
             }
@@ -160,54 +178,35 @@ fn augmenting_row_reduction<S: Simd>(
     }
     for i in 0..n {
         let j = row_to_col[i];
-        u[i] = if j == NONE { 0.0 } else { cost[i * n + j] - v[j] };
+        u[i] = if j == NONE { 0.0 } else { p.row(i)[j] - v[j] };
     }
 }
 
 /// Starts from a previous solution: its column potentials, row potentials that keep every
 /// reduced cost non-negative, and every previous pair that is still tight.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn seed_from_previous<S: Simd>(
-    simd: S,
-    cost: &[f64],
-    n: usize,
-    w: &Assignment,
-    u: &mut [f64],
-    v: &mut [f64],
-    row_to_col: &mut [usize],
-    col_to_row: &mut [usize],
-) {
-    v.copy_from_slice(&w.col_potential);
-    for (i, ui) in u.iter_mut().enumerate() {
-        *ui = smallest_reduced(simd, row(cost, n, i), v);
+fn seed_from_previous<S: Simd>(simd: S, p: &Problem<'_>, w: &Assignment, st: &mut State) {
+    st.v.copy_from_slice(&w.col_potential);
+    for i in 0..p.n {
+        st.u[i] = smallest_reduced(simd, p.row(i), &st.v);
     }
     for (i, &j) in w.row_to_col.iter().enumerate() {
-        if j >= n || col_to_row[j] != NONE {
+        if j >= p.n || st.col_to_row[j] != NONE {
             continue;
         }
-        let c = cost[i * n + j];
-        if (c - u[i] - v[j]).abs() <= 1e-12 * (1.0 + c.abs()) {
-            row_to_col[i] = j;
-            col_to_row[j] = i;
+        let c = p.row(i)[j];
+        if (c - st.u[i] - st.v[j]).abs() <= 1e-12 * (1.0 + c.abs()) {
+            st.matched(i, j);
         }
     }
 }
 
 /// Dijkstra on reduced costs from each free row to the nearest free column,
 /// then dual update (the tree's edges become tight) and augmentation.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn shortest_augmenting_paths<S: Simd>(
-    simd: S,
-    cost: &[f64],
-    n: usize,
-    cols: &[u64],
-    u: &mut [f64],
-    v: &mut [f64],
-    row_to_col: &mut [usize],
-    col_to_row: &mut [usize],
-) -> Result<()> {
+fn shortest_augmenting_paths<S: Simd>(simd: S, p: &Problem<'_>, st: &mut State) -> Result<()> {
+    let (n, cols) = (p.n, &p.cols);
+    let State { u, v, row_to_col, col_to_row } = st;
     // `label[j]`: tentative tree distance of an unscanned column; NaN once scanned
     // (NaN neither improves nor wins a comparison). `dist[j]`: final distance of a
     // scanned column. `pred[j]`: the row through which column j was reached.
@@ -221,7 +220,7 @@ fn shortest_augmenting_paths<S: Simd>(
         }
         scanned.clear();
         let u_start = u[start];
-        for ((l, &c), &vj) in label.iter_mut().zip(row(cost, n, start)).zip(v.iter()) {
+        for ((l, &c), &vj) in label.iter_mut().zip(p.row(start)).zip(v.iter()) {
             *l = c - u_start - vj;
         }
         pred.fill(start as u64);
@@ -238,7 +237,7 @@ fn shortest_augmenting_paths<S: Simd>(
                 break j;
             }
             // Extend the tree through row i (matched to column j, reduced cost 0).
-            let through = (row(cost, n, i), min_dist - u[i], i as u64);
+            let through = (p.row(i), min_dist - u[i], i as u64);
             (min_dist, j) = relax_and_argmin(simd, &mut label, &mut pred, Some(through), v, cols);
         };
         // Update the potentials so that the tree's edges become tight.

@@ -5,7 +5,9 @@
 
 use dexwm_data::Task;
 use dexwm_kin::builtin_hand;
-use dexwm_plan::{ClosedLoopConfig, PlannerConfig, PushDynamics, PushSpace, fit_box_pose, push_closed_loop};
+use dexwm_plan::{
+    ClosedLoopConfig, PlannerConfig, PushDynamics, PushLoopReport, PushSpace, fit_box_pose, push_closed_loop,
+};
 use dexwm_sim::{PushPlacement, PushingConfig, PushingSetup, place_push};
 use std::sync::atomic::AtomicBool;
 
@@ -61,27 +63,25 @@ fn a_placed_push_starts_clear_of_the_box_and_moves_it_along_its_direction() {
     assert!(place_push(&s, xy, yaw, &push, 0).is_err());
 }
 
-#[test]
-fn the_planner_with_known_dynamics_pushes_the_box_toward_a_target_pose() {
+/// A closed loop of the Ability Hand toward `target` from the box at rest at
+/// the origin, with the simulator as the planner's model.
+fn push_with_known_dynamics(target: &[[f32; 3]], config: &ClosedLoopConfig) -> PushLoopReport {
     let s = setup("ability");
     let mut scene = s.scene(&raised(&s), [0.0, 0.0], 0.0).unwrap();
-    let target = s.box_particles_at([0.06, 0.02], 0.35);
+    let stop = AtomicBool::new(false);
+    push_closed_loop(&mut scene, PushDynamics::Simulator, &PushSpace::default(), target, config, &stop, &mut |_| {})
+        .unwrap()
+}
+
+#[test]
+fn the_planner_with_known_dynamics_pushes_the_box_toward_a_target_pose() {
+    let target = setup("ability").box_particles_at([0.06, 0.02], 0.35);
     let config = ClosedLoopConfig {
         planner: PlannerConfig { samples: 16, iterations: 3, horizon: 1, execute: 1, seed: 1, ..Default::default() },
         max_skills: 3,
         ..Default::default()
     };
-    let stop = AtomicBool::new(false);
-    let report = push_closed_loop(
-        &mut scene,
-        PushDynamics::Simulator,
-        &PushSpace::default(),
-        &target,
-        &config,
-        &stop,
-        &mut |_| {},
-    )
-    .unwrap();
+    let report = push_with_known_dynamics(&target, &config);
     let first = &report.updates[0].plan;
     println!(
         "push planning: J {:.4} -> {:.4} in {} pushes; first update: best random {:.4}, planned {:.4}; box {:?} -> {:?}",
@@ -103,22 +103,10 @@ fn the_planner_with_known_dynamics_pushes_the_box_toward_a_target_pose() {
 
 #[test]
 fn the_pushing_preset_turns_the_box_in_place_with_known_dynamics() {
-    let s = setup("ability");
-    let mut scene = s.scene(&raised(&s), [0.0, 0.0], 0.0).unwrap();
-    let target = s.box_particles_at([0.0, 0.0], 0.5);
+    let target = setup("ability").box_particles_at([0.0, 0.0], 0.5);
     let config = ClosedLoopConfig::preset("quick", Task::Pushing).unwrap();
     assert_eq!((config.planner.horizon, config.planner.execute), (2, 2), "pairs of pushes");
-    let stop = AtomicBool::new(false);
-    let report = push_closed_loop(
-        &mut scene,
-        PushDynamics::Simulator,
-        &PushSpace::default(),
-        &target,
-        &config,
-        &stop,
-        &mut |_| {},
-    )
-    .unwrap();
+    let report = push_with_known_dynamics(&target, &config);
     let end = report.poses[1];
     println!(
         "turn in place: J {:.4} -> {:.4} in {} pushes; box ends at {:?}",
