@@ -69,8 +69,9 @@ impl pulp::WithSimd for AllPairs<'_> {
             (S::as_simd_f32s(x), S::as_simd_f32s(y), S::as_simd_f32s(z), S::as_simd_f32s(group));
         let lanes = S::F32_LANES;
         // Lane l of a vector within radius sets bit l: the edges of a vector are its set bits.
-        let bit: Vec<u32> = (0..lanes as u32).map(|l| 1 << l).collect();
-        let (bits, _) = S::as_simd_u32s(&bit);
+        // (At most 16 f32 lanes: AVX-512.)
+        let bit: [u32; 16] = core::array::from_fn(|l| 1 << l);
+        let (bits, _) = S::as_simd_u32s(&bit[..lanes.min(16)]);
         let (bits, zero) = (bits[0], simd.splat_u32s(0));
         let mut push = |s: usize, t: usize| {
             if s != t {
