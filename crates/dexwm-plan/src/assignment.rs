@@ -219,12 +219,10 @@ fn shortest_augmenting_paths<S: Simd>(simd: S, p: &Problem<'_>, st: &mut State) 
             continue;
         }
         scanned.clear();
-        let u_start = u[start];
-        for ((l, &c), &vj) in label.iter_mut().zip(p.row(start)).zip(v.iter()) {
-            *l = c - u_start - vj;
-        }
-        pred.fill(start as u64);
-        let (mut min_dist, mut j) = relax_and_argmin(simd, &mut label, &mut pred, None, v, cols);
+        // The tree is the start row alone: every label is its reduced cost (relaxing from ∞).
+        label.fill(f64::INFINITY);
+        let (mut min_dist, mut j) =
+            relax_and_argmin(simd, &mut label, &mut pred, (p.row(start), -u[start], start as u64), v, cols);
         let sink = loop {
             if j == NONE || min_dist.is_infinite() {
                 return Err(PlanError::Input("assignment problem is infeasible".into()));
@@ -238,10 +236,9 @@ fn shortest_augmenting_paths<S: Simd>(simd: S, p: &Problem<'_>, st: &mut State) 
             }
             // Extend the tree through row i (matched to column j, reduced cost 0).
             let through = (p.row(i), min_dist - u[i], i as u64);
-            (min_dist, j) = relax_and_argmin(simd, &mut label, &mut pred, Some(through), v, cols);
+            (min_dist, j) = relax_and_argmin(simd, &mut label, &mut pred, through, v, cols);
         };
-        // Update the potentials so that the tree's edges become tight.
-        let min_dist = dist[sink];
+        // Update the potentials so that the tree's edges become tight (`min_dist` is the sink's).
         for &j in &scanned {
             if j != sink {
                 v[j] += dist[j] - min_dist;
@@ -280,7 +277,7 @@ fn lanes<T: pulp::bytemuck::Pod, V: pulp::bytemuck::Pod>(v: &V) -> &[T] {
     pulp::bytemuck::cast_slice(core::slice::from_ref(v))
 }
 
-/// With `through = Some((row, base, i))`, relaxes the labels through row `i`
+/// With `through = (row, base, i)`, relaxes the labels through row `i`
 /// entered at distance `base`: `label[j] = min(label[j], base + row[j] - v[j])`,
 /// `pred[j] = i` where that improves. Returns the smallest label and its
 /// column (the first among equals; scanned columns are NaN and never win).
@@ -289,25 +286,22 @@ fn relax_and_argmin<S: Simd>(
     simd: S,
     label: &mut [f64],
     pred: &mut [u64],
-    through: Option<(&[f64], f64, u64)>,
+    (row, base, i): (&[f64], f64, u64),
     v: &[f64],
     cols: &[u64],
 ) -> (f64, usize) {
-    let row = through.map_or(v, |t| t.0);
     let (l_head, l_tail) = S::as_mut_simd_f64s(label);
     let (p_head, p_tail) = S::as_mut_simd_u64s(pred);
     let (r_head, r_tail) = S::as_simd_f64s(row);
     let (v_head, v_tail) = S::as_simd_f64s(v);
     let (c_head, c_tail) = S::as_simd_u64s(cols);
     let inf = simd.splat_f64s(f64::INFINITY);
-    let (base, i) = through.map_or((inf, simd.splat_u64s(0)), |t| (simd.splat_f64s(t.1), simd.splat_u64s(t.2)));
+    let (base_s, i_s) = (simd.splat_f64s(base), simd.splat_u64s(i));
     let step = |l: &mut S::f64s, p: &mut S::u64s, r: S::f64s, vj: S::f64s, c: S::u64s, acc: &mut (S::f64s, S::u64s)| {
-        if through.is_some() {
-            let d = simd.sub_f64s(simd.add_f64s(base, r), vj);
-            let better = simd.less_than_f64s(d, *l);
-            *l = simd.select_f64s(better, d, *l);
-            *p = simd.select_u64s(better, i, *p);
-        }
+        let d = simd.sub_f64s(simd.add_f64s(base_s, r), vj);
+        let better = simd.less_than_f64s(d, *l);
+        *l = simd.select_f64s(better, d, *l);
+        *p = simd.select_u64s(better, i_s, *p);
         let wins = simd.less_than_f64s(*l, acc.0);
         acc.0 = simd.select_f64s(wins, *l, acc.0);
         acc.1 = simd.select_u64s(wins, c, acc.1);
@@ -340,12 +334,10 @@ fn relax_and_argmin<S: Simd>(
         }
     }
     for ((((l, p), &r), &vj), &c) in l_tail.iter_mut().zip(p_tail.iter_mut()).zip(r_tail).zip(v_tail).zip(c_tail) {
-        if let Some((_, base, i)) = through {
-            let d = base + r - vj;
-            if d < *l {
-                *l = d;
-                *p = i;
-            }
+        let d = base + r - vj;
+        if d < *l {
+            *l = d;
+            *p = i;
         }
         if before((*l, c), best) {
             best = (*l, c);

@@ -68,11 +68,6 @@ impl PlannerConfig {
         Self { samples: 96, horizon: 2, iterations: 5, execute: 2, ..Self::default() }
     }
 
-    /// A preset of reshaping by name: `quick` or `paper`.
-    pub fn preset(name: &str) -> Option<Self> {
-        Self::preset_for(name, Task::Reshaping)
-    }
-
     /// A preset by name for `task`: `quick` ([`Self::default`] for reshaping,
     /// [`Self::pushing`] for pushing) or `paper` (both tasks).
     pub fn preset_for(name: &str, task: Task) -> Option<Self> {

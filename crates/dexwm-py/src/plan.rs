@@ -70,10 +70,9 @@ fn plan_reshaping(
     let setup =
         dexwm_sim::ReshapingSetup::new(&kin, dexwm_sim::ReshapingConfig::default()).map_err(crate::errors::sim_err)?;
     let target = points(target, "target", Some(setup.config().n_object))?;
-    let task = dexwm_data::Task::Reshaping;
-    let planner = planner_config(py, preset, task, None, samples, iterations, optimizer, Some(seed))?;
-    let budget = plan::ClosedLoopConfig::preset(preset, task).map_or(4, |c| c.max_skills);
-    let config = plan::ClosedLoopConfig { planner, max_skills: max_skills.unwrap_or(budget), ..Default::default() };
+    let base = self::preset(preset, dexwm_data::Task::Reshaping)?;
+    let planner = planner_config(py, base.planner.clone(), None, samples, iterations, optimizer, Some(seed))?;
+    let config = plan::ClosedLoopConfig { planner, max_skills: max_skills.unwrap_or(base.max_skills), ..base };
     let model = model.map(|p| p.into_pyobject(py)).transpose()?;
     let net = dynamics_model(model.as_ref().map(|m| m.as_any()), dynamics, dexwm_data::Task::Reshaping)?;
     let report = crate::threads::run_stoppable(py, |stop| -> plan::Result<(plan::ClosedLoopReport, Vec<[f32; 3]>)> {
@@ -100,21 +99,23 @@ fn plan_reshaping(
     Ok(out)
 }
 
-/// A planner config: a preset, then the entries of `config` (a dict with the
+/// The closed-loop preset `name` of `task` (its planner and its budget of skills).
+fn preset(name: &str, task: dexwm_data::Task) -> PyResult<plan::ClosedLoopConfig> {
+    plan::ClosedLoopConfig::preset(name, task)
+        .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {name:?}; use quick or paper")))
+}
+
+/// A planner config: a preset's planner, then the entries of `config` (a dict with the
 /// fields of the `[planner]` table of `dexwm plan --config`), then the keyword overrides.
-#[allow(clippy::too_many_arguments)]
 fn planner_config(
     py: Python<'_>,
-    preset: &str,
-    task: dexwm_data::Task,
+    mut planner: plan::PlannerConfig,
     config: Option<&Bound<'_, PyAny>>,
     samples: Option<usize>,
     iterations: Option<usize>,
     optimizer: Option<&str>,
     seed: Option<u64>,
 ) -> PyResult<plan::PlannerConfig> {
-    let mut planner = plan::PlannerConfig::preset_for(preset, task)
-        .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {preset:?}; use quick or paper")))?;
     if let Some(c) = config {
         // Entries override the preset: merge them into its JSON form.
         let mut base = serde_json::to_value(&planner).map_err(|e| PyValueError::new_err(e.to_string()))?;
@@ -209,7 +210,8 @@ impl Planner {
         seed: Option<u64>,
     ) -> PyResult<Self> {
         let task = task.parse::<dexwm_data::Task>().map_err(PyValueError::new_err)?;
-        let config = planner_config(py, preset, task, config, samples, iterations, optimizer, seed)?;
+        let base = self::preset(preset, task)?.planner;
+        let config = planner_config(py, base, config, samples, iterations, optimizer, seed)?;
         let model = dynamics_model(model, dynamics, task)?;
         Ok(Self { config, task, push_space: plan::PushSpace::default(), model, warm: None, updates: 0 })
     }

@@ -726,13 +726,11 @@ def control_trial(spec: dict[str, Any], c: dict[str, Any], models: dict[str, str
 
 def control_summary(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
+    # Each (model, hand)'s letters in the order of the trials, then its aggregate.
     groups: list[tuple[str, str, str]] = []
-    for r in results:
-        if (r["model"], r["hand"], r["letter"]) not in groups:
-            groups.append((r["model"], r["hand"], r["letter"]))
-    # Each (model, hand)'s letters, then its aggregate.
-    pairs = list(dict.fromkeys((m, h) for m, h, _ in groups))
-    groups = [g for p in pairs for g in [*(g for g in groups if g[:2] == p), (*p, "all")]]
+    for m, h in dict.fromkeys((r["model"], r["hand"]) for r in results):
+        letters = dict.fromkeys(r["letter"] for r in results if (r["model"], r["hand"]) == (m, h))
+        groups += [(m, h, letter) for letter in letters] + [(m, h, "all")]
     for model, hand, letter in groups:
         g = [r for r in results if r["model"] == model and r["hand"] == hand and (letter == "all" or r["letter"] == letter)]
         row: dict[str, Any] = {"model": model, "hand": hand, "letter": letter, "n": len(g)}
