@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -135,3 +137,10 @@ def test_fps_agrees_with_fpsample() -> None:
     ours = dexwm_py.farthest_point_sampling(pts, 100, start=0)
     theirs = fpsample.fps_sampling(pts, 100, start_idx=0)
     np.testing.assert_array_equal(np.sort(ours), np.sort(theirs))
+
+
+def test_builtin_hand_files_are_what_generate_py_writes() -> None:
+    """The committed URDFs and specs come from generate.py and measured.py, never edited by hand."""
+    script = ROOT / "crates" / "dexwm-kin" / "hands" / "generate.py"
+    done = subprocess.run([sys.executable, str(script), "--check"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -1,11 +1,17 @@
 #!/usr/bin/env python3
 """Writes the built-in hands (hands/<name>/hand.urdf and hand.toml).
 
-Every number below is a published kinematic fact of the hand (joint origins
-and axes in the hand's root frame at the zero pose, limits, segment and palm
-sizes), as gathered in the project's hand-facts notes; the geometry is ours:
-capsules and boxes sized from the published envelopes. No vendor file is
-copied or read.
+Kinematics: every number below is a published kinematic fact of the hand
+(joint origins and axes in the hand's root frame at the zero pose, limits),
+as gathered in the project's hand-facts notes. No vendor file is copied or
+read here.
+
+Geometry is dexwm's own primitives (boxes, capsules, cylinders, spheres). For
+the six robot hands the link shapes come from measured.py: a few primitives
+per link whose surface was fitted to that link's surface on the vendor's
+visual meshes at the zero pose (measure.py, which needs ../shared/hands);
+links it does not list keep the envelope primitives written below, which are
+also where measure.py starts from. The human hand is all envelopes.
 
 Construction: every link frame keeps the root frame's orientation at the zero
 pose and sits at its joint's position, so a joint's <origin> is the offset
@@ -14,14 +20,18 @@ product-of-exponentials form of forward kinematics, a tree with the same
 joint points and axes at the zero pose moves every attached point exactly as
 the original does, for every q.
 
-Run: python3 crates/dexwm-kin/hands/generate.py   (pure Python, no packages)
+Run: python3 crates/dexwm-kin/hands/generate.py [--check]   (pure Python, no packages;
+--check only compares with the committed files)
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from measured import MEASURED
 
 HERE = Path(__file__).resolve().parent
 
@@ -546,14 +556,40 @@ def human() -> HandDef:
     return h
 
 
+def apply_measured(h: HandDef) -> None:
+    """Replaces the shapes of every link measured on the vendor meshes (measured.py)."""
+    for link, shapes in MEASURED.get(h.name, {}).items():
+        assert link == h.root or any(j.link == link for j in h.joints), f"{h.name}: no link {link}"
+        h.shapes[link] = []
+        for s in shapes:
+            if s[0] == "capsule":
+                h.segment(link, s[1], s[2], s[3])
+            elif s[0] == "box":
+                h.shape(link, Shape("box", s[1], s[2], axis=s[3], hint=s[4]))
+            elif s[0] == "cylinder":
+                h.shape(link, Shape("cylinder", s[1], (s[2], s[3]), axis=s[4]))
+            else:
+                h.shape(link, Shape("sphere", s[1], (s[2],)))
+
+
 def main() -> None:
+    check = "--check" in sys.argv[1:]
+    stale = []
     for make in (ability, allegro, xhand, leap, shadow, shadow_noforearm, human):
         hand = make()
+        apply_measured(hand)
         out = HERE / hand.name
-        out.mkdir(exist_ok=True)
-        (out / "hand.urdf").write_text(hand.urdf())
-        (out / "hand.toml").write_text(hand.toml())
-        print(f"wrote {out.relative_to(HERE)}: {sum(j.axis is not None for j in hand.joints)} moving joints")
+        for path, text in ((out / "hand.urdf", hand.urdf()), (out / "hand.toml", hand.toml())):
+            if check:
+                if not path.exists() or path.read_text() != text:
+                    stale.append(str(path.relative_to(HERE)))
+            else:
+                out.mkdir(exist_ok=True)
+                path.write_text(text)
+        if not check:
+            print(f"wrote {out.relative_to(HERE)}: {sum(j.axis is not None for j in hand.joints)} moving joints")
+    if stale:
+        sys.exit("out of date (run generate.py): " + ", ".join(stale))
 
 
 if __name__ == "__main__":

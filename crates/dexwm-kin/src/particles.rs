@@ -129,8 +129,9 @@ impl ParticleSet {
 }
 
 /// The hand's surfaces at the rest pose for a visibility test: a point is on
-/// the outside when a ray from it in one of a set of directions leaves the hand
-/// without meeting a surface.
+/// the outside when rays from it leave the hand without meeting a surface in
+/// enough of a set of directions. One open direction is not enough: inner walls
+/// of a shell seen through a slot or a screw hole would count as outside.
 struct Exterior {
     mesh: Option<parry3d::shape::TriMesh>,
     directions: Vec<parry3d::math::Vector>,
@@ -139,6 +140,10 @@ struct Exterior {
 impl Exterior {
     /// Directions spread over the sphere (a Fibonacci lattice).
     const DIRECTIONS: usize = 48;
+    /// Open directions a point needs: a twelfth of the sphere, less than the
+    /// eighth that the inside corner of a box (three faces meeting) sees, so
+    /// concave corners of the outer surface stay outside.
+    const MIN_OPEN: usize = 4;
     /// Rays start this far along their direction, off the point's own surface (m).
     const OFFSET: f64 = 2e-4;
 
@@ -169,9 +174,13 @@ impl Exterior {
         use parry3d::query::{Ray, RayCast};
         let Some(mesh) = &self.mesh else { return true };
         let origin = parry3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32);
-        self.directions.iter().any(|&d| {
-            let ray = Ray::new(origin + d * Self::OFFSET as f32, d);
-            mesh.cast_local_ray(&ray, f32::MAX, false).is_none()
-        })
+        self.directions
+            .iter()
+            .filter(|&&d| {
+                let ray = Ray::new(origin + d * Self::OFFSET as f32, d);
+                mesh.cast_local_ray(&ray, f32::MAX, false).is_none()
+            })
+            .count()
+            >= Self::MIN_OPEN
     }
 }

@@ -397,3 +397,43 @@ fn particles_on_meshes_are_where_the_outside_sees_them() {
     assert!(points.iter().all(on_shell), "{:?}", points.iter().find(|p| !on_shell(p)));
     assert!(set.links().iter().all(|&l| l == 0), "no particle on the enclosed motor");
 }
+
+#[test]
+fn what_is_seen_only_through_a_slot_is_inside() {
+    // The same shell with a 6 mm slot across its top face: the motor glimpses the outside
+    // through it in a direction or two, not enough to be surface an object could touch.
+    let (h, g) = (0.05, 0.003);
+    let mut obj = String::new();
+    let mut quad = |c: [[f64; 3]; 4]| {
+        for v in c {
+            obj += &format!("v {} {} {}\n", v[0], v[1], v[2]);
+        }
+        obj += "f -4 -3 -2\nf -4 -2 -1\n";
+    };
+    for s in [-h, h] {
+        quad([[-h, -h, s], [h, -h, s], [h, h, s], [-h, h, s]].map(|[a, b, c]| [c, a, b])); // x = ±h
+        quad([[-h, s, -h], [h, s, -h], [h, s, h], [-h, s, h]]); // y = ±h
+    }
+    quad([[-h, -h, -h], [h, -h, -h], [h, h, -h], [-h, h, -h]]); // bottom
+    quad([[-h, -h, h], [-g, -h, h], [-g, h, h], [-h, h, h]]); // top, either side of the slot
+    quad([[g, -h, h], [h, -h, h], [h, h, h], [g, h, h]]);
+    let cube = (0..8)
+        .map(|i| {
+            let c = |b: usize| if i & b != 0 { 0.01 } else { -0.01 };
+            format!("v {} {} {}\n", c(1), c(2), c(4))
+        })
+        .collect::<String>()
+        + "f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n";
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("shell.obj"), obj).unwrap();
+    std::fs::write(dir.path().join("motor.obj"), cube).unwrap();
+    let urdf = r#"<robot name="slotted"><link name="base">
+        <collision><geometry><mesh filename="shell.obj"/></geometry></collision></link>
+      <link name="motor"><collision><geometry><mesh filename="motor.obj"/></geometry></collision></link>
+      <joint name="j" type="fixed"><parent link="base"/><child link="motor"/></joint></robot>"#;
+    std::fs::write(dir.path().join("slotted.urdf"), urdf).unwrap();
+    let hand = Hand::from_files(dir.path().join("slotted.urdf"), None, &MeshResolver::default()).unwrap();
+    let set = ParticleSet::sample(&hand, 500).unwrap();
+    let on_motor = set.links().iter().filter(|&&l| l == 1).count();
+    assert_eq!(on_motor, 0, "{on_motor} of 500 particles on the motor");
+}

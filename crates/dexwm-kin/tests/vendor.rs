@@ -178,7 +178,7 @@ fn builtin_hands_match_vendor_kinematics_and_shape() {
         // Shape at the zero pose: each hand's 2000 particles against the other's dense
         // surface (12000 samples), Chamfer as the authors define it (sum of both mean distances).
         // The vendor side uses the visual meshes.
-        let cloud = |h: &Hand, n: usize| -> Vec<[f32; 3]> {
+        let cloud = |h: &Hand, n: usize| -> (Vec<[f32; 3]>, Vec<String>) {
             let mut spec = h.spec().clone();
             spec.particles.surface_samples = 3 * n;
             let h = &Hand::new(h.model().clone(), String::new(), spec, "dense".into()).unwrap();
@@ -189,14 +189,17 @@ fn builtin_hands_match_vendor_kinematics_and_shape() {
             let p = poses(h.model(), &rest);
             let mut out = vec![[0.0; 3]; set.len()];
             set.place(&p, &mut out);
-            out
+            let names = set.links().iter().map(|&l| h.model().links()[l].name.clone()).collect();
+            (out, names)
         };
         let (co, ct) = (cloud(&ours, 2000), cloud(&theirs, 2000));
         let (do_, dt) = (cloud(&ours, 12000), cloud(&theirs, 12000));
-        let (ab, ba) = (one_way(&co, &dt), one_way(&ct, &do_));
+        let (ab, ba) = (one_way(&co.0, &dt.0), one_way(&ct.0, &do_.0));
+        // For diagnosis: every cloud as `x y z link` lines.
         if let Ok(dir) = std::env::var("DEXWM_DUMP_DIR") {
-            for (tag, c) in [("ours", &co), ("vendor", &ct)] {
-                let text: String = c.iter().map(|p| format!("{} {} {}\n", p[0], p[1], p[2])).collect();
+            for (tag, (c, names)) in [("ours", &co), ("vendor", &ct), ("ours_dense", &do_), ("vendor_dense", &dt)] {
+                let text: String =
+                    c.iter().zip(names).map(|(p, l)| format!("{} {} {} {l}\n", p[0], p[1], p[2])).collect();
                 std::fs::write(format!("{dir}/{}_{tag}.xyz", pair.builtin), text).unwrap();
             }
         }
@@ -209,8 +212,7 @@ fn builtin_hands_match_vendor_kinematics_and_shape() {
             ba * 1e3
         );
         worst_all = worst_all.max(worst);
-        // The primitive geometry is a regression guard here; the 5 mm goal is not met yet (see the README).
-        assert!((ab + ba) < 10e-3, "{}: zero-pose Chamfer {:.2} mm", pair.builtin, (ab + ba) * 1e3);
+        assert!((ab + ba) < 5e-3, "{}: zero-pose Chamfer {:.2} mm", pair.builtin, (ab + ba) * 1e3);
     }
     assert!(worst_all < 5e-3, "worst fingertip error {:.3} mm", worst_all * 1e3);
 }

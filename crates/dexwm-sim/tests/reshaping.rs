@@ -231,7 +231,9 @@ fn pseudo_real_episodes_are_perceived_clay_without_correspondence() {
     assert!(e.hand[0].iter().all(on_vertex));
     assert!(!sim.hand[0].iter().all(on_vertex));
     // Observed states: every perceived point lies on the clay's surface (within the
-    // rendering radius plus noise of a clay particle) and none on the hand.
+    // rendering radius plus four standard deviations of depth noise of a clay particle;
+    // the cameras are 0.35 m away) and none on the hand.
+    let tolerance = (pr.surface_radius + 4.0 * (pr.noise_floor + pr.noise_per_metre * 0.35)) as f32;
     let mut scene = setup.scene(&sim.q[0].iter().map(|&v| v as f64).collect::<Vec<_>>()).unwrap();
     scene.settle(1).unwrap();
     let dense = ParticleSet::sample(&hand, pr.hand_points).unwrap();
@@ -245,10 +247,10 @@ fn pseudo_real_episodes_are_perceived_clay_without_correspondence() {
         let nearest_hand = seen.iter().flat_map(|p| hand_pts.iter().map(move |h| d(p, h))).fold(f32::MAX, f32::min);
         let far: Vec<_> = seen
             .iter()
-            .filter(|p| clay.iter().map(|c| d(p, c)).fold(f32::MAX, f32::min) > 0.006)
+            .filter(|p| clay.iter().map(|c| d(p, c)).fold(f32::MAX, f32::min) > tolerance)
             .map(|p| hand_pts.iter().map(|h| d(p, h)).fold(f32::MAX, f32::min))
             .collect();
-        assert!(worst_clay < 0.006, "a perceived point {worst_clay} m from the clay: {far:?}");
+        assert!(worst_clay < tolerance, "a perceived point {worst_clay} m from the clay: {far:?}");
         assert!(
             nearest_hand >= pr.perception.exclude_radius as f32,
             "a perceived point {nearest_hand} m from the hand"
