@@ -180,7 +180,8 @@ impl Exterior {
                 let ray = Ray::new(origin + d * Self::OFFSET as f32, d);
                 mesh.cast_local_ray(&ray, f32::MAX, false).is_none()
             })
+            .take(Self::MIN_OPEN)
             .count()
-            >= Self::MIN_OPEN
+            == Self::MIN_OPEN
     }
 }
