@@ -9,10 +9,11 @@ that moves them (both files share joint names). The vendor files stay in
 ../shared/hands: only the fitted primitives' numbers enter the project.
 
 Per link it tries the current shapes and k = 1, 2, 3 boxes started from
-k-means clusters of the vendor link's points (palms: k = 3, 4, 5), refines
-each with Powell's method on the symmetric Chamfer distance between the
-primitives' surface samples and the vendor link's points, and keeps the best,
-each extra primitive costing PENALTY.
+k-means clusters of the vendor link's points (palms: k = 3, 4, 5 and the
+hand-made PALM_STARTS), refines each with Powell's method on the symmetric
+Chamfer distance between the primitives' surface samples and the vendor
+link's points, and keeps the best, each extra primitive costing PENALTY; a
+link keeps its recorded fit unless the new one is closer.
 
 Steps (maintainers only; needs ../shared/hands, numpy and scipy):
     DEXWM_DUMP_DIR=/tmp/hands cargo test --release -p dexwm-kin --test vendor builtin
