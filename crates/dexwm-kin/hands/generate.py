@@ -102,6 +102,17 @@ class Shape:
     hint: Vec = (1.0, 0.0, 0.0)  # box x direction
 
 
+def urdf_pieces(s: Shape) -> list[Shape]:
+    """A shape as standard URDF geometry: a capsule is a cylinder with a sphere at each end
+    (<capsule> is an extension that urdfdom, pinocchio and ROS tools reject)."""
+    if s.kind != "capsule":
+        return [s]
+    radius, length = s.size
+    half = scale(unit(s.axis), length / 2)
+    return [Shape("cylinder", s.centre, s.size, axis=s.axis), Shape("sphere", sub(s.centre, half), (radius,)),
+            Shape("sphere", add(s.centre, half), (radius,))]
+
+
 @dataclass
 class J:
     name: str
@@ -154,11 +165,7 @@ class HandDef:
             assert width is not None
             self.shape(link, Shape("box", centre, (width[0], width[1], length), axis=d, hint=hint))
         else:
-            # A capsule as standard URDF: a cylinder with a sphere at each end (<capsule> is an
-            # extension that urdfdom, pinocchio and ROS tools reject).
-            self.shape(link, Shape("cylinder", centre, (radius, length), axis=d))
-            self.shape(link, Shape("sphere", a, (radius,)))
-            self.shape(link, Shape("sphere", b, (radius,)))
+            self.shape(link, Shape("capsule", centre, (radius, length), axis=d))
 
     def chain(self, links: list[str], tip: Vec, radii: list[float], kind: str = "capsule", widths: list[tuple[float, float]] | None = None, hint: Vec = (1.0, 0.0, 0.0)) -> None:
         """Segments joint-to-joint along a finger, the last one to the tip point."""
@@ -175,10 +182,10 @@ class HandDef:
         for link in links:
             out.append(f'  <link name="{link}">')
             origin = self.pos_of(link)
-            for s in self.shapes.get(link, []):
+            for s in (p for shape in self.shapes.get(link, []) for p in urdf_pieces(shape)):
                 centre = sub(s.centre, origin)
                 rpy: Vec = (0.0, 0.0, 0.0)
-                if s.kind in ("box", "capsule", "cylinder"):
+                if s.kind in ("box", "cylinder"):
                     rpy = rpy_from_matrix(frame_along(s.axis, s.hint))
                 if s.kind == "box":
                     geom = f'<box size="{fmt(list(s.size))}"/>'
@@ -566,16 +573,18 @@ def apply_measured(h: HandDef) -> None:
                 h.segment(link, s[1], s[2], s[3])
             elif s[0] == "box":
                 h.shape(link, Shape("box", s[1], s[2], axis=s[3], hint=s[4]))
-            elif s[0] == "cylinder":
-                h.shape(link, Shape("cylinder", s[1], (s[2], s[3]), axis=s[4]))
             else:
-                h.shape(link, Shape("sphere", s[1], (s[2],)))
+                assert s[0] == "cylinder", f"{h.name} {link}: unknown shape {s[0]!r}"
+                h.shape(link, Shape("cylinder", s[1], (s[2], s[3]), axis=s[4]))
+
+
+HANDS = (ability, allegro, xhand, leap, shadow, shadow_noforearm, human)
 
 
 def main() -> None:
     check = "--check" in sys.argv[1:]
     stale = []
-    for make in (ability, allegro, xhand, leap, shadow, shadow_noforearm, human):
+    for make in HANDS:
         hand = make()
         apply_measured(hand)
         out = HERE / hand.name

@@ -36,6 +36,8 @@ from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+import generate
+
 HERE = Path(__file__).resolve().parent
 SHARED = HERE.parents[2] / "../shared/hands"
 VENDOR = {
@@ -46,9 +48,6 @@ VENDOR = {
     "shadow": "shadow_hand/shadow_hand_right.urdf",
     "shadow-noforearm": "shadow_hand_no_forearm/shadow_hand_right_no_forearm.urdf",
 }
-# The vendor test's zero pose is clamped into the limits: Allegro's thumb sits at
-# joint_12.0 = 0.263 rad there; its shapes are turned back to q = 0 (axis, point, angle).
-CLAMPED = {"allegro": ("thumb_", (0.0, -0.087, -0.996), (-0.0182, 0.0193, -0.0460), 0.263)}
 # Hand-made starting shapes for the palms (centre, box size or cylinder (radius,
 # length), rotation vector), tried
 # beside the current shapes and the k-means boxes: the rigid bodies at the root have
@@ -112,6 +111,7 @@ def frame_along(d: np.ndarray) -> np.ndarray:
 
 
 def inside(s: tuple, p: np.ndarray, margin: float = 5e-4) -> np.ndarray:
+    """Whether points lie inside a solid by more than `margin` (dexwm-kin's INTERIOR_MARGIN)."""
     if s[0] == "box":
         return np.all(np.abs((p - s[1]) @ s[3]) < s[2] - margin, axis=1)
     if s[0] == "cyl":
@@ -165,66 +165,78 @@ def load_cloud(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.array([[float(v) for v in r[:3]] for r in rows]), np.array([r[3] for r in rows])
 
 
-def urdf_tree(path: Path) -> tuple[ET.Element, dict[str, tuple[str, str, str, np.ndarray]]]:
+def vendor_moving_joints(path: Path) -> dict[str, str | None]:
+    """Each vendor link's nearest non-fixed joint toward the root (None: rigid with the root)."""
     root = ET.parse(path).getroot()
-    up = {}
-    for j in root.findall("joint"):
-        o = j.find("origin")
-        xyz = np.array([float(v) for v in o.get("xyz", "0 0 0").split()]) if o is not None else np.zeros(3)
-        up[j.find("child").get("link")] = (j.find("parent").get("link"), j.get("name"), j.get("type"), xyz)
-    return root, up
+    up = {j.find("child").get("link"): (j.find("parent").get("link"), j.get("name"), j.get("type"))
+          for j in root.findall("joint")}
+
+    def moving(link: str) -> str | None:
+        while link in up:
+            parent, name, kind = up[link]
+            if kind != "fixed":
+                return name
+            link = parent
+        return None
+
+    return {link.get("name"): moving(link.get("name")) for link in root.findall("link")}
 
 
-def moving_joint(up: dict, link: str) -> str | None:
-    """The nearest non-fixed joint between `link` and the root (None for the root's rigid body)."""
-    while link in up:
-        parent, name, kind, _ = up[link]
-        if kind != "fixed":
-            return name
-        link = parent
+def builtin(name: str) -> generate.HandDef:
+    """A built-in hand as generate.py makes it, measured shapes included."""
+    h = next(h for h in (make() for make in generate.HANDS) if h.name == name)
+    generate.apply_measured(h)
+    return h
+
+
+def moving_joint(h: generate.HandDef, link: str) -> str | None:
+    """The nearest non-fixed joint between `link` and the root of a built-in hand."""
+    by_link = {j.link: j for j in h.joints}
+    while link in by_link:
+        if by_link[link].axis is not None:
+            return by_link[link].name
+        link = by_link[link].parent
     return None
 
 
-def current_shapes(root: ET.Element, up: dict, link: str) -> tuple[list[str], np.ndarray]:
-    """A built-in link's shapes (root frame, zero pose) as fit parameters; cylinder + end spheres = capsule."""
-    origin, l = np.zeros(3), link
-    while l in up:
-        origin += up[l][3]
-        l = up[l][0]
-    el = next(e for e in root.findall("link") if e.get("name") == link)
-    raw = []
-    for c in el.findall("collision"):
-        o, g = c.find("origin"), c.find("geometry")[0]
-        centre = origin + np.array([float(v) for v in o.get("xyz").split()])
-        rot = Rotation.from_euler("xyz", [float(v) for v in o.get("rpy").split()])
-        raw.append((g.tag, centre, rot, g.attrib))
-    kinds, x, used = [], [], set()
-    for i, (tag, c, rot, a) in enumerate(raw):
-        if tag != "cylinder":
-            continue
-        r, half = float(a["radius"]), float(a["length"]) / 2
-        axis = rot.as_matrix()[:, 2]
-        ends = [k for k, (t, ck, _, ak) in enumerate(raw) if t == "sphere" and abs(float(ak["radius"]) - r) < 1e-9
-                and min(np.linalg.norm(ck - c - axis * half), np.linalg.norm(ck - c + axis * half)) < 1e-6]
-        if len(ends) == 2:
-            kinds.append("capsule")
-            x += [*(c - axis * half), *(c + axis * half), math.log(r)]
-            used |= {i, *ends}
-    for i, (tag, c, rot, a) in enumerate(raw):
-        if i in used:
-            continue
-        if tag == "box":
-            half = np.array([float(v) for v in a["size"].split()]) / 2
+def current_shapes(h: generate.HandDef, link: str) -> tuple[list[str], np.ndarray]:
+    """A built-in link's shapes (root frame, zero pose) as fit parameters."""
+    kinds, x = [], []
+    for s in h.shapes.get(link, []):
+        c = np.array(s.centre)
+        if s.kind == "box":
+            rot = Rotation.from_matrix(np.array(generate.frame_along(s.axis, s.hint)))
             kinds.append("box")
-            x += [*c, *np.log(np.maximum(half - MIN_HALF, 1e-4)), *rot.as_rotvec()]
-        elif tag == "cylinder":
+            x += [*c, *np.log(np.maximum(np.array(s.size) / 2 - MIN_HALF, 1e-4)), *rot.as_rotvec()]
+        elif s.kind == "cylinder":
+            rot = Rotation.from_matrix(np.array(generate.frame_along(s.axis, s.hint)))
             kinds.append("cylinder")
-            x += [*c, math.log(float(a["radius"])), math.log(float(a["length"]) / 2), *rot.as_rotvec()]
-        elif tag == "sphere":  # a sphere alone: a capsule of (almost) no length
-            r = float(a["radius"])
+            x += [*c, math.log(s.size[0]), math.log(s.size[1] / 2), *rot.as_rotvec()]
+        else:  # a capsule; a sphere is one of (almost) no length
+            radius, length = (s.size[0], 2e-4) if s.kind == "sphere" else s.size
+            half = np.array(generate.unit(s.axis)) * length / 2
             kinds.append("capsule")
-            x += [*(c - [0, 0, 1e-4]), *(c + [0, 0, 1e-4]), math.log(r)]
+            x += [*(c - half), *(c + half), math.log(radius)]
     return kinds, np.array(x, float)
+
+
+def rest_motion(h: generate.HandDef, link: str) -> tuple[np.ndarray, np.ndarray]:
+    """The rigid motion (R, t) of `link` from q = 0 to the vendor test's zero pose, which clamps
+    zero into each joint's limits (Allegro's thumb base sits at 0.263 rad): the product of
+    exponentials of the clamped joints on its path from the root."""
+    by_link = {j.link: j for j in h.joints}
+    path = []
+    while link in by_link:
+        path.append(by_link[link])
+        link = by_link[link].parent
+    rot, t = np.eye(3), np.zeros(3)
+    for j in reversed(path):  # root first: x = T1 T2 ... x0
+        angle = min(max(0.0, j.lower), j.upper) if j.axis is not None and j.mimic is None else 0.0
+        if angle:
+            r = Rotation.from_rotvec(angle * np.array(generate.unit(j.axis))).as_matrix()
+            p = np.array(j.pos)
+            rot, t = rot @ r, rot @ (p - r @ p) + t
+    return rot, t
 
 
 def cluster_boxes(points: np.ndarray, k: int) -> tuple[list[str], np.ndarray]:
@@ -270,34 +282,26 @@ def fit_link(target: np.ndarray, candidates: list[tuple[str, list[str], np.ndarr
     return best[1], best[2], best[3], best[4], best[5]
 
 
-def clamped_turn(hand: str, link: str, sign: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation and pivot from q = 0 to the test's clamped zero pose (sign +1) or back (-1)."""
-    if hand in CLAMPED and link.startswith(CLAMPED[hand][0]):
-        _, axis, point, angle = CLAMPED[hand]
-        return Rotation.from_rotvec(sign * angle * np.array(axis) / np.linalg.norm(axis)).as_matrix(), np.array(point)
-    return np.eye(3), np.zeros(3)
-
-
-def to_clamped(hand: str, link: str, kinds: list[str], x: np.ndarray) -> np.ndarray:
-    """Fit parameters of shapes at q = 0 moved to the clamped zero pose."""
-    turn, point = clamped_turn(hand, link, 1.0)
-    move = lambda p: turn @ (p - point) + point  # noqa: E731
+def to_clamped(h: generate.HandDef, link: str, kinds: list[str], x: np.ndarray) -> np.ndarray:
+    """Fit parameters of shapes at q = 0 moved to the test's zero pose."""
+    turn, t = rest_motion(h, link)
     x, i = x.copy(), 0
     for kind in kinds:
         if kind == "capsule":
-            x[i : i + 3], x[i + 3 : i + 6] = move(x[i : i + 3]), move(x[i + 3 : i + 6])
+            x[i : i + 3], x[i + 3 : i + 6] = turn @ x[i : i + 3] + t, turn @ x[i + 3 : i + 6] + t
         else:
             k = 6 if kind == "box" else 5
-            x[i : i + 3] = move(x[i : i + 3])
+            x[i : i + 3] = turn @ x[i : i + 3] + t
             x[i + k : i + k + 3] = Rotation.from_matrix(turn @ Rotation.from_rotvec(x[i + k : i + k + 3]).as_matrix()).as_rotvec()
         i += SIZES[kind]
     return x
 
 
-def entries(hand: str, kinds: list[str], x: np.ndarray, link: str) -> list[tuple]:
-    """measured.py entries, turned back to q = 0 where the test's zero pose was clamped."""
-    turn, point = clamped_turn(hand, link, -1.0)
-    move = lambda p: turn @ (np.asarray(p) - point) + point  # noqa: E731
+def entries(h: generate.HandDef, kinds: list[str], x: np.ndarray, link: str) -> list[tuple]:
+    """measured.py entries, moved back from the test's zero pose to q = 0."""
+    forward, t = rest_motion(h, link)
+    turn = forward.T
+    move = lambda p: turn @ (np.asarray(p) - t)  # noqa: E731
     r4 = lambda v: tuple(round(float(c), 4) + 0.0 for c in v)  # noqa: E731
     out, i = [], 0
     for kind in kinds:
@@ -349,13 +353,12 @@ def previous_scores() -> dict:
 def measure_hand(job: tuple[str, Path, list[str] | None, dict]) -> tuple[str, dict, dict]:
     """Fits every link of one hand; returns its entries and scores (better than recorded ones only)."""
     hand, dumps, links, root_only, recorded = job
-    ours_root, ours_up = urdf_tree(HERE / hand / "hand.urdf")
-    _, vendor_up = urdf_tree(SHARED / VENDOR[hand])
+    h = builtin(hand)
+    vendor_joint = vendor_moving_joints(SHARED / VENDOR[hand])
     vendor, vendor_link = load_cloud(dumps / f"{hand}_vendor_dense.xyz")
-    ours = {e.get("name"): moving_joint(ours_up, e.get("name")) for e in ours_root.findall("link")
-            if e.find("collision") is not None}
+    ours = {link: moving_joint(h, link) for link in h.shapes}
     by_joint = {j: l for l, j in ours.items()}
-    owner = np.array([by_joint.get(moving_joint(vendor_up, v)) for v in vendor_link])
+    owner = np.array([by_joint.get(vendor_joint.get(v)) for v in vendor_link])
     found, scores = {}, {}
     for link in links or [l for l in ours if ours[l] is None or not root_only]:
         target = vendor[owner == link]
@@ -363,8 +366,8 @@ def measure_hand(job: tuple[str, Path, list[str] | None, dict]) -> tuple[str, di
             print(f"{hand} {link}: {len(target)} vendor points, kept as is", flush=True)
             continue
         print(f"{hand} {link}: {len(target)} vendor points", flush=True)
-        kinds, x = current_shapes(ours_root, ours_up, link)
-        candidates = [("current", kinds, to_clamped(hand, link, kinds, x))]
+        kinds, x = current_shapes(h, link)
+        candidates = [("current", kinds, to_clamped(h, link, kinds, x))]
         ks = (3, 4, 5) if ours[link] is None else (1, 2, 3)
         if ours[link] is None and hand in PALM_STARTS:
             start = [("cylinder", [*c, math.log(sz[0]), math.log(sz[1] / 2), *rv]) if len(sz) == 2
@@ -377,7 +380,7 @@ def measure_hand(job: tuple[str, Path, list[str] | None, dict]) -> tuple[str, di
             print(f"{hand} {link}: kept the recorded fit ({recorded[link] * 1e3:.2f} mm)", flush=True)
             continue
         print(f"{hand} {link}: {tag}, {start * 1e3:.2f} -> {score * 1e3:.2f} mm", flush=True)
-        found[link], scores[link] = entries(hand, kinds, x, link), score
+        found[link], scores[link] = entries(h, kinds, x, link), score
     return hand, found, scores
 
 

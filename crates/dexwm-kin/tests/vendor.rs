@@ -195,7 +195,7 @@ fn builtin_hands_match_vendor_kinematics_and_shape() {
         let (co, ct) = (cloud(&ours, 2000), cloud(&theirs, 2000));
         let (do_, dt) = (cloud(&ours, 12000), cloud(&theirs, 12000));
         let (ab, ba) = (one_way(&co.0, &dt.0), one_way(&ct.0, &do_.0));
-        // For diagnosis: every cloud as `x y z link` lines.
+        // For diagnosis and for hands/measure.py: every cloud as `x y z link` lines.
         if let Ok(dir) = std::env::var("DEXWM_DUMP_DIR") {
             for (tag, (c, names)) in [("ours", &co), ("vendor", &ct), ("ours_dense", &do_), ("vendor_dense", &dt)] {
                 let text: String =
