@@ -638,10 +638,13 @@ saw in real data, with two world models trained by the same recipe: one on the
 pseudo-real human data alone, one co-trained on it and simulated robot data
 (all six robot hands, `sim_ratio` times the real amount). Every trial plans
 with the model and carries the skills out in the MPM simulator (the plant),
-as `dexwm plan` does. Metrics per (model, hand, letter): final CD, EMD and
-success (CD + EMD < 0.0125, the paper's threshold), mean over trials, then
-aggregated per model and hand (the layout of the paper's Table I). Results:
-results.csv, summary.csv, control.png, report.md."""
+as `dexwm plan` does. As a reference the same planner also predicts with the
+simulator itself (known dynamics; `simulator_hands`, `simulator_trials`): what
+the skill space and the planner's budget can reach at best, so a failure can be
+told apart as the model's or the planner's. Metrics per (model, hand, letter):
+final CD, EMD and success (CD + EMD < 0.0125, the paper's threshold), mean
+over trials, then aggregated per model and hand (the layout of the paper's
+Table I). Results: results.csv, summary.csv, control.png, report.md."""
 
 
 @dataclass
@@ -671,14 +674,20 @@ class ControlConfig:
     max_skills: int = 4
     samples: int | None = None
     iterations: int | None = None
+    # The known-dynamics reference: hands planned with the simulator as the model, and trials per letter.
+    # A simulated skill costs about 2.4 s on one core (one of the default learned model: 40 ms).
+    simulator_hands: list[str] = field(default_factory=lambda: ["ability"])
+    simulator_trials: int = 1
 
     @staticmethod
     def preset_named(name: str) -> "ControlConfig":
         if name == "small":
             return ControlConfig()
         if name == "paper":
+            # The paper planner tries 5,000 candidates of 4 skills per update: 13 core-hours with the simulator.
             return ControlConfig(trials=5, real_episodes=200, steps=None, epochs=60, hidden=150, batch=16, lr=1e-4,
-                                 length_scale=1.0, max_windows=None, threads=2, preset="paper", max_skills=6)
+                                 length_scale=1.0, max_windows=None, threads=2, preset="paper", max_skills=6,
+                                 simulator_hands=[])
         raise ValueError(f"preset: unknown {name!r}; use small or paper")
 
     def updated(self, table: dict[str, Any]) -> "ControlConfig":
@@ -694,6 +703,7 @@ class ControlConfig:
 
 
 CONTROL_MODELS = {"human_only": 0.0, "cotrained": None}  # None: the config's sim_ratio
+SIMULATOR = "simulator"  # the known-dynamics reference's model column
 
 
 def control_model_specs(c: ControlConfig) -> list[dict[str, Any]]:
@@ -711,9 +721,11 @@ def control_trial(spec: dict[str, Any], c: dict[str, Any], models: dict[str, str
     started = time.time()
     dexwm_py.set_num_threads(cfg.threads)
     target = dexwm_py.letter_target(spec["letter"])
-    summary = dexwm_py.plan_reshaping(target, hand=spec["hand"], model=models[spec["model"]], preset=cfg.preset,
-                                      max_skills=cfg.max_skills, samples=cfg.samples, iterations=cfg.iterations,
-                                      seed=spec["trial"])
+    known = spec["model"] == SIMULATOR
+    summary = dexwm_py.plan_reshaping(target, hand=spec["hand"], model=None if known else models[spec["model"]],
+                                      preset=cfg.preset, max_skills=cfg.max_skills, samples=cfg.samples,
+                                      iterations=cfg.iterations, seed=spec["trial"],
+                                      dynamics=SIMULATOR if known else "model")
     result = {"id": spec["id"], "model": spec["model"], "hand": spec["hand"], "letter": spec["letter"],
               "trial": spec["trial"], "start_cd": summary["start"]["cd"], "start_emd": summary["start"]["emd"],
               "cd": summary["end"]["cd"], "emd": summary["end"]["emd"], "cd_emd": summary["end"]["total"],
@@ -744,6 +756,10 @@ def control_summary(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
+def control_label(model: str) -> str:
+    return "simulator (known dynamics)" if model == SIMULATOR else model.replace("_", " ")
+
+
 def control_plot(path: Path, summary: list[dict[str, Any]], results: list[dict[str, Any]]) -> None:
     """Mean final CD + EMD per (hand, letter) and model as bars, each trial as a dot, the
     start and the success threshold as lines; log axis (the failures span a decade)."""
@@ -760,7 +776,7 @@ def control_plot(path: Path, summary: list[dict[str, Any]], results: list[dict[s
     for i, m in enumerate(models):
         x = np.arange(len(cells)) + (i - (len(models) - 1) / 2) * width
         ys = [next((r for r in rows if r["model"] == m and (r["hand"], r["letter"]) == cell), None) for cell in cells]
-        ax.bar(x, [y["cd_emd_mean"] if y else np.nan for y in ys], width=width, label=m.replace("_", " "))
+        ax.bar(x, [y["cd_emd_mean"] if y else np.nan for y in ys], width=width, label=control_label(m))
         for xi, cell in zip(x, cells):
             trials = [t["cd_emd"] for t in results if t["model"] == m and (t["hand"], t["letter"]) == cell]
             ax.scatter([xi] * len(trials), trials, s=12, color="black", alpha=0.6, zorder=3)
@@ -779,20 +795,24 @@ def control_plot(path: Path, summary: list[dict[str, Any]], results: list[dict[s
 def control_report(path: Path, c: ControlConfig, summary: list[dict[str, Any]], models: list[dict[str, Any]],
                    argv: list[str], results: list[dict[str, Any]]) -> None:
     minutes = sum(float(r["seconds"]) for r in results + models) / 60
+    reference = (f" Reference: the same planner predicting with the simulator itself (known dynamics) on "
+                 f"{', '.join(c.simulator_hands)}, {c.simulator_trials} trial(s) per letter: what the skills and the "
+                 f"planner's budget reach at best." if c.simulator_hands else "")
     lines = ["# Model-based control (Q3)", "",
              f"`python -m dexwm_py.studies {' '.join(argv)}`: {len(models)} models, {len(results)} closed-loop trials, "
              f"{minutes:.0f} worker-minutes.", "",
              f"Models: DPI-Net width {c.hidden}, {c.epochs} epochs of at most {c.max_windows} windows, on "
              f"{c.real_episodes} pseudo-real episodes of the {c.real_hand} hand (human only) or those plus "
              f"{c.sim_ratio:g}x as many simulated episodes of {', '.join(c.sim_hands)} (co-trained). "
-             f"Planner: preset {c.preset}, at most {c.max_skills} skills per trial; {c.trials} trial(s) per letter.", "",
+             f"Planner: preset {c.preset}, at most {c.max_skills} skills per trial; {c.trials} trial(s) per letter."
+             + reference, "",
              "Held-out one-step CD + EMD of the models on pseudo-real episodes: " + ", ".join(
                  f"{m['kind'].replace('_', ' ')} {m['cd_emd_1']:.4f}" for m in models) + ".", "",
              "![control](control.png)", "",
              "| model | hand | letter | trials | start CD + EMD | final CD | final EMD | final CD + EMD | success |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in summary:
-        lines.append(f"| {r['model'].replace('_', ' ')} | {r['hand']} | {r['letter']} | {r['n']} | "
+        lines.append(f"| {control_label(r['model'])} | {r['hand']} | {r['letter']} | {r['n']} | "
                      f"{r['start_cd_mean'] + r['start_emd_mean']:.4f} | {r['cd_mean']:.4f} | {r['emd_mean']:.4f} | "
                      f"{r['cd_emd_mean']:.4f} ± {r['cd_emd_ci95']:.4f} | {100 * r['success_rate']:.0f} % |")
     path.write_text("\n".join(lines) + "\n")
@@ -802,8 +822,9 @@ def control(argv: list[str]) -> int:
     a = study_arguments("control", CONTROL_DOC, "ControlConfig", argv)
     c: ControlConfig = configured(ControlConfig.preset_named, a)
     unknown = sorted(set(c.letters) - {"X", "R", "T", "A"})
-    if unknown or c.trials < 1:
-        raise SystemExit(f"config: letters must be among X, R, T, A (got {unknown}) and trials at least 1")
+    if unknown or c.trials < 1 or c.simulator_trials < 1:
+        raise SystemExit(f"config: letters must be among X, R, T, A (got {unknown}), trials and simulator_trials "
+                         f"at least 1")
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
     training = c.cotrain_config()
@@ -814,6 +835,8 @@ def control(argv: list[str]) -> int:
     models = {m["kind"]: str(a.out / "models" / f"{m['id']}.safetensors") for m in trained}
     specs = [{"id": f"trial__{m}__{h}__{letter}__t{t}", "model": m, "hand": h, "letter": letter, "trial": t}
              for m in CONTROL_MODELS for h in c.hands for letter in c.letters for t in range(c.trials)]
+    specs += [{"id": f"trial__{SIMULATOR}__{h}__{letter}__t{t}", "model": SIMULATOR, "hand": h, "letter": letter,
+               "trial": t} for h in c.simulator_hands for letter in c.letters for t in range(c.simulator_trials)]
     results = run_all(specs, control_trial, (asdict(c), models, str(a.out)), a.out, a.workers, a.ray, c.threads, a.quiet)
     write_csv(a.out / "results.csv", results)
     summary = control_summary(results)
