@@ -105,7 +105,7 @@ def test_the_cotraining_study_writes_its_table_figure_and_report(tmp_path: Path)
 def test_the_control_study_plans_with_both_models_and_the_simulator_and_writes_its_table(tmp_path: Path) -> None:
     config = tmp_path / "tiny.toml"
     config.write_text(
-        'hands = ["ability"]\nletters = ["X"]\ntrials = 1\nreal_episodes = 2\nsteps = 2\nepochs = 1\nmax_windows = 4\nhidden = 16\n'
+        'hands = ["ability"]\nletters = ["R"]\ntrials = 1\nreal_episodes = 2\nsteps = 2\nepochs = 1\nmax_windows = 4\nhidden = 16\n'
         "max_skills = 1\nsamples = 4\niterations = 1\n"
         "[reshaping]\nblock_size = [0.04, 0.04, 0.03]\nsubsteps_per_step = 30\nn_object = 100\nn_hand = 50\n"
     )
@@ -115,17 +115,20 @@ def test_the_control_study_plans_with_both_models_and_the_simulator_and_writes_i
     # The small preset's known-dynamics reference plans on the Ability Hand, one trial per letter.
     models = ("human_only", "cotrained", "simulator")
     assert [r["model"] for r in results] == list(models)
-    assert all(r["hand"] == "ability" and r["letter"] == "X" and int(r["skills"]) <= 1 for r in results)
+    assert all(r["hand"] == "ability" and r["letter"] == "R" and int(r["skills"]) <= 1 for r in results)
     assert all(float(r["cd"]) > 0 and float(r["emd"]) > 0 and r["success"] in ("True", "False") for r in results)
-    # The simulator predicts exactly what it carries out: a skill it chose never leaves the clay farther from X.
+    # The simulator predicts exactly what it carries out: a skill it chose never leaves the clay farther from
+    # the letter. Toward R one of its four candidates improves on the block (toward X none does, and the
+    # check would hold with nothing carried out).
     known = results[-1]
+    assert int(known["skills"]) == 1
     assert float(known["cd_emd"]) <= float(known["start_cd"]) + float(known["start_emd"]) + 1e-6
     summary = rows(out / "summary.csv")
-    assert {(r["model"], r["letter"]) for r in summary} == {(m, x) for m in models for x in ("X", "all")}
+    assert {(r["model"], r["letter"]) for r in summary} == {(m, x) for m in models for x in ("R", "all")}
     assert all(0.0 <= float(r["success_rate"]) <= 1.0 for r in summary)
     assert (out / "control.png").stat().st_size > 5000
     report = (out / "report.md").read_text()
-    assert "| human only | ability | X | 1 |" in report and "| cotrained | ability | all | 1 |" in report
-    assert "| simulator (known dynamics) | ability | X | 1 |" in report and "known dynamics) on ability" in report
+    assert "| human only | ability | R | 1 |" in report and "| cotrained | ability | all | 1 |" in report
+    assert "| simulator (known dynamics) | ability | R | 1 |" in report and "known dynamics) on ability" in report
     with pytest.raises(ValueError, match="multiple of 0.5"):
         studies.control_model_specs(studies.ControlConfig(sim_ratio=0.3))

@@ -364,33 +364,39 @@ fn hand_mesh_vertices_give_the_particles_a_recording_would() {
     assert!(mesh.vertex_particles(&hand, &frames[0], mesh.len() + 1).is_err());
 }
 
-#[test]
-fn particles_on_meshes_are_where_the_outside_sees_them() {
-    // A 10 cm cube mesh with a 2 cm cube mesh inside (a motor in a shell): every particle
-    // lies on the shell.
-    let cube = |h: f64| {
-        let mut s = String::new();
-        for i in 0..8 {
-            let c = |b: usize| if i & b != 0 { h } else { -h };
-            s += &format!("v {} {} {}\n", c(1), c(2), c(4));
-        }
-        // Twelve triangles, outward.
-        for f in ["1 3 4 2", "5 6 8 7", "1 2 6 5", "3 7 8 4", "1 5 7 3", "2 4 8 6"] {
-            let v: Vec<&str> = f.split(' ').collect();
-            s += &format!("f {} {} {}\nf {} {} {}\n", v[0], v[1], v[2], v[0], v[2], v[3]);
-        }
-        s
-    };
-    let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("shell.obj"), cube(0.05)).unwrap();
-    std::fs::write(dir.path().join("motor.obj"), cube(0.01)).unwrap();
+/// An axis-aligned cube of half-edge `h` centred on the origin as OBJ text (twelve triangles, outward).
+fn cube_obj(h: f64) -> String {
+    let mut s = String::new();
+    for i in 0..8 {
+        let c = |b: usize| if i & b != 0 { h } else { -h };
+        s += &format!("v {} {} {}\n", c(1), c(2), c(4));
+    }
+    for f in ["1 3 4 2", "5 6 8 7", "1 2 6 5", "3 7 8 4", "1 5 7 3", "2 4 8 6"] {
+        let v: Vec<&str> = f.split(' ').collect();
+        s += &format!("f {} {} {}\nf {} {} {}\n", v[0], v[1], v[2], v[0], v[2], v[3]);
+    }
+    s
+}
+
+/// A hand of two mesh links: `shell` (the base) and `motor` inside it on a revolute joint.
+fn shell_and_motor(dir: &std::path::Path, shell: &str, motor: &str) -> Hand {
+    std::fs::write(dir.join("shell.obj"), shell).unwrap();
+    std::fs::write(dir.join("motor.obj"), motor).unwrap();
     let urdf = r#"<robot name="shell"><link name="base">
         <collision><geometry><mesh filename="shell.obj"/></geometry></collision></link>
       <link name="motor"><collision><geometry><mesh filename="motor.obj"/></geometry></collision></link>
       <joint name="j" type="revolute"><parent link="base"/><child link="motor"/><axis xyz="0 0 1"/>
         <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
-    std::fs::write(dir.path().join("shell.urdf"), urdf).unwrap();
-    let hand = Hand::from_files(dir.path().join("shell.urdf"), None, &MeshResolver::default()).unwrap();
+    std::fs::write(dir.join("shell.urdf"), urdf).unwrap();
+    Hand::from_files(dir.join("shell.urdf"), None, &MeshResolver::default()).unwrap()
+}
+
+#[test]
+fn particles_on_meshes_are_where_the_outside_sees_them() {
+    // A 10 cm cube mesh with a 2 cm cube mesh inside (a motor in a shell): every particle
+    // lies on the shell.
+    let dir = tempfile::tempdir().unwrap();
+    let hand = shell_and_motor(dir.path(), &cube_obj(0.05), &cube_obj(0.01));
     let set = ParticleSet::sample(&hand, 300).unwrap();
     let points = hand.particles(&set, &hand.rest_q()).unwrap();
     let on_shell = |p: &[f32; 3]| p.iter().map(|c| c.abs()).fold(0.0f32, f32::max) > 0.049;
@@ -417,22 +423,8 @@ fn what_is_seen_only_through_a_slot_is_inside() {
     quad([[-h, -h, -h], [h, -h, -h], [h, h, -h], [-h, h, -h]]); // bottom
     quad([[-h, -h, h], [-g, -h, h], [-g, h, h], [-h, h, h]]); // top, either side of the slot
     quad([[g, -h, h], [h, -h, h], [h, h, h], [g, h, h]]);
-    let cube = (0..8)
-        .map(|i| {
-            let c = |b: usize| if i & b != 0 { 0.01 } else { -0.01 };
-            format!("v {} {} {}\n", c(1), c(2), c(4))
-        })
-        .collect::<String>()
-        + "f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n";
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("shell.obj"), obj).unwrap();
-    std::fs::write(dir.path().join("motor.obj"), cube).unwrap();
-    let urdf = r#"<robot name="slotted"><link name="base">
-        <collision><geometry><mesh filename="shell.obj"/></geometry></collision></link>
-      <link name="motor"><collision><geometry><mesh filename="motor.obj"/></geometry></collision></link>
-      <joint name="j" type="fixed"><parent link="base"/><child link="motor"/></joint></robot>"#;
-    std::fs::write(dir.path().join("slotted.urdf"), urdf).unwrap();
-    let hand = Hand::from_files(dir.path().join("slotted.urdf"), None, &MeshResolver::default()).unwrap();
+    let hand = shell_and_motor(dir.path(), &obj, &cube_obj(0.01));
     let set = ParticleSet::sample(&hand, 500).unwrap();
     let on_motor = set.links().iter().filter(|&&l| l == 1).count();
     assert_eq!(on_motor, 0, "{on_motor} of 500 particles on the motor");

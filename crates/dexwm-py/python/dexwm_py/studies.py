@@ -725,7 +725,7 @@ def control_trial(spec: dict[str, Any], c: dict[str, Any], models: dict[str, str
     summary = dexwm_py.plan_reshaping(target, hand=spec["hand"], model=None if known else models[spec["model"]],
                                       preset=cfg.preset, max_skills=cfg.max_skills, samples=cfg.samples,
                                       iterations=cfg.iterations, seed=spec["trial"],
-                                      dynamics=SIMULATOR if known else "model")
+                                      dynamics="simulator" if known else "model")
     result = {"id": spec["id"], "model": spec["model"], "hand": spec["hand"], "letter": spec["letter"],
               "trial": spec["trial"], "start_cd": summary["start"]["cd"], "start_emd": summary["start"]["emd"],
               "cd": summary["end"]["cd"], "emd": summary["end"]["emd"], "cd_emd": summary["end"]["total"],
