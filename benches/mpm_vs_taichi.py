@@ -4,7 +4,7 @@
 The Rust benchmark (`cargo bench --bench mpm`) writes the block it simulates to
 out/bench/mpm.json; this script builds the same block (same particle count,
 positions, grid, dt and material: corotated elasticity, von Mises plasticity in
-log strain, floor friction) in Taichi with 2 CPU threads, times 100 substeps,
+log strain, the glued or frictional table) in Taichi with 2 CPU threads, times 100 substeps,
 and prints particle-substeps per second for both and the ratio.
 
     .venv/bin/python benches/mpm_vs_taichi.py        (needs: pip install taichi)
@@ -36,6 +36,7 @@ def taichi(spec: dict, threads: int = 2) -> float:
     n = spec["particles"]
     sol, mat = spec["solver"], spec["material"]
     n_grid, dt, gravity, bound, floor_mu = sol["grid"], sol["dt"], sol["gravity"], sol["bound"], sol["floor_friction"]
+    glued = sol["floor"] == "glued"
     dx, inv_dx = 1.0 / n_grid, float(n_grid)
     E, nu, yield_stress, rho = mat["youngs_modulus"], mat["poisson_ratio"], mat["yield_stress"], mat["density"]
     mu, la = E / (2 * (1 + nu)), E * nu / ((1 + nu) * (1 - 2 * nu))
@@ -89,7 +90,10 @@ def taichi(spec: dict, threads: int = 2) -> float:
             if grid_m[I] > 0:
                 vel = grid_v[I] / grid_m[I]
                 vel[2] -= dt * gravity
-                if I[2] < bound and vel[2] < 0:
+                if ti.static(glued):
+                    if I[2] <= bound:
+                        vel = ti.Vector.zero(ti.f32, 3)
+                elif I[2] < bound and vel[2] < 0:
                     vn = vel[2]
                     vt = ti.Vector([vel[0], vel[1], 0.0])
                     t = vt.norm()

@@ -60,7 +60,9 @@ pub struct Solver {
     pub gravity: f64,
     /// Cells at each face where the walls and the floor act.
     pub bound: usize,
-    /// Coulomb friction of the floor (table).
+    /// How the table holds the clay.
+    pub floor: Floor,
+    /// Coulomb friction of a [`Floor::Slip`] table.
     pub floor_friction: f64,
     /// Particle blocks of the parallel scatter (fixed, so results do not depend on threads).
     pub scatter_blocks: usize,
@@ -68,8 +70,28 @@ pub struct Solver {
 
 impl Default for Solver {
     fn default() -> Self {
-        Self { grid: 64, dt: 1e-4, gravity: 30.0, bound: 3, floor_friction: 1.5, scatter_blocks: 8 }
+        Self {
+            grid: 64,
+            dt: 1e-4,
+            gravity: 30.0,
+            bound: 3,
+            floor: Floor::Glued,
+            floor_friction: 1.5,
+            scatter_blocks: 8,
+        }
     }
+}
+
+/// The table's contact with the clay.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Floor {
+    /// Plasticine sticks to its board: the grid nodes of the table's layer (the boundary cells and
+    /// the layer the clay rests on) are held still, so clay touching the table neither slides nor
+    /// lifts. Without it, a fast pinch sweeps the clay off the table (README, Plasticine Reshaping).
+    Glued,
+    /// Clay slides with Coulomb friction `floor_friction` and lifts freely (PlasticineLab's floor).
+    Slip,
 }
 
 impl Solver {
@@ -348,7 +370,7 @@ impl Mpm {
         let n = self.n as i32;
         let gravity = self.solver.gravity as f32;
         let bound = self.solver.bound as i32;
-        let floor_mu = self.solver.floor_friction as f32;
+        let (floor, floor_mu) = (self.solver.floor, self.solver.floor_friction as f32);
         let band = 0.5 * dx;
         let (block_mass, block_mom) = (&self.block_mass, &self.block_mom);
         let row_len = (ext[1] * ext[2]) as usize;
@@ -384,9 +406,13 @@ impl Mpm {
                             vel = collide(vel, vc, normal, c.friction());
                         }
                     }
-                    // Floor (table) with friction, walls free-slip.
-                    if k < bound && vel.z < 0.0 {
-                        vel = collide(vel, Vector3::zeros(), Vector3::z(), floor_mu);
+                    // Floor (table): glued, or Coulomb friction; walls free-slip.
+                    match floor {
+                        Floor::Glued if k <= bound => vel = Vector3::zeros(),
+                        Floor::Slip if k < bound && vel.z < 0.0 => {
+                            vel = collide(vel, Vector3::zeros(), Vector3::z(), floor_mu)
+                        }
+                        _ => {}
                     }
                     if k > n - bound && vel.z > 0.0 {
                         vel.z = 0.0;
