@@ -7,6 +7,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dexwm_py import studies
@@ -61,6 +62,16 @@ def test_the_scaling_study_writes_its_table_figure_and_report_and_resumes(tmp_pa
     assert set(summary[0]) == {"arch", "target", "kind", "x", "n", "mse_1_mean", "mse_1_ci95", "mse_4_mean", "mse_4_ci95"}
     assert (out / "scaling.png").stat().st_size > 5000
     assert "| ability | dpi | other hands | 5 |" in (out / "report.md").read_text()
+    # The do-nothing floor, against the squared one-step displacement of the test clouds.
+    (still,) = [r for r in summary if r["kind"] == "do_nothing"]
+    assert (still["target"], still["n"]) == ("ability", "1")
+    import dexwm_py
+
+    test = dexwm_py.Dataset(out / "data" / "ability_test.mcap")
+    steps = [np.diff(test.episode(i)["object"], axis=0) ** 2 for i in range(len(test))]
+    expected = np.mean([s.mean() for e in steps for s in e])
+    assert float(still["mse_1_mean"]) == pytest.approx(expected, rel=1e-6)
+    assert "| ability | — | (predict no motion) |" in (out / "report.md").read_text()
     # A second call finds every run done and repeats none.
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}
     assert studies.main(["scaling", "--config", str(config), "--out", str(out), "--quiet"]) == 0

@@ -159,12 +159,20 @@ def data_files(out: Path, c: ScalingConfig) -> dict[str, Path]:
     return files
 
 
-def prediction_error(model_path: Path, test: Path, horizon: int, arch: str = "dpi") -> dict[str, float]:
+def prediction_error(model_path: Path | None, test: Path, horizon: int, arch: str = "dpi") -> dict[str, float]:
     """One-step and `horizon`-step MSE per coordinate on every episode of `test`, as
-    `dexwm eval`: DPI-Net through the Rust inference, the Point Transformer in PyTorch."""
+    `dexwm eval`: DPI-Net through the Rust inference, the Point Transformer in PyTorch,
+    or (arch "still", no model) the object predicted not to move."""
     import dexwm_py
 
-    if arch == "pt":
+    if arch == "still":
+
+        def step(o: np.ndarray, h: np.ndarray, a: np.ndarray) -> np.ndarray:
+            return o
+
+        def rollout(o: np.ndarray, h: np.ndarray, a: np.ndarray) -> np.ndarray:
+            return np.repeat(o[None], len(a), axis=0)
+    elif arch == "pt":
         import torch
 
         from dexwm_py import model as dm
@@ -249,6 +257,17 @@ def summarise(results: list[dict[str, Any]], horizon: int) -> list[dict[str, Any
     return rows
 
 
+def no_motion_rows(c: ScalingConfig, files: dict[str, Path]) -> list[dict[str, Any]]:
+    """Per target, the error of predicting that nothing moves: the floor a model must beat
+    (clay on a glued table moves little, so a model that learned nothing scores well)."""
+    rows = []
+    for target in c.targets:
+        e = prediction_error(None, files[f"{target}_test"], c.horizon, "still")
+        rows.append({"arch": "still", "target": target, "kind": "do_nothing", "x": 0, "n": 1,
+                     **{k: v for m in ("mse_1", f"mse_{c.horizon}") for k, v in ((f"{m}_mean", e[m]), (f"{m}_ci95", 0.0))}})
+    return rows
+
+
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -281,6 +300,9 @@ def plot(path: Path, summary: list[dict[str, Any]], horizon: int) -> None:
                         if r["kind"] == kind:
                             ax.axhline(r[f"{metric}_mean"], linestyle=style, color=colour,
                                        label=f"{name}: {kind.replace('_', ' ')}")
+            for r in summary:
+                if r["target"] == target and r["kind"] == "do_nothing":
+                    ax.axhline(r[f"{metric}_mean"], linestyle="-.", color="grey", label="predict no motion")
             ax.set_yscale("log")
             ax.set_xticks(sorted({r["x"] for r in summary if r["kind"] in ("subset", "all")}))
             ax.set_xlabel("training embodiments x")
@@ -306,8 +328,9 @@ def report(path: Path, c: ScalingConfig, summary: list[dict[str, Any]], argv: li
              "|---|---|---|---|---|---|---|"]
     for r in summary:
         what = {"subset": "other hands", "all": "all hands incl. target", "target_only": "target only",
-                "equal_data": "target only, equal data"}[r["kind"]]
-        lines.append(f"| {r['target']} | {r['arch']} | {what} | {r['x'] or ''} | {r['n']} | {r['mse_1_mean']:.3e} | "
+                "equal_data": "target only, equal data", "do_nothing": "(predict no motion)"}[r["kind"]]
+        model = "—" if r["arch"] == "still" else r["arch"]
+        lines.append(f"| {r['target']} | {model} | {what} | {r['x'] or ''} | {r['n']} | {r['mse_1_mean']:.3e} | "
                      f"{r[f'mse_{h}_mean']:.3e} ± {r[f'mse_{h}_ci95']:.1e} |")
     path.write_text("\n".join(lines) + "\n")
 
@@ -390,7 +413,7 @@ def scaling(argv: list[str]) -> int:
     job_args = (asdict(c), {k: str(v) for k, v in files.items()}, str(a.out))
     results = run_all(specs, train_and_evaluate, job_args, a.out, a.workers, a.ray, c.threads, a.quiet)
     write_csv(a.out / "results.csv", results)
-    summary = summarise(results, c.horizon)
+    summary = summarise(results, c.horizon) + no_motion_rows(c, files)
     write_csv(a.out / "summary.csv", summary)
     plot(a.out / "scaling.png", summary, c.horizon)
     report(a.out / "report.md", c, summary, ["scaling", *argv], results)
