@@ -73,6 +73,34 @@ fn resume_completes_an_interrupted_file() {
     other[2] = "ability".into();
     let o = run(other);
     assert!(!o.status.success() && text(&o).contains("--resume needs the same hand"), "{}", text(&o));
+    // So is resuming with another sampler, and the file keeps its episodes.
+    let mut longer = args("6", &part, true);
+    longer[4] = "5".into();
+    let o = run(longer);
+    assert!(!o.status.success() && text(&o).contains("sampler.steps is 4 in the file, 5 now"), "{}", text(&o));
+    assert_eq!(DatasetReader::open(&part).unwrap().episodes().len(), 5);
+}
+
+#[test]
+fn resuming_a_reshaping_file_on_another_table_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, slip) = (dir.path().join("clay.mcap"), dir.path().join("slip.toml"));
+    std::fs::write(&slip, "[reshaping.solver]\nfloor = \"slip\"\n").unwrap();
+    let args = |episodes: &str, extra: &[&str]| {
+        let mut v = vec!["collect", "--hand", "ability", "--task", "reshaping", "--steps", "2", "--quiet"];
+        v.extend_from_slice(&["--episodes", episodes, "--out", out.to_str().unwrap()]);
+        v.extend_from_slice(extra);
+        v.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let run = |v: Vec<String>| dexwm(&v.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(run(args("1", &[])).status.success());
+    let o = run(args("2", &["--resume", "--config", slip.to_str().unwrap()]));
+    let msg = text(&o);
+    assert!(
+        !o.status.success() && msg.contains("reshaping.solver.floor is \"glued\" in the file, \"slip\" now"),
+        "{msg}"
+    );
+    assert_eq!(DatasetReader::open(&out).unwrap().episodes().len(), 1);
 }
 
 #[test]

@@ -91,16 +91,40 @@ pub fn collect_file(
     let mut writer = DatasetWriter::create(target)?;
     let mut first = 0;
     if resume && out.exists() {
+        let resume_err = |reason: String| SimError::Resume { path: out.to_path_buf(), reason };
+        // The physics and the sampler the kept episodes were recorded with must be this run's:
+        // a file of the slip table resumed on the glued one would mix two plants.
+        let json = |v: serde_json::Result<serde_json::Value>| v.map_err(|e| resume_err(e.to_string()));
+        let expected: Vec<(&str, serde_json::Value)> = match &setup {
+            Setup::Pushing(s) => vec![
+                ("pushing", json(serde_json::to_value(s.config()))?),
+                ("sampler", json(serde_json::to_value(&config.push_sampler))?),
+            ],
+            Setup::Reshaping(s) => vec![
+                ("reshaping", json(serde_json::to_value(s.config()))?),
+                ("sampler", json(serde_json::to_value(&config.reshape_sampler))?),
+                ("pseudo_real", json(serde_json::to_value(&config.pseudo_real))?),
+            ],
+        };
         let old = DatasetReader::open(out)?;
         for e in old.episodes() {
             if e.info.hand != hand.name() || e.info.task != task || e.info.seed != seed {
-                return Err(SimError::Resume {
-                    path: out.to_path_buf(),
-                    reason: format!(
-                        "episode {} is {} {} with seed {}; --resume needs the same hand, task and seed",
-                        e.index, e.info.hand, e.info.task, e.info.seed
-                    ),
-                });
+                return Err(resume_err(format!(
+                    "episode {} is {} {} with seed {}; --resume needs the same hand, task and seed",
+                    e.index, e.info.hand, e.info.task, e.info.seed
+                )));
+            }
+            for (key, want) in &expected {
+                let found = e.info.params.get(key).unwrap_or(&serde_json::Value::Null);
+                if let Some(path) = first_difference(found, want, key) {
+                    return Err(resume_err(format!(
+                        "episode {} was recorded with other parameters: {path} is {} in the file, {} now; \
+                         --resume needs the same configuration",
+                        e.index,
+                        lookup(found, &path),
+                        lookup(want, &path)
+                    )));
+                }
             }
             writer.write_episode(&old.episode(e.index)?)?;
         }
@@ -122,4 +146,27 @@ pub fn collect_file(
         std::fs::rename(&tmp, out).map_err(|e| SimError::Resume { path: out.to_path_buf(), reason: e.to_string() })?;
     }
     Ok(FileReport { written, run })
+}
+
+/// The dotted path (from `root`) of the first entry where `a` and `b` differ, if any.
+fn first_difference(a: &serde_json::Value, b: &serde_json::Value, root: &str) -> Option<String> {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter().find_map(|k| {
+                let (u, v) = (x.get(k).unwrap_or(&Value::Null), y.get(k).unwrap_or(&Value::Null));
+                first_difference(u, v, &format!("{root}.{k}"))
+            })
+        }
+        _ => (a != b).then(|| root.to_string()),
+    }
+}
+
+/// The entry at a dotted path made by [`first_difference`] (its first component is the root
+/// name), or `null` (absent).
+fn lookup(v: &serde_json::Value, path: &str) -> String {
+    path.split('.').skip(1).try_fold(v, |v, k| v.get(k)).map_or("absent".into(), |v| v.to_string())
 }
