@@ -5,7 +5,8 @@
 
 The per-step table gives the clay centroid's horizontal speed, the speed of the hand particles
 touching the clay (within 6 mm), and how many tracked clay particles lie within 4 mm of the table
-(all of the bottom layer while the clay rests on it; few when it is thrown).
+(all of the bottom layer while the clay rests on it; few when it is thrown), then the clay's
+footprint on the table at the start and the end of the file and how far its centroid moved.
 """
 
 from __future__ import annotations
@@ -47,6 +48,10 @@ def per_step(path: str, step_seconds: float) -> None:
             touching = f"{1e3 * moved[near].mean():.1f}" if near.any() else "-"
             on_table = int((obj[t][:, 2] < TABLE).sum())
             print(f"{i} {t}: {clay:.1f} ({clay * 1e-3 / step_seconds:.2f}), {touching}, {on_table}")
+    first, last = ds.episode(0)["object"][0], ds.episode(len(ds) - 1)["object"][-1]
+    footprint = [f"{e[0]:.0f} x {e[1]:.0f}" for e in (1e3 * np.ptp(c[:, :2], axis=0) for c in (first, last))]
+    moved = 1e3 * np.linalg.norm(last.mean(0)[:2] - first.mean(0)[:2])
+    print(f"whole file: footprint {footprint[0]} mm -> {footprint[1]} mm, centroid moved {moved:.0f} mm")
 
 
 def main() -> None:

@@ -116,13 +116,11 @@ pub fn collect_file(
             }
             for (key, want) in &expected {
                 let found = e.info.params.get(key).unwrap_or(&serde_json::Value::Null);
-                if let Some(path) = first_difference(found, want, key) {
+                if let Some((path, was, now)) = first_difference(found, want, key) {
                     return Err(resume_err(format!(
-                        "episode {} was recorded with other parameters: {path} is {} in the file, {} now; \
+                        "episode {} was recorded with other parameters: {path} is {was} in the file, {now} now; \
                          --resume needs the same configuration",
-                        e.index,
-                        lookup(found, &path),
-                        lookup(want, &path)
+                        e.index
                     )));
                 }
             }
@@ -148,8 +146,9 @@ pub fn collect_file(
     Ok(FileReport { written, run })
 }
 
-/// The dotted path (from `root`) of the first entry where `a` and `b` differ, if any.
-fn first_difference(a: &serde_json::Value, b: &serde_json::Value, root: &str) -> Option<String> {
+/// The first entry where `a` and `b` differ, if any: its dotted path (from `root`) and both values
+/// (`null` where absent).
+fn first_difference(a: &serde_json::Value, b: &serde_json::Value, root: &str) -> Option<(String, String, String)> {
     use serde_json::Value;
     match (a, b) {
         (Value::Object(x), Value::Object(y)) => {
@@ -161,12 +160,6 @@ fn first_difference(a: &serde_json::Value, b: &serde_json::Value, root: &str) ->
                 first_difference(u, v, &format!("{root}.{k}"))
             })
         }
-        _ => (a != b).then(|| root.to_string()),
+        _ => (a != b).then(|| (root.to_string(), a.to_string(), b.to_string())),
     }
-}
-
-/// The entry at a dotted path made by [`first_difference`] (its first component is the root
-/// name), or `null` (absent).
-fn lookup(v: &serde_json::Value, path: &str) -> String {
-    path.split('.').skip(1).try_fold(v, |v, k| v.get(k)).map_or("absent".into(), |v| v.to_string())
 }

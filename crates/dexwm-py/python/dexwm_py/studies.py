@@ -159,19 +159,25 @@ def data_files(out: Path, c: ScalingConfig) -> dict[str, Path]:
     return files
 
 
+class StillModel:
+    """Predicts no motion: the reference every model must beat."""
+
+    def step(self, obj: np.ndarray, hand: np.ndarray, action: np.ndarray) -> np.ndarray:
+        return obj
+
+    def rollout(self, obj: np.ndarray, hand: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return np.repeat(obj[None], len(actions), axis=0)
+
+
 def prediction_error(model_path: Path | None, test: Path, horizon: int, arch: str = "dpi") -> dict[str, float]:
     """One-step and `horizon`-step MSE per coordinate on every episode of `test`, as
-    `dexwm eval`: DPI-Net through the Rust inference, the Point Transformer in PyTorch,
-    or (arch "still", no model) the object predicted not to move."""
+    `dexwm eval`: DPI-Net through the Rust inference, the Point Transformer in PyTorch
+    (`model_path` None: predicting no motion)."""
     import dexwm_py
 
-    if arch == "still":
-
-        def step(o: np.ndarray, h: np.ndarray, a: np.ndarray) -> np.ndarray:
-            return o
-
-        def rollout(o: np.ndarray, h: np.ndarray, a: np.ndarray) -> np.ndarray:
-            return np.repeat(o[None], len(a), axis=0)
+    if model_path is None:
+        still = StillModel()
+        step, rollout = still.step, still.rollout
     elif arch == "pt":
         import torch
 
@@ -262,9 +268,11 @@ def no_motion_rows(c: ScalingConfig, files: dict[str, Path]) -> list[dict[str, A
     (clay on a glued table moves little, so a model that learned nothing scores well)."""
     rows = []
     for target in c.targets:
-        e = prediction_error(None, files[f"{target}_test"], c.horizon, "still")
-        rows.append({"arch": "still", "target": target, "kind": "do_nothing", "x": 0, "n": 1,
-                     **{k: v for m in ("mse_1", f"mse_{c.horizon}") for k, v in ((f"{m}_mean", e[m]), (f"{m}_ci95", 0.0))}})
+        e = prediction_error(None, files[f"{target}_test"], c.horizon)
+        row: dict[str, Any] = {"arch": "still", "target": target, "kind": "do_nothing", "x": 0, "n": 1}
+        for m in ("mse_1", f"mse_{c.horizon}"):
+            row[f"{m}_mean"], row[f"{m}_ci95"] = e[m], 0.0
+        rows.append(row)
     return rows
 
 
@@ -507,16 +515,6 @@ def cotrain_data(out: Path, c: CotrainConfig) -> dict[str, str]:
         dexwm_py.collect(hand, "reshaping", episodes, path, seed=seed, steps=c.steps, config=config, resume=path.exists())
         files[name] = str(path)
     return files
-
-
-class StillModel:
-    """Predicts no motion: the reference every model must beat."""
-
-    def step(self, obj: np.ndarray, hand: np.ndarray, action: np.ndarray) -> np.ndarray:
-        return obj
-
-    def rollout(self, obj: np.ndarray, hand: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return np.repeat(obj[None], len(actions), axis=0)
 
 
 def cloud_errors(model_path: Path | None, test: Path, horizon: int) -> dict[str, float]:
