@@ -10,7 +10,6 @@ from __future__ import annotations
 import subprocess
 
 import numpy as np
-
 from timing import ROOT, best_per_call, criterion
 
 
@@ -41,7 +40,12 @@ def main() -> None:
 
     fps_s = best_per_call(fps_peer, 20)
     rows = [
-        ("FK, Shadow 24 DoF (one configuration)", criterion("fk_shadow_24dof"), "pinocchio.forwardKinematics (from Python)", pin_s),
+        (
+            "FK, Shadow 24 DoF (one configuration)",
+            criterion("fk_shadow_24dof"),
+            "pinocchio.forwardKinematics (from Python)",
+            pin_s,
+        ),
         ("FPS 300 of 10,000", criterion("fps_300_of_10000"), "fpsample.fps_sampling", fps_s),
     ]
     print()

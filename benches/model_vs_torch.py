@@ -16,17 +16,18 @@ import tempfile
 import time
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import torch
-
-import dexwm_py
 from dexwm_py import model as dm
 
 
 def scene() -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(0)
     # A 5.5 x 5.5 x 4 cm block sampled on a lattice, 300 by FPS, and the LEAP hand just above it.
-    g = np.stack(np.meshgrid(np.linspace(-0.0275, 0.0275, 12), np.linspace(-0.0275, 0.0275, 12), np.linspace(0, 0.04, 9)), -1).reshape(-1, 3)
+    g = np.stack(
+        np.meshgrid(np.linspace(-0.0275, 0.0275, 12), np.linspace(-0.0275, 0.0275, 12), np.linspace(0, 0.04, 9)), -1
+    ).reshape(-1, 3)
     g = g + rng.normal(0, 5e-4, g.shape)
     obj = g[dexwm_py.farthest_point_sampling(g.astype(np.float32), 300)].astype(np.float32)
     hand = dexwm_py.Hand.builtin("leap")
@@ -75,15 +76,21 @@ def main() -> None:
     for b in range(args.batch):
         obj_t, hand_t = obj, hand
         for s in range(args.steps):
-            e = len(dexwm_py.radius_graph(np.concatenate([obj_t, hand_t]), [False] * 300 + [True] * 200, 0.025, 0.04)[0])
+            e = len(
+                dexwm_py.radius_graph(np.concatenate([obj_t, hand_t]), [False] * 300 + [True] * 200, 0.025, 0.04)[0]
+            )
             total += rust.multiply_adds(300, 200, e)
             obj_t, hand_t = out[b, s], hand_t + actions[b, s]
     done = total - (args.batch - 1) * shared
     print(f"{args.batch} rollouts x {args.steps} steps, 300 object + 200 hand particles, {edges} edges at the start")
-    print(f"  multiply-adds per forward: {macs / 1e9:.2f} G at the start, {total / args.batch / args.steps / 1e9:.2f} G on average (dense layers)")
+    print(
+        f"  multiply-adds per forward: {macs / 1e9:.2f} G at the start, {total / args.batch / args.steps / 1e9:.2f} G on average (dense layers)"
+    )
     print(f"  {shared_edges} object-object edges at the start, encoded once for the batch in Rust")
     print(f"  Rust (2 threads, rollouts in parallel): {t_rust:8.1f} s  {2 * done / t_rust / 1e9:6.1f} GFLOP/s")
-    print(f"  PyTorch CPU (2 threads, {args.torch_batch} rollouts timed): {t_torch:8.1f} s  {2 * total / t_torch / 1e9:6.1f} GFLOP/s")
+    print(
+        f"  PyTorch CPU (2 threads, {args.torch_batch} rollouts timed): {t_torch:8.1f} s  {2 * total / t_torch / 1e9:6.1f} GFLOP/s"
+    )
     print(f"  ratio: {t_torch / t_rust:.2f}x")
 
 

@@ -25,7 +25,9 @@ ROOT = Path(__file__).resolve().parents[1]
 def rust() -> tuple[dict, float]:
     subprocess.run(["cargo", "bench", "-p", "dexwm-benches", "--bench", "mpm", "--", "--noplot"], cwd=ROOT, check=True)
     spec = json.loads((ROOT / "out" / "bench" / "mpm.json").read_text())
-    est = json.loads((ROOT / "target" / "criterion" / "mpm" / "block_100_substeps" / "new" / "estimates.json").read_text())
+    est = json.loads(
+        (ROOT / "target" / "criterion" / "mpm" / "block_100_substeps" / "new" / "estimates.json").read_text()
+    )
     return spec, spec["particles"] * 100 / (est["median"]["point_estimate"] * 1e-9)
 
 
@@ -77,7 +79,9 @@ def taichi(spec: dict, threads: int = 2) -> float:
                 s[i, i] = ti.exp(eps[i])
             F[p] = U @ s @ V.transpose()
             J = s[0, 0] * s[1, 1] * s[2, 2]
-            stress = 2.0 * mu * (F[p] - U @ V.transpose()) @ F[p].transpose() + ti.Matrix.identity(ti.f32, 3) * la * J * (J - 1.0)
+            stress = 2.0 * mu * (F[p] - U @ V.transpose()) @ F[p].transpose() + ti.Matrix.identity(
+                ti.f32, 3
+            ) * la * J * (J - 1.0)
             stress = (-dt * p_vol * 4.0 * inv_dx * inv_dx) * stress
             affine = stress + p_mass * C[p]
             for i, j, k in ti.static(ti.ndrange(3, 3, 3)):
@@ -137,7 +141,9 @@ def main() -> None:
     spec, ours = rust()
     peer = taichi(spec)
     print()
-    print(f"MLS-MPM, {spec['particles']} particles, {spec['solver']['grid']}^3 grid, dt {spec['solver']['dt']}, 2 threads")
+    print(
+        f"MLS-MPM, {spec['particles']} particles, {spec['solver']['grid']}^3 grid, dt {spec['solver']['dt']}, 2 threads"
+    )
     print(f"  dexwm:  {ours / 1e6:6.2f} M particle-substeps/s")
     print(f"  Taichi: {peer / 1e6:6.2f} M particle-substeps/s (CPU backend)")
     print(f"  ratio:  {ours / peer:6.2f}x")

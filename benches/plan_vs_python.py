@@ -24,14 +24,13 @@ import argparse
 import time
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import torch
+from dexwm_py import model as dm
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
-
-import dexwm_py
-from dexwm_py import model as dm
 
 MODEL = Path(__file__).resolve().parent.parent / "models" / "reshaping.safetensors"
 STAGES = ("placement", "fk", "model", "cost")
@@ -175,10 +174,14 @@ def main() -> None:
     py_total = sum(ref.timing.values())
 
     preset = "paper preset" if (args.samples, args.iterations) == (None, None) else "paper preset with overrides"
-    print(f"{preset}: {cfg['samples']} samples x {cfg['horizon']} skills x {cfg['iterations']} iterations, "
-          f"{cfg['space']['steps']} steps per skill = {forwards:,} model forwards; {args.hand}, letter {args.letter}")
-    print(f"Rust   (dexwm_py.Planner, 2 threads): {t_rust:8.1f} s; best J {update['cost']:.4f} "
-          f"(doing nothing {update['current_cost']:.4f})")
+    print(
+        f"{preset}: {cfg['samples']} samples x {cfg['horizon']} skills x {cfg['iterations']} iterations, "
+        f"{cfg['space']['steps']} steps per skill = {forwards:,} model forwards; {args.hand}, letter {args.letter}"
+    )
+    print(
+        f"Rust   (dexwm_py.Planner, 2 threads): {t_rust:8.1f} s; best J {update['cost']:.4f} "
+        f"(doing nothing {update['current_cost']:.4f})"
+    )
     print("         CPU time: " + ", ".join(f"{s} {100 * rt[s] / cpu:.2f} %" for s in STAGES))
     scaled = "" if timed == n_candidates else f" (timed on {timed} of {n_candidates} candidates, scaled)"
     print(f"Python (PyTorch + scipy, 2 threads):  {t_py:8.1f} s{scaled}")

@@ -12,7 +12,6 @@ from __future__ import annotations
 import subprocess
 
 import numpy as np
-
 from timing import ROOT, best_per_call, criterion
 
 
@@ -32,7 +31,7 @@ def main() -> None:
 
     def property_read(n: int) -> None:
         for _ in range(n):
-            hand.dof
+            _ = hand.dof
 
     def fk(n: int) -> None:
         for i in range(n):
@@ -50,7 +49,9 @@ def main() -> None:
     print(f"{'call':<52} {'time':>10}  {'overhead':>10}")
     print(f"{'Rust: FK, Shadow 24 DoF (criterion fk_shadow_24dof)':<52} {rust * 1e6:>8.2f}us")
     print(f"{'Python: Hand.dof (the floor of any call)':<52} {floor * 1e6:>8.2f}us")
-    print(f"{'Python: Hand.link_poses(q), (L, 4, 4) float64':<52} {py_fk * 1e6:>8.2f}us  {(py_fk - rust) * 1e6:>8.2f}us  ({py_fk / rust:.1f}x the Rust call)")
+    print(
+        f"{'Python: Hand.link_poses(q), (L, 4, 4) float64':<52} {py_fk * 1e6:>8.2f}us  {(py_fk - rust) * 1e6:>8.2f}us  ({py_fk / rust:.1f}x the Rust call)"
+    )
     print(f"{'Python: Hand.particles(set, q), 200 particles':<52} {py_particles * 1e6:>8.2f}us")
 
 

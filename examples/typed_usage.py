@@ -7,9 +7,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 import dexwm_py
+import numpy as np
 
 
 def main() -> int:
@@ -17,8 +16,15 @@ def main() -> int:
         path = Path(tmp) / "tour.mcap"
         with dexwm_py.DatasetWriter(path) as writer:
             writer.begin_episode(
-                hand="leap", task="pushing", domain="sim", joint_names=["j0"], n_hand=1, n_object=2,
-                object_correspondence=True, step_dt=0.1, params={"note": "typed example"},
+                hand="leap",
+                task="pushing",
+                domain="sim",
+                joint_names=["j0"],
+                n_hand=1,
+                n_object=2,
+                object_correspondence=True,
+                step_dt=0.1,
+                params={"note": "typed example"},
             )
             writer.write_step(np.zeros((1, 3)), np.ones((2, 3)), np.zeros(1), np.full(1, 0.1), np.zeros((1, 3)))
             writer.end_episode()

@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 import dexwm_py
+import numpy as np
 
 TOUCH = 0.006  # m: hand particles this close to a clay particle count as touching it
 TABLE = 0.004  # m: clay particles this low count as on the table
@@ -36,8 +35,10 @@ def per_file(paths: list[str]) -> None:
 
 def per_step(path: str, step_seconds: float) -> None:
     ds = dexwm_py.Dataset(path)
-    print(f"episode step: clay speed mm/step (m/s), hand touching the clay mm/step, clay particles on the table "
-          f"(steps of {1e3 * step_seconds:g} ms)")
+    print(
+        f"episode step: clay speed mm/step (m/s), hand touching the clay mm/step, clay particles on the table "
+        f"(steps of {1e3 * step_seconds:g} ms)"
+    )
     for i in range(len(ds)):
         e = ds.episode(i)
         obj, hand = e["object"], e["hand"]
@@ -58,8 +59,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+")
     p.add_argument("--steps", action="store_true", help="one line per step of every episode")
-    p.add_argument("--step-seconds", type=float, default=0.005,
-                   help="simulated time per model step (default: 50 substeps of 0.1 ms, the reshaping default)")
+    p.add_argument(
+        "--step-seconds",
+        type=float,
+        default=0.005,
+        help="simulated time per model step (default: 50 substeps of 0.1 ms, the reshaping default)",
+    )
     a = p.parse_args()
     if a.steps:
         for path in a.files:

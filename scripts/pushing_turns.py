@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 import dexwm_py
+import numpy as np
 
 
 def yaw_of(pose: np.ndarray) -> float:
@@ -52,7 +51,9 @@ def main() -> None:
     tr, pr = np.array(true), np.array(predicted)
     big = np.abs(tr) > args.min_turn
     print(f"{args.model}: {len(tr)} episodes, {t}-step mean position error {np.mean(errors) * 1e3:.1f} mm")
-    print(f"  true turn: mean |turn| {np.abs(tr).mean():.3f} rad; {big.sum()} episodes turn more than {args.min_turn} rad")
+    print(
+        f"  true turn: mean |turn| {np.abs(tr).mean():.3f} rad; {big.sum()} episodes turn more than {args.min_turn} rad"
+    )
     if big.any():
         print(f"  on those, predicted / true turn: {np.mean(pr[big] / tr[big]):.2f}")
     print(f"  correlation of predicted and true turns over all episodes: {np.corrcoef(tr, pr)[0, 1]:.2f}")

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs everything the tests need and runs all of them:
-# rustfmt check, clippy -D warnings, cargo test --workspace, the dexwm_py
-# wheel build, pytest (which also runs mypy and stubtest on the stubs).
+# rustfmt check, clippy -D warnings, cargo test --workspace, cargo doc with
+# warnings as errors, the dexwm_py wheel build, ruff format and lint, pytest
+# (which also runs mypy --strict over dexwm_py and stubtest on the stubs).
 # Works on a fresh machine with a Rust toolchain and Python >= 3.10.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,6 +23,9 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 
 step "cargo test --workspace"
 cargo test --workspace --locked
+
+step "cargo doc (README-as-crate-docs links, -D warnings)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked --exclude dexwm-py
 
 step "Python virtualenv ($VENV) with maturin and the test dependencies"
 if [ ! -x "$VENV/bin/python" ]; then
@@ -47,6 +51,10 @@ rm -rf target/wheels
 "$VENV/bin/maturin" build --release --locked -m crates/dexwm-py/Cargo.toml -o target/wheels
 wheel=$(ls target/wheels/dexwm_py-*.whl)
 "$VENV/bin/python" -m pip install --quiet --force-reinstall "${wheel}[test]"
+
+step "ruff (format and lint of the Python code)"
+"$VENV/bin/ruff" format --check .
+"$VENV/bin/ruff" check .
 
 step "pytest"
 "$VENV/bin/python" -m pytest

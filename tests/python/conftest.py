@@ -2,12 +2,29 @@
 
 from __future__ import annotations
 
+import os
+import shutil
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import pytest
 
-import dexwm_py
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def dexwm_exe() -> str:
+    """The `dexwm` binary: $DEXWM_BIN, the workspace's build (the test command builds it), or one on PATH."""
+    for p in [
+        os.environ.get("DEXWM_BIN"),
+        ROOT / "target/debug/dexwm",
+        ROOT / "target/release/dexwm",
+        shutil.which("dexwm"),
+    ]:
+        if p and Path(p).exists():
+            return str(p)
+    pytest.skip("no dexwm binary (cargo build -p dexwm-cli)")
 
 
 def make_episode(rng: np.random.Generator, steps: int, n_hand: int, n_object: int, dof: int) -> dict[str, np.ndarray]:
@@ -28,7 +45,9 @@ def dataset(tmp_path: Path) -> tuple[Path, list[dict[str, np.ndarray]]]:
     episodes = []
     with dexwm_py.DatasetWriter(path) as w:
         w.attach("hands/leap/hand.urdf", "application/xml", b"<robot name='leap'/>")
-        for e, (hand, task, dof) in enumerate([("leap", "pushing", 16), ("ability", "reshaping", 6), ("leap", "pushing", 16)]):
+        for e, (hand, task, dof) in enumerate(
+            [("leap", "pushing", 16), ("ability", "reshaping", 6), ("leap", "pushing", 16)]
+        ):
             arrays = make_episode(rng, steps=4 + e, n_hand=50, n_object=100, dof=dof)
             w.begin_episode(
                 hand=hand,

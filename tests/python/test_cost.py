@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
+import dexwm_py
 import numpy as np
 import ot
 import pytest
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
-
-import dexwm_py
 
 
 def clouds(kind: str, rng: np.random.Generator, n: int = 300) -> tuple[np.ndarray, np.ndarray]:

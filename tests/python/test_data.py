@@ -5,12 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
-
-import dexwm_py
 
 KEYS = ("hand", "object", "q", "u", "particle_action")
 
@@ -42,7 +41,13 @@ def test_official_mcap_reader_decodes_every_message(dataset: tuple[Path, list[di
         summary = reader.get_summary()
         assert summary is not None
         schemas = {s.name for s in summary.schemas.values()}
-        assert schemas == {"foxglove.PointCloud", "foxglove.PoseInFrame", "dexwm.JointState", "dexwm.JointAction", "dexwm.ParticleAction"}
+        assert schemas == {
+            "foxglove.PointCloud",
+            "foxglove.PoseInFrame",
+            "dexwm.JointState",
+            "dexwm.JointAction",
+            "dexwm.ParticleAction",
+        }
         headers = [m for m in reader.iter_metadata() if m.name == "dexwm.episode"]
         assert [int(m.metadata["steps"]) for m in headers] == [4, 5, 6]
         starts = [int(m.metadata["start_time_ns"]) for m in headers]
@@ -61,16 +66,31 @@ def test_official_mcap_reader_decodes_every_message(dataset: tuple[Path, list[di
                 np.testing.assert_array_equal(points, episodes[e][key][t])
             else:
                 assert (decoded.episode, decoded.step) == (e, t)
-                values = {"dexwm.JointState": "position", "dexwm.JointAction": "delta", "dexwm.ParticleAction": "displacement"}
+                values = {
+                    "dexwm.JointState": "position",
+                    "dexwm.JointAction": "delta",
+                    "dexwm.ParticleAction": "displacement",
+                }
                 key = {"dexwm.JointState": "q", "dexwm.JointAction": "u", "dexwm.ParticleAction": "particle_action"}
                 got = np.asarray(getattr(decoded, values[schema.name]), dtype=np.float32)
                 np.testing.assert_array_equal(got, episodes[e][key[schema.name]][t].ravel())
         attachments = [a.name for a in reader.iter_attachments()]
         assert attachments == ["hands/leap/hand.urdf"]
-    assert counts == {t: 15 for t in ["/hand/particles", "/object/particles", "/hand/joint_state", "/hand/joint_action", "/hand/particle_action"]}
+    assert counts == {
+        t: 15
+        for t in [
+            "/hand/particles",
+            "/object/particles",
+            "/hand/joint_state",
+            "/hand/joint_action",
+            "/hand/particle_action",
+        ]
+    }
 
 
-def test_truncated_dataset_keeps_completed_episodes(dataset: tuple[Path, list[dict[str, np.ndarray]]], tmp_path: Path) -> None:
+def test_truncated_dataset_keeps_completed_episodes(
+    dataset: tuple[Path, list[dict[str, np.ndarray]]], tmp_path: Path
+) -> None:
     path, episodes = dataset
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
@@ -85,8 +105,14 @@ def test_truncated_dataset_keeps_completed_episodes(dataset: tuple[Path, list[di
 def test_writer_checks_shapes_dtypes_and_values(tmp_path: Path) -> None:
     w = dexwm_py.DatasetWriter(tmp_path / "w.mcap")
     w.begin_episode(
-        hand="leap", task="pushing", domain="sim", joint_names=["a", "b"], n_hand=2, n_object=3,
-        object_correspondence=True, step_dt=0.05,
+        hand="leap",
+        task="pushing",
+        domain="sim",
+        joint_names=["a", "b"],
+        n_hand=2,
+        n_object=3,
+        object_correspondence=True,
+        step_dt=0.05,
     )
     good = [np.zeros((2, 3)), np.zeros((3, 3)), np.zeros(2), np.zeros(2), np.zeros((2, 3))]
     with pytest.raises(ValueError, match=r"hand: expected shape \(N, 3\), got \[2, 4\]"):
@@ -99,7 +125,16 @@ def test_writer_checks_shapes_dtypes_and_values(tmp_path: Path) -> None:
     with pytest.raises(dexwm_py.DataError, match=r"q\[1\] is not finite"):
         w.write_step(*good[:2], bad_q, *good[3:])
     with pytest.raises(ValueError, match="unknown Task"):
-        w.begin_episode(hand="x", task="pouring", domain="sim", joint_names=[], n_hand=0, n_object=0, object_correspondence=True, step_dt=0.1)
+        w.begin_episode(
+            hand="x",
+            task="pouring",
+            domain="sim",
+            joint_names=[],
+            n_hand=0,
+            n_object=0,
+            object_correspondence=True,
+            step_dt=0.1,
+        )
     w.write_step(*good)  # f64 accepted
     w.end_episode()
     assert w.finish() == 1
@@ -108,7 +143,9 @@ def test_writer_checks_shapes_dtypes_and_values(tmp_path: Path) -> None:
     assert issubclass(dexwm_py.DataError, dexwm_py.DexwmError)
 
 
-def test_reader_errors_map_to_python_exceptions(tmp_path: Path, dataset: tuple[Path, list[dict[str, np.ndarray]]]) -> None:
+def test_reader_errors_map_to_python_exceptions(
+    tmp_path: Path, dataset: tuple[Path, list[dict[str, np.ndarray]]]
+) -> None:
     with pytest.raises(FileNotFoundError, match="missing.mcap"):
         dexwm_py.Dataset(tmp_path / "missing.mcap")
     junk = tmp_path / "junk.mcap"
@@ -139,7 +176,9 @@ def test_ply_round_trip_and_errors(tmp_path: Path) -> None:
     with pytest.raises(dexwm_py.DataError, match="vertex 7"):
         dexwm_py.write_ply(tmp_path / "x.ply", bad)
     short = tmp_path / "short.ply"
-    short.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n")
+    short.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n"
+    )
     with pytest.raises(dexwm_py.DataError, match="short.ply: PLY vertex 1"):
         dexwm_py.read_ply(short)
 
@@ -155,11 +194,29 @@ def test_object_poses_round_trip(tmp_path: Path) -> None:
     path = tmp_path / "pose.mcap"
     poses = np.array([[0.1 * t, 0, 0.05, 0, 0, np.sin(t / 10), np.cos(t / 10)] for t in range(3)], dtype=np.float32)
     with dexwm_py.DatasetWriter(path) as w:
-        w.begin_episode(hand="leap", task="pushing", domain="sim", joint_names=["a"], n_hand=1, n_object=1, object_correspondence=True, step_dt=0.1)
+        w.begin_episode(
+            hand="leap",
+            task="pushing",
+            domain="sim",
+            joint_names=["a"],
+            n_hand=1,
+            n_object=1,
+            object_correspondence=True,
+            step_dt=0.1,
+        )
         for t in range(3):
             w.write_step(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)), poses[t])
         w.end_episode()
-        w.begin_episode(hand="leap", task="pushing", domain="sim", joint_names=["a"], n_hand=1, n_object=1, object_correspondence=True, step_dt=0.1)
+        w.begin_episode(
+            hand="leap",
+            task="pushing",
+            domain="sim",
+            joint_names=["a"],
+            n_hand=1,
+            n_object=1,
+            object_correspondence=True,
+            step_dt=0.1,
+        )
         w.write_step(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)))
         with pytest.raises(dexwm_py.DataError, match="at every step or at none"):
             w.write_step(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)), poses[0])
@@ -168,4 +225,6 @@ def test_object_poses_round_trip(tmp_path: Path) -> None:
     np.testing.assert_array_equal(ds.episode(0)["object_pose"], poses)
     assert "object_pose" not in ds.episode(1)
     with pytest.raises(ValueError, match=r"object_pose: expected shape \(7\)"):
-        dexwm_py.DatasetWriter(tmp_path / "x.mcap").write_step(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)), np.zeros(6))
+        dexwm_py.DatasetWriter(tmp_path / "x.mcap").write_step(
+            np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)), np.zeros(6)
+        )

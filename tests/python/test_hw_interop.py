@@ -4,8 +4,6 @@ client drives the Ability emulator. The emulators run in `dexwm hw emulate`."""
 
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 import sys
 import time
@@ -17,19 +15,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def dexwm_binary() -> str | None:
-    for p in [os.environ.get("DEXWM_BIN"), ROOT / "target/debug/dexwm", ROOT / "target/release/dexwm", shutil.which("dexwm")]:
-        if p and Path(p).exists():
-            return str(p)
-    return None
-
-
 @pytest.fixture
-def emulator(request: pytest.FixtureRequest) -> Iterator[str]:
-    exe = dexwm_binary()
-    if exe is None:
-        pytest.skip("no dexwm binary (cargo build -p dexwm-cli)")
-    proc = subprocess.Popen([exe, "hw", "emulate", "--hand", request.param], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+def emulator(request: pytest.FixtureRequest, dexwm_exe: str) -> Iterator[str]:
+    exe = dexwm_exe
+    proc = subprocess.Popen(
+        [exe, "hw", "emulate", "--hand", request.param], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
     assert proc.stdout is not None
     path = proc.stdout.readline().strip()
     assert path.startswith("/dev/"), path
@@ -96,7 +87,9 @@ def test_dynamixel_sdk_pings_writes_and_reads_the_leap_emulator(emulator: str) -
 
 
 @pytest.mark.parametrize("emulator", ["ability"], indirect=True)
-def test_psyonic_client_drives_the_ability_emulator(emulator: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_psyonic_client_drives_the_ability_emulator(
+    emulator: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # The vendor client writes a config.py into the working directory and imports it.
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))

@@ -3,13 +3,17 @@ emulator (safety layer included), letter targets, and a closed loop."""
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
 import time
+from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import pytest
 
-import dexwm_py
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_driver_commands_an_emulated_leap_hand_through_the_safety_layer() -> None:
@@ -49,7 +53,7 @@ def test_letter_targets_and_a_closed_loop_summary() -> None:
     x = dexwm_py.letter_target("X")
     assert x.shape == (300, 3) and x.dtype == np.float32
     with pytest.raises(ValueError, match="known letters"):
-        dexwm_py.letter_target("Q")
+        dexwm_py.letter_target("7")
     with pytest.raises(ValueError, match=r"\(300, 3\)"):
         dexwm_py.plan_reshaping(x[:10])
     # The embedded model plans one update with few samples; the result is a summary dict.
@@ -59,3 +63,30 @@ def test_letter_targets_and_a_closed_loop_summary() -> None:
     assert out["start"]["total"] == pytest.approx(out["start"]["cd"] + out["start"]["emd"])
     with pytest.raises(ValueError, match="preset"):
         dexwm_py.plan_reshaping(x, preset="huge")  # type: ignore[arg-type]
+
+
+def test_the_cli_and_python_summarise_the_same_run_alike(tmp_path: Path, dexwm_exe: str) -> None:
+    """`dexwm plan` and `dexwm_py.plan_reshaping` share the library's run summary:
+    the same run gives the same keys, distances, skill count and ending."""
+    target = ROOT / "examples" / "targets" / "press.ply"
+    budget = ["--max-skills", "2", "--samples", "4", "--iterations", "1", "--seed", "3"]
+    out = tmp_path / "run"
+    cmd = [dexwm_exe, "plan", "--target", str(target), *budget, "--threads", "1", "--quiet", "--out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    cli = json.loads((out / "summary.json").read_text())
+    dexwm_py.set_num_threads(1)
+    py = dexwm_py.plan_reshaping(dexwm_py.read_ply(target)[0], max_skills=2, samples=4, iterations=1, seed=3)
+    assert set(cli) == set(py) - {"final"}
+    assert cli["skills"] == py["skills"] and cli["steps"] == py["steps"] and cli["ending"] == py["ending"]
+    assert cli["skills"] == sum(e["done"] for u in cli["updates"] for e in u["executed"])
+
+    def numbers(v: object) -> list[float]:
+        if isinstance(v, dict):
+            return [x for k in sorted(v) for x in numbers(v[k])]
+        if isinstance(v, list):
+            return [x for e in v for x in numbers(e)]
+        return [float(v)] if isinstance(v, (int, float)) else []
+
+    for key in ("start", "end", "start_pose", "end_pose", "target_pose"):
+        assert numbers(cli[key]) == pytest.approx(numbers(py[key]), rel=1e-9), key
+    assert len(cli["updates"]) == len(py["updates"])

@@ -6,11 +6,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import pinocchio as pin
 import pytest
-
-import dexwm_py
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED = ROOT.parent / "shared" / "hands"
@@ -39,7 +38,12 @@ def compare_with_pinocchio(hand: dexwm_py.Hand, urdf_text: str, configs: int = 1
     rng = np.random.default_rng(0)
     names = hand.joint_names
     link_names = hand.link_names
-    root = next(i for i, n in enumerate(link_names) if model.frames[model.getFrameId(n, pin.FrameType.BODY)].parentJoint == 0 and np.allclose(model.frames[model.getFrameId(n, pin.FrameType.BODY)].placement.homogeneous, np.eye(4)))
+    root = next(
+        i
+        for i, n in enumerate(link_names)
+        if model.frames[model.getFrameId(n, pin.FrameType.BODY)].parentJoint == 0
+        and np.allclose(model.frames[model.getFrameId(n, pin.FrameType.BODY)].placement.homogeneous, np.eye(4))
+    )
     worst = 0.0
     for _ in range(configs):
         q = random_q(hand, rng)
@@ -105,7 +109,9 @@ def test_particles_actions_and_batches() -> None:
     batch = hand.particles(ps, qs)
     assert batch.shape == (8, 200, 3)
     np.testing.assert_array_equal(batch[3], hand.particles(ps, qs[3]))
-    np.testing.assert_array_equal(hand.particles(ps, qs[3].astype(np.float32)), hand.particles(ps, qs[3].astype(np.float32).astype(np.float64)))
+    np.testing.assert_array_equal(
+        hand.particles(ps, qs[3].astype(np.float32)), hand.particles(ps, qs[3].astype(np.float32).astype(np.float64))
+    )
     poses = hand.link_poses(q)
     assert poses.shape == (len(hand.link_names), 4, 4)
 
@@ -124,7 +130,9 @@ def test_bad_inputs_raise_named_errors(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="missing.urdf"):
         dexwm_py.Hand.from_urdf(tmp_path / "missing.urdf")
     bad = tmp_path / "bad.urdf"
-    bad.write_text('<robot name="r"><link name="a"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/></joint></robot>')
+    bad.write_text(
+        '<robot name="r"><link name="a"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/></joint></robot>'
+    )
     with pytest.raises(dexwm_py.KinematicsError, match='bad.urdf: joint "j": child link "b" does not exist'):
         dexwm_py.Hand.from_urdf(bad)
 

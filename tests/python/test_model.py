@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import pytest
-
-import dexwm_py
 
 torch = pytest.importorskip("torch")
 from dexwm_py import model as dm  # noqa: E402
@@ -47,7 +46,9 @@ def test_rust_matches_pytorch(tmp_path: Path, config: dm.DpiConfig) -> None:
     actions = (rng.standard_normal((10, 200, 3)) * [0.001, 0.001, 0.002] - [0, 0, 0.001]).astype(np.float32)
 
     # Both sides build the same edges.
-    src, tgt, _ = dexwm_py.radius_graph(np.concatenate([obj, hand]), [False] * 300 + [True] * 200, config.radius_inner, config.radius_outer)
+    src, tgt, _ = dexwm_py.radius_graph(
+        np.concatenate([obj, hand]), [False] * 300 + [True] * 200, config.radius_inner, config.radius_outer
+    )
     assert len(src) > 1000 and ((src < 300) & (tgt >= 300)).any(), "the scene has object and contact edges"
 
     with torch.no_grad():
@@ -66,7 +67,9 @@ def test_rust_matches_pytorch(tmp_path: Path, config: dm.DpiConfig) -> None:
     # And the model round-trips through safetensors on the PyTorch side.
     again = dm.load(path)
     with torch.no_grad():
-        np.testing.assert_array_equal(again(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions[0])).numpy(), one)
+        np.testing.assert_array_equal(
+            again(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions[0])).numpy(), one
+        )
 
 
 def test_bad_weight_files_are_named(tmp_path: Path) -> None:
@@ -76,9 +79,21 @@ def test_bad_weight_files_are_named(tmp_path: Path) -> None:
     good = {k: v.contiguous() for k, v in net.state_dict().items()}
     meta = {"dexwm_config": '{"hidden": 150}'}
     cases = {
-        "missing": ({k: v for k, v in good.items() if k != "predictor.layers.4.bias"}, meta, 'missing tensor "predictor.layers.4.bias"'),
-        "extra": ({**good, "rigid_predictor.weight": torch.zeros(3)}, meta, 'unexpected tensor "rigid_predictor.weight"'),
-        "shape": ({**good, "edge_propagator.weight": torch.zeros(150, 300)}, meta, r'"edge_propagator.weight" has shape \[150, 300\]'),
+        "missing": (
+            {k: v for k, v in good.items() if k != "predictor.layers.4.bias"},
+            meta,
+            'missing tensor "predictor.layers.4.bias"',
+        ),
+        "extra": (
+            {**good, "rigid_predictor.weight": torch.zeros(3)},
+            meta,
+            'unexpected tensor "rigid_predictor.weight"',
+        ),
+        "shape": (
+            {**good, "edge_propagator.weight": torch.zeros(150, 300)},
+            meta,
+            r'"edge_propagator.weight" has shape \[150, 300\]',
+        ),
         "config": (good, {}, "no `dexwm_config` metadata"),
     }
     for name, (tensors, metadata, message) in cases.items():

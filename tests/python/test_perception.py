@@ -6,10 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import pytest
-
-import dexwm_py
 
 R = 0.03  # sphere radius; it rests on the table at the origin
 
@@ -22,8 +21,17 @@ def camera(name: str, eye: np.ndarray, w: int = 128, h: int = 96, f: float = 120
     y = np.cross(z, x)
     m = np.eye(4)
     m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, z, eye
-    return {"name": name, "width": w, "height": h, "fx": f, "fy": f, "cx": w / 2, "cy": h / 2,
-            "depth_scale": 0.0001, "world_from_camera": m.tolist()}
+    return {
+        "name": name,
+        "width": w,
+        "height": h,
+        "fx": f,
+        "fy": f,
+        "cx": w / 2,
+        "cy": h / 2,
+        "depth_scale": 0.0001,
+        "world_from_camera": m.tolist(),
+    }
 
 
 def render(cam: dict) -> np.ndarray:
@@ -58,7 +66,9 @@ def rig(tmp_path: Path) -> tuple[Path, Path]:
     return tmp_path / "cams.json", tmp_path
 
 
-def test_perceived_particles_lie_on_the_sphere_and_the_report_names_each_camera(rig: tuple[Path, Path], tmp_path: Path) -> None:
+def test_perceived_particles_lie_on_the_sphere_and_the_report_names_each_camera(
+    rig: tuple[Path, Path], tmp_path: Path
+) -> None:
     cams, frames = rig
     dump = tmp_path / "stages"
     dump.mkdir()

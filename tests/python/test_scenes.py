@@ -10,10 +10,9 @@ import signal
 import threading
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import pytest
-
-import dexwm_py
 
 # A small, fast clay block (as the training test's data).
 SMALL_CLAY = {"block_size": [0.04, 0.04, 0.03], "substeps_per_step": 30, "n_object": 100, "n_hand": 50}
@@ -81,7 +80,15 @@ def test_reshaping_scene_steps_clamps_and_branches() -> None:
     # A palm press placed over the block; a branch taken before it stays as it was.
     before = scene.copy()
     start = scene.object_particles()
-    press = {"skill": "palm_press", "yaw0": 0.0, "yaw": 0.0, "close": 0.5, "depth": 0.015, "offset": [0.0, 0.0], "clearance": 0.002}
+    press = {
+        "skill": "palm_press",
+        "yaw0": 0.0,
+        "yaw": 0.0,
+        "close": 0.5,
+        "depth": 0.015,
+        "offset": [0.0, 0.0],
+        "clearance": 0.002,
+    }
     assert scene.execute_skill(press) is not None
     after = scene.object_particles()
     # Pressed: lower on average and wider.
@@ -128,7 +135,15 @@ def test_one_planning_update_from_python_matches_the_cost_functions_and_carries_
 def test_a_skill_placed_from_python_gives_the_planners_particle_actions() -> None:
     scene = dexwm_py.ReshapingScene("ability")
     hand = dexwm_py.Hand.builtin(scene.hand)
-    pinch = {"skill": "fingers_pinch", "yaw0": 0.3, "yaw": 0.2, "close": 0.6, "depth": 0.0, "offset": [0.004, 0.0], "clearance": 0.002}
+    pinch = {
+        "skill": "fingers_pinch",
+        "yaw0": 0.3,
+        "yaw": 0.2,
+        "close": 0.6,
+        "depth": 0.0,
+        "offset": [0.004, 0.0],
+        "clearance": 0.002,
+    }
     q0, targets = scene.place_skill(pinch, 8)
     assert q0.shape == (hand.dof,) and targets.shape == (8, hand.dof)
     # Next to a higher object the same skill starts higher.

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from dexwm_py import studies
 
 TINY = """
@@ -59,7 +58,17 @@ def test_the_scaling_study_writes_its_table_figure_and_report_and_resumes(tmp_pa
     assert {r["kind"] for r in results} == {"subset", "all", "target_only", "equal_data"}
     assert all(float(r["mse_1"]) > 0 for r in results)
     summary = rows(out / "summary.csv")
-    assert set(summary[0]) == {"arch", "target", "kind", "x", "n", "mse_1_mean", "mse_1_ci95", "mse_4_mean", "mse_4_ci95"}
+    assert set(summary[0]) == {
+        "arch",
+        "target",
+        "kind",
+        "x",
+        "n",
+        "mse_1_mean",
+        "mse_1_ci95",
+        "mse_4_mean",
+        "mse_4_ci95",
+    }
     assert (out / "scaling.png").stat().st_size > 5000
     assert "| ability | dpi | other hands | 5 |" in (out / "report.md").read_text()
     # The do-nothing floor, against the squared one-step displacement of the test clouds.

@@ -6,9 +6,8 @@ import multiprocessing as mp
 import threading
 import time
 
-import numpy as np
-
 import dexwm_py
+import numpy as np
 
 
 def test_set_num_threads() -> None:
@@ -49,7 +48,7 @@ def test_long_calls_release_the_gil() -> None:
     dexwm_py.set_num_threads(0)
 
 
-def _child(queue: "mp.Queue[float]") -> None:
+def _child(queue: mp.Queue[float]) -> None:
     hand = dexwm_py.Hand.builtin("leap")
     ps = hand.sample_particles(50)
     queue.put(float(hand.particles(ps, np.tile(hand.rest_q(), (64, 1))).sum()))
@@ -60,7 +59,7 @@ def test_forked_workers_do_not_hang() -> None:
     ps = hand.sample_particles(50)
     expected = float(hand.particles(ps, np.tile(hand.rest_q(), (64, 1))).sum())  # the parent's pool exists now
     ctx = mp.get_context("fork")
-    queue: "mp.Queue[float]" = ctx.Queue()
+    queue: mp.Queue[float] = ctx.Queue()
     p = ctx.Process(target=_child, args=(queue,))
     p.start()
     p.join(timeout=60)

@@ -6,10 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import dexwm_py
 import numpy as np
 import pytest
-
-import dexwm_py
 
 torch = pytest.importorskip("torch")
 from dexwm_py import model as dm  # noqa: E402
@@ -22,7 +21,17 @@ def pushing_dataset(path: Path, episodes: int = 6, steps: int = 4) -> None:
     box = (rng.random((30, 3)) * 0.06 - [0.03, 0.03, 0.0]).astype(np.float32)
     with dexwm_py.DatasetWriter(path) as w:
         for e in range(episodes):
-            w.begin_episode(hand="toy", task="pushing", domain="sim", joint_names=["x"], n_hand=10, n_object=30, object_correspondence=True, step_dt=0.1, seed=e)
+            w.begin_episode(
+                hand="toy",
+                task="pushing",
+                domain="sim",
+                joint_names=["x"],
+                n_hand=10,
+                n_object=30,
+                object_correspondence=True,
+                step_dt=0.1,
+                seed=e,
+            )
             hand = (rng.random((10, 3)) * 0.02 + [-0.07, -0.01, 0.0]).astype(np.float32)
             obj = box.copy()
             v = np.array([0.008 + 0.002 * e, 0.0, 0.0], dtype=np.float32)
@@ -40,9 +49,37 @@ def test_train_cli_writes_a_model_rust_loads(tmp_path: Path) -> None:
     data = tmp_path / "d.mcap"
     pushing_dataset(data)
     out = tmp_path / "m.safetensors"
-    assert tr.main(["--data", str(data), "--task", "pushing", "--out", str(out), "--epochs", "2", "--batch", "4", "--seq", "2", "--hidden", "16", "--quiet", "--val-fraction", "0.34", "--checkpoint-every", "1"]) == 0
+    assert (
+        tr.main(
+            [
+                "--data",
+                str(data),
+                "--task",
+                "pushing",
+                "--out",
+                str(out),
+                "--epochs",
+                "2",
+                "--batch",
+                "4",
+                "--seq",
+                "2",
+                "--hidden",
+                "16",
+                "--quiet",
+                "--val-fraction",
+                "0.34",
+                "--checkpoint-every",
+                "1",
+            ]
+        )
+        == 0
+    )
     assert out.with_suffix(".last.safetensors").exists()
-    assert [p.name for p in sorted(tmp_path.glob("m.epoch*.safetensors"))] == ["m.epoch000.safetensors", "m.epoch001.safetensors"]
+    assert [p.name for p in sorted(tmp_path.glob("m.epoch*.safetensors"))] == [
+        "m.epoch000.safetensors",
+        "m.epoch001.safetensors",
+    ]
     log = [json.loads(line) for line in out.with_suffix(".log.jsonl").read_text().splitlines()]
     assert len(log) == 2 and {"epoch", "train_loss", "val_loss", "do_nothing_val_loss", "lr"} <= set(log[0])
     assert all(np.isfinite(r["train_loss"]) and np.isfinite(r["val_loss"]) for r in log)
@@ -52,7 +89,9 @@ def test_train_cli_writes_a_model_rust_loads(tmp_path: Path) -> None:
     ds = dexwm_py.Dataset(data)
     e = ds.episode(0)
     with torch.no_grad():
-        ours = torch_model(torch.from_numpy(e["object"][0]), torch.from_numpy(e["hand"][0]), torch.from_numpy(e["particle_action"][0])).numpy()
+        ours = torch_model(
+            torch.from_numpy(e["object"][0]), torch.from_numpy(e["hand"][0]), torch.from_numpy(e["particle_action"][0])
+        ).numpy()
     np.testing.assert_allclose(rust.step(e["object"][0], e["hand"][0], e["particle_action"][0]), ours, atol=1e-5)
     with pytest.raises(SystemExit, match="no reshaping episodes"):
         tr.main(["--data", str(data), "--task", "reshaping", "--out", str(out), "--quiet"])
@@ -63,7 +102,12 @@ def test_the_rollout_loss_learns_a_window() -> None:
     obj = (rng.random((30, 3)) * 0.06).astype(np.float32)
     hand = (rng.random((10, 3)) * 0.02 + [-0.03, 0.02, 0.0]).astype(np.float32)
     shift = np.float32([0.01, 0.0, 0.0])
-    w = tr.Window(np.stack([obj, obj + shift, obj + 2 * shift]), np.stack([hand, hand + shift, hand + 2 * shift]), np.stack([np.tile(shift, (10, 1))] * 2), True)
+    w = tr.Window(
+        np.stack([obj, obj + shift, obj + 2 * shift]),
+        np.stack([hand, hand + shift, hand + 2 * shift]),
+        np.stack([np.tile(shift, (10, 1))] * 2),
+        True,
+    )
     torch.manual_seed(0)
     net = dm.DPINet(dm.DpiConfig(hidden=32, radius_inner=0.04, length_scale=100.0))
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
@@ -112,7 +156,29 @@ def test_a_short_training_run_beats_doing_nothing(tmp_path: Path) -> None:
     }
     dexwm_py.collect("leap", "reshaping", 24, data, config=config)
     out = tmp_path / "clay.safetensors"
-    args = ["--data", str(data), "--task", "reshaping", "--out", str(out), "--epochs", "6", "--batch", "8", "--hidden", "48", "--seq", "2", "--lr", "1e-3", "--length-scale", "100", "--val-fraction", "0.25", "--quiet"]
+    args = [
+        "--data",
+        str(data),
+        "--task",
+        "reshaping",
+        "--out",
+        str(out),
+        "--epochs",
+        "6",
+        "--batch",
+        "8",
+        "--hidden",
+        "48",
+        "--seq",
+        "2",
+        "--lr",
+        "1e-3",
+        "--length-scale",
+        "100",
+        "--val-fraction",
+        "0.25",
+        "--quiet",
+    ]
     assert tr.main(args) == 0
     log = [json.loads(line) for line in out.with_suffix(".log.jsonl").read_text().splitlines()]
     best = min(r["val_loss"] for r in log)
@@ -123,7 +189,7 @@ def test_a_short_training_run_beats_doing_nothing(tmp_path: Path) -> None:
 def test_data_weights_set_each_files_share_of_an_epoch() -> None:
     paths, weights = tr.parse_data(["a.mcap", "b.mcap:0.5", "c.mcap:2", "dir:x/d.mcap"])
     assert [str(p) for p in paths] == ["a.mcap", "b.mcap", "c.mcap", "dir:x/d.mcap"] and weights == [1.0, 0.5, 2.0, 1.0]
-    with pytest.raises(SystemExit, match="non-negative"):
+    with pytest.raises(ValueError, match="non-negative"):
         tr.parse_data(["a.mcap:-1"])
     import random
 
@@ -153,8 +219,29 @@ def test_pseudo_real_clay_trains_with_the_chamfer_emd_loss(tmp_path: Path) -> No
     assert header["domain"] == "real" and header["object_correspondence"] is False
     assert header["params"]["pseudo_real"]["yield_stress_scale"] == 1.3
     out = tmp_path / "pr.safetensors"
-    args = ["--data", str(data), "--task", "reshaping", "--out", str(out), "--epochs", "4", "--batch", "4", "--hidden", "32",
-            "--seq", "1", "--lr", "1e-3", "--length-scale", "100", "--val-fraction", "0.3", "--quiet"]
+    args = [
+        "--data",
+        str(data),
+        "--task",
+        "reshaping",
+        "--out",
+        str(out),
+        "--epochs",
+        "4",
+        "--batch",
+        "4",
+        "--hidden",
+        "32",
+        "--seq",
+        "1",
+        "--lr",
+        "1e-3",
+        "--length-scale",
+        "100",
+        "--val-fraction",
+        "0.3",
+        "--quiet",
+    ]
     assert tr.main(args) == 0
     log = [json.loads(line) for line in out.with_suffix(".log.jsonl").read_text().splitlines()]
     assert min(r["train_loss"] for r in log[1:]) < log[0]["train_loss"], log

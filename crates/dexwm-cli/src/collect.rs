@@ -3,7 +3,7 @@
 use crate::error::CliError;
 use crate::hands::HandArgs;
 use dexwm_data::Task;
-use dexwm_sim::{CollectConfig, collect_file};
+use dexwm_sim::{CollectConfig, CollectJob, collect_file};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -39,9 +39,9 @@ pub struct CollectArgs {
     /// Continue an interrupted run: keep the file's episodes and add the missing ones.
     #[arg(long)]
     pub resume: bool,
-    /// Output `.mcap` dataset.
+    /// Output `.mcap` dataset (default: `<hand>_<task>.mcap` in the current folder).
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -56,6 +56,7 @@ fn read_config(path: Option<&Path>) -> Result<CollectConfig, CliError> {
 
 pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
     let hand = args.hand.load("leap")?;
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("{}_{}.mcap", hand.name(), args.task)));
     let mut config = read_config(args.config.as_deref())?.with_steps(args.steps);
     match (args.domain.as_str(), args.task) {
         ("sim", _) => config.pseudo_real = None,
@@ -95,24 +96,22 @@ pub fn collect(args: &CollectArgs) -> Result<(), CliError> {
     };
     let on_start = |todo: usize| bar.set_length(todo as u64);
     let report = pool.install(|| {
-        collect_file(
-            &hand,
-            args.task,
-            &config,
-            args.seed,
-            args.episodes,
-            &args.out,
-            args.resume,
-            &stop,
-            &on_start,
-            &on_episode,
-        )
+        let job = CollectJob {
+            hand: &hand,
+            task: args.task,
+            config: &config,
+            seed: args.seed,
+            episodes: args.episodes,
+            out: &out,
+            resume: args.resume,
+        };
+        collect_file(&job, &stop, &on_start, &on_episode)
     })?;
     bar.finish_and_clear();
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
         "{}: {} episodes of {} {} ({} new, {} simulator steps in {secs:.1} s, {:.0} steps/s){}",
-        args.out.display(),
+        out.display(),
         report.written,
         hand.name(),
         args.task,

@@ -34,11 +34,15 @@ pub struct PortArgs {
 #[derive(Debug, Clone, clap::Subcommand)]
 pub enum HwCommand {
     /// Open the hand (bring-up included) and print its joints and state.
+    #[command(after_help = "Example:\n  dexwm hw ping --hand leap --port /dev/ttyUSB0")]
     Ping {
         #[command(flatten)]
         port: PortArgs,
     },
     /// Stream the joint state as JSON lines.
+    #[command(
+        after_help = "Example:\n  dexwm hw read --hand ability --port /dev/ttyUSB0 --rate 50 --duration 10 --record ability_hw.mcap"
+    )]
     Read {
         #[command(flatten)]
         port: PortArgs,
@@ -54,6 +58,7 @@ pub enum HwCommand {
         record: Option<PathBuf>,
     },
     /// Move to a pose: rest, or joint values by name (others at rest), ramped by the speed limit.
+    #[command(after_help = "Example:\n  dexwm hw move --hand leap --port /dev/ttyUSB0 --q index_q1=0.8")]
     Move {
         #[command(flatten)]
         port: PortArgs,
@@ -65,6 +70,9 @@ pub enum HwCommand {
         seconds: f64,
     },
     /// Play the joint trajectory of a recorded episode (its `q` per step, actuated joints).
+    #[command(
+        after_help = "Example:\n  dexwm hw replay --hand leap --port /dev/ttyUSB0 --data leap_pushing.mcap --episode 0"
+    )]
     Replay {
         #[command(flatten)]
         port: PortArgs,
@@ -79,6 +87,7 @@ pub enum HwCommand {
         step_seconds: f64,
     },
     /// Run a device emulator on a pseudo-terminal and print its path (until Ctrl-C).
+    #[command(after_help = "Example:\n  dexwm hw emulate --hand leap --drop-every 10")]
     Emulate {
         /// ability, leap or xhand.
         #[arg(long)]

@@ -12,6 +12,9 @@ use std::path::PathBuf;
 pub enum ImportCommand {
     /// A human demonstration: one hand mesh per frame (fixed topology, OBJ or PLY) and one folder of
     /// depth images per frame (`<camera>.png`, sorted by name like the meshes).
+    #[command(
+        after_help = "Example:\n  dexwm import human --hand-meshes meshes/ --frames frames/ --cameras cams.json --out human.mcap"
+    )]
     Human {
         /// Folder of hand meshes, one per frame.
         #[arg(long)]

@@ -30,8 +30,14 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Collect a random-interaction dataset in simulation.
+    #[command(
+        after_help = "Examples:\n  dexwm collect --hand leap                    (100 pushing episodes into ./leap_pushing.mcap)\n  dexwm collect --hand ability --task reshaping --episodes 20 --seed 3 --out ability_reshape.mcap"
+    )]
     Collect(collect::CollectArgs),
     /// The paper's prediction metrics (MSE, CD, EMD) of a world model on a dataset, per hand.
+    #[command(
+        after_help = "Examples:\n  dexwm eval --model models/reshaping.safetensors --data ability_reshape.mcap --horizon 8"
+    )]
     Eval {
         /// World model weights (.safetensors from `python -m dexwm_py.train`).
         #[arg(long)]
@@ -47,37 +53,57 @@ enum Command {
         json: bool,
     },
     /// Import recorded real data as a dexwm dataset.
+    #[command(
+        after_help = "Examples:\n  dexwm import human --hand-meshes meshes/ --frames frames/ --cameras cams.json --out human.mcap"
+    )]
     Import {
         #[command(subcommand)]
         command: import::ImportCommand,
     },
     /// Object particles from one frame of fixed depth cameras (back-project, fuse, crop, drop the table,
     /// remove outliers, even the density, FPS).
+    #[command(
+        after_help = "Examples:\n  dexwm perceive --frames frames/0042 --cameras cams.json --n 300 --out clay.ply"
+    )]
     Perceive(perceive::PerceiveArgs),
     /// Plan and carry out skills toward a target shape (closed loop: world model plans, simulator executes).
+    #[command(
+        after_help = "Examples:\n  dexwm plan --target examples/targets/X.ply --out runs/X\n  dexwm plan --task pushing --target-yaw 0.6 --target-xy -0.04,0.03\n  dexwm plan --target examples/targets/R.ply --dynamics simulator --max-skills 6"
+    )]
     Plan(plan::PlanArgs),
     /// Make target point clouds: letters of clay, or scripted skills carried out in the simulator.
+    #[command(
+        after_help = "Examples:\n  dexwm target letter --letter X --out X.ply\n  dexwm target reachable --script examples/targets/reachable.toml --out-dir targets/"
+    )]
     Target {
         #[command(subcommand)]
         command: target::TargetCommand,
     },
     /// Hardware: drive real hands over serial links (ability, leap; xhand experimental), or emulate them.
+    #[command(
+        after_help = "Examples:\n  dexwm hw emulate --hand leap         (prints a pseudo-terminal path)\n  dexwm hw ping --hand leap --port /dev/pts/5"
+    )]
     Hw {
         #[command(subcommand)]
         command: hw::HwCommand,
     },
     /// List the built-in hands with DoF, joints, limits and particle counts.
+    #[command(after_help = "Examples:\n  dexwm hands --json")]
     Hands {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
     /// Hand tools.
+    #[command(
+        after_help = "Examples:\n  dexwm hand show --hand xhand --random --seed 1 --out xhand.ply --mcap xhand.mcap"
+    )]
     Hand {
         #[command(subcommand)]
         command: HandCommand,
     },
     /// Print the episodes of a dataset: hands, tasks, domains, counts and step ranges.
+    #[command(after_help = "Examples:\n  dexwm inspect leap_pushing.mcap")]
     Inspect {
         /// A dexwm `.mcap` dataset.
         file: PathBuf,
@@ -86,6 +112,9 @@ enum Command {
         json: bool,
     },
     /// Write one step of an episode as PLY.
+    #[command(
+        after_help = "Examples:\n  dexwm export leap_pushing.mcap --episode 0 --step -1 --which both --out last.ply"
+    )]
     Export {
         /// A dexwm `.mcap` dataset.
         file: PathBuf,
@@ -106,6 +135,7 @@ enum Command {
         out: PathBuf,
     },
     /// Draw an episode's hand and object particles (top and side views, colour by time) as PNG.
+    #[command(after_help = "Examples:\n  dexwm render leap_pushing.mcap --episode 0 --out episode0.png")]
     Render {
         /// A dexwm `.mcap` dataset.
         file: PathBuf,
@@ -124,6 +154,9 @@ enum Command {
 #[derive(Subcommand)]
 enum HandCommand {
     /// Write a hand's particles at a configuration as PLY (and a scene as MCAP).
+    #[command(
+        after_help = "Example:\n  dexwm hand show --hand xhand --random --seed 1 --out xhand.ply --mcap xhand.mcap"
+    )]
     Show(hands::ShowArgs),
 }
 
@@ -165,5 +198,41 @@ fn main() -> ExitCode {
             eprintln!("dexwm: error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::{CommandFactory, Parser};
+
+    /// Every subcommand's help shows an example, and every example parses.
+    #[test]
+    fn every_subcommand_has_an_example_that_parses() {
+        fn visit(cmd: &clap::Command, path: &mut Vec<String>, seen: &mut usize) {
+            for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
+                path.push(sub.get_name().to_string());
+                if sub.has_subcommands() {
+                    visit(sub, path, seen);
+                } else {
+                    let help = sub.get_after_help().map(|h| h.to_string()).unwrap_or_default();
+                    let examples: Vec<&str> = help.lines().map(str::trim).filter(|l| l.starts_with("dexwm ")).collect();
+                    assert!(!examples.is_empty(), "`dexwm {}` has no example in its help", path.join(" "));
+                    for example in examples {
+                        // Drop a trailing comment in parentheses.
+                        let line = example.split("  (").next().unwrap_or(example);
+                        let words: Vec<&str> = line.split_whitespace().collect();
+                        if let Err(e) = Cli::try_parse_from(&words) {
+                            panic!("example `{line}` does not parse: {e}");
+                        }
+                        *seen += 1;
+                    }
+                }
+                path.pop();
+            }
+        }
+        let mut seen = 0;
+        visit(&Cli::command(), &mut Vec::new(), &mut seen);
+        assert!(seen >= 20, "{seen} examples");
     }
 }

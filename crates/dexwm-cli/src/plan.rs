@@ -4,15 +4,13 @@
 
 use crate::error::CliError;
 use crate::hands::HandArgs;
-use crate::render::{Layer, draw_views};
+use crate::render::{Layer, draw_height_maps, draw_views};
 use dexwm_data::{Cloud, DatasetWriter, PlyEncoding, StepArray, Task, read_ply, write_ply};
 use dexwm_graph::DpiNet;
 use dexwm_kin::Hand;
 use dexwm_kin::farthest_point_sampling;
-use dexwm_plan::{
-    ClosedLoopConfig, Distances, Dynamics, Ending, Optimizer, PushDynamics, PushSpace, closed_loop, push_closed_loop,
-};
-use dexwm_sim::{EpisodeData, PushingConfig, PushingSetup, ReshapingConfig, ReshapingSetup};
+use dexwm_plan::{ClosedLoopConfig, Dynamics, Optimizer, Plant, RunInfo, RunSummary, UpdateOf, closed_loop};
+use dexwm_sim::{PushingConfig, PushingSetup, ReshapingConfig, ReshapingSetup};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
@@ -42,7 +40,7 @@ pub struct PlanArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub target_yaw: Option<f64>,
     /// Pushing: the target position of the box centre, `x,y` (m; default 0,0, where the box starts).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub target_xy: Option<Vec<f64>>,
     /// World model weights (default: the embedded model of the task).
     #[arg(long)]
@@ -60,7 +58,7 @@ pub struct PlanArgs {
     pub config: Option<PathBuf>,
     /// Optimiser (overrides the preset's): mppi or cem.
     #[arg(long)]
-    pub optimizer: Option<String>,
+    pub optimizer: Option<Optimizer>,
     /// Candidates per iteration (overrides the preset's).
     #[arg(long)]
     pub samples: Option<usize>,
@@ -79,7 +77,7 @@ pub struct PlanArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Output folder (default: runs/<target name>).
+    /// Output folder (default: `runs/<target name>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// No progress bar.
@@ -97,11 +95,8 @@ fn closed_loop_config(args: &PlanArgs) -> Result<ClosedLoopConfig, CliError> {
         None => ClosedLoopConfig::preset(&args.preset, args.task)
             .ok_or_else(|| CliError::Usage(format!("unknown preset {:?}; use quick or paper", args.preset)))?,
     };
-    match args.optimizer.as_deref() {
-        None => {}
-        Some("mppi") => config.planner.optimizer = Optimizer::default(),
-        Some("cem") => config.planner.optimizer = Optimizer::Cem { elite_fraction: 0.1, smoothing: 0.1 },
-        Some(other) => return Err(CliError::Usage(format!("unknown optimizer {other:?}; use mppi or cem"))),
+    if let Some(optimizer) = &args.optimizer {
+        config.planner.optimizer = optimizer.clone();
     }
     config.planner.samples = args.samples.unwrap_or(config.planner.samples);
     config.planner.iterations = args.iterations.unwrap_or(config.planner.iterations);
@@ -132,9 +127,65 @@ fn output(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> CliError + '_ {
 }
 
 pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
+    let hand = args.hand.load("ability")?;
+    let config = closed_loop_config(args)?;
+    let model = match (&args.model, args.task) {
+        (Some(path), _) => DpiNet::load(path)?,
+        (None, Task::Reshaping) => dexwm_plan::default_reshaping_model()?,
+        (None, Task::Pushing) => dexwm_plan::default_pushing_model()?,
+    };
+    let dynamics = match args.dynamics {
+        DynamicsArg::Model => Dynamics::Model(&model),
+        DynamicsArg::Simulator => Dynamics::Simulator,
+    };
     match args.task {
-        Task::Reshaping => plan_reshaping(args),
-        Task::Pushing => plan_pushing(args),
+        Task::Reshaping => {
+            let setup = ReshapingSetup::new(&hand, ReshapingConfig::default())?;
+            let Some(target_path) = &args.target else {
+                return Err(CliError::Usage(
+                    "reshaping: --target PLY is required (--target-yaw is for pushing)".into(),
+                ));
+            };
+            let target = load_target(target_path, setup.config().n_object)?;
+            let mut scene = setup.start_scene()?;
+            let plan_run = PlanRun { args, hand: &hand, dynamics, target: &target, config: &config, fallback: "plan" };
+            run(&plan_run, &mut scene, |u| {
+                format!("CD+EMD {:.4} (CD {:.4}, EMD {:.4})", u.after.total, u.after.cd, u.after.emd)
+            })
+        }
+        Task::Pushing => {
+            let setup = PushingSetup::new(&hand, PushingConfig::default())?;
+            let target = pushing_target(args, &setup)?;
+            let mut scene = setup.start_scene()?;
+            let fallback = format!("push_yaw{}", args.target_yaw.unwrap_or(0.0));
+            let plan_run =
+                PlanRun { args, hand: &hand, dynamics, target: &target, config: &config, fallback: &fallback };
+            run(&plan_run, &mut scene, |u| {
+                let p = u.pose;
+                format!("CD+EMD {:.4}; box at ({:.3}, {:.3}) yaw {:.2}", u.after.total, p.xy[0], p.xy[1], p.yaw)
+            })
+        }
+    }
+}
+
+/// The box particles at the target pose: `--target PLY` or `--target-yaw` at `--target-xy`.
+fn pushing_target(args: &PlanArgs, setup: &PushingSetup) -> Result<Vec<[f32; 3]>, CliError> {
+    match (&args.target, args.target_yaw) {
+        (Some(path), None) => load_target(path, setup.config().n_object),
+        (None, Some(yaw)) => {
+            let xy = match args.target_xy.as_deref() {
+                None => [0.0, 0.0],
+                Some(&[x, y]) if x.is_finite() && y.is_finite() => [x, y],
+                Some(v) => {
+                    return Err(CliError::Usage(format!("--target-xy: expected two finite numbers x,y, got {v:?}")));
+                }
+            };
+            if !yaw.is_finite() {
+                return Err(CliError::Usage(format!("--target-yaw: expected a finite angle, got {yaw}")));
+            }
+            Ok(setup.box_particles_at(xy, yaw))
+        }
+        _ => Err(CliError::Usage("pushing: give either --target PLY or --target-yaw".into())),
     }
 }
 
@@ -175,21 +226,54 @@ fn progress(args: &PlanArgs, total: usize, what: &str) -> ProgressBar {
     bar
 }
 
-/// What both tasks write: the trajectory (one episode per skill or push, the
-/// target attached), target.ply, final.ply, final.png and summary.json.
-#[allow(clippy::too_many_arguments)]
-fn write_outputs(
-    out: &Path,
-    hand: &Hand,
-    target: &[[f32; 3]],
-    start: &[[f32; 3]],
-    end: &[[f32; 3]],
-    episodes: &[EpisodeData],
-    summary: &serde_json::Value,
-    ending: Ending,
-    (from, to): (Distances, Distances),
-    what: &str,
+/// What one `dexwm plan` run needs besides its plant.
+struct PlanRun<'a> {
+    args: &'a PlanArgs,
+    hand: &'a Hand,
+    dynamics: Dynamics<'a>,
+    target: &'a [[f32; 3]],
+    config: &'a ClosedLoopConfig,
+    /// The output folder's name where neither --out nor --target gives one.
+    fallback: &'a str,
+}
+
+/// Runs the closed loop on `plant` and writes what both tasks write: the
+/// trajectory (one episode per skill or push, the hand and the target
+/// attached), target.ply, final.ply, final.png and summary.json.
+fn run<P: Plant + Send>(
+    run: &PlanRun<'_>,
+    plant: &mut P,
+    state: impl Fn(&UpdateOf<P>) -> String + Sync,
 ) -> Result<(), CliError> {
+    let &PlanRun { args, hand, dynamics, target, config, fallback } = run;
+    let out = output_dir(args, fallback)?;
+    let pool = thread_pool(args)?;
+    let what = match P::TASK {
+        Task::Reshaping => "skills",
+        Task::Pushing => "pushes",
+    };
+    let start = plant.observe();
+    let stop = stop_flag();
+    let bar = progress(args, config.max_skills, what);
+    let t0 = Instant::now();
+    let report = pool.install(|| {
+        closed_loop(plant, dynamics, target, config, &stop, &mut |u| {
+            bar.inc(u.executed.len() as u64);
+            bar.set_message(format!("{}; predicted {:.4}; {:.1} s/update", state(u), u.plan.cost, u.plan.seconds));
+        })
+    })?;
+    bar.finish_and_clear();
+    let info = RunInfo {
+        hand: hand.name(),
+        model: args.model.as_deref(),
+        dynamics: dynamics.name(),
+        target: args.target.as_deref(),
+        seconds: t0.elapsed().as_secs_f64(),
+        threads: pool.current_num_threads(),
+    };
+    let summary = RunSummary::of(plant, &report, target, config, &info)?;
+    let end = plant.observe();
+
     let mcap = out.join("trajectory.mcap");
     let mut writer = DatasetWriter::create(&mcap)?;
     writer.attach_hand(hand.name(), hand.urdf_text(), &hand.spec().to_toml())?;
@@ -197,210 +281,29 @@ fn write_outputs(
     write_ply(&target_ply, &Cloud::from_points(target.to_vec()), PlyEncoding::BinaryLittleEndian)?;
     let target_bytes = std::fs::read(&target_ply).map_err(|e| output(&target_ply)(&e))?;
     writer.attach("target.ply", "application/x-ply", &target_bytes)?;
-    for e in episodes {
+    for e in &report.episodes {
         e.write(&mut writer)?;
     }
     writer.finish()?;
-    write_ply(out.join("final.ply"), &Cloud::from_points(end.to_vec()), PlyEncoding::BinaryLittleEndian)?;
+    write_ply(out.join("final.ply"), &Cloud::from_points(end.clone()), PlyEncoding::BinaryLittleEndian)?;
+    // Height maps of the start, the end and the target; the particles themselves in a second figure.
+    draw_height_maps(&out.join("final.png"), 1500, &[&start, &end, target])?;
     let one = |p: &[[f32; 3]]| StepArray::from_vec(1, p.len(), 3, p.iter().flatten().copied().collect());
-    if let (Some(tgt), Some(st), Some(en)) = (one(target), one(start), one(end)) {
+    if let (Some(tgt), Some(st), Some(en)) = (one(target), one(&start), one(&end)) {
         let layers = [
             Layer { points: &tgt, early: RGBColor(120, 200, 120), late: RGBColor(120, 200, 120), radius: 4 },
             Layer { points: &st, early: RGBColor(200, 210, 230), late: RGBColor(200, 210, 230), radius: 2 },
             Layer { points: &en, early: RGBColor(10, 50, 140), late: RGBColor(10, 50, 140), radius: 2 },
         ];
-        draw_views(&out.join("final.png"), 1200, &layers)?;
+        draw_views(&out.join("final_particles.png"), 1200, &layers)?;
     }
     let summary_path = out.join("summary.json");
-    std::fs::write(&summary_path, serde_json::to_string_pretty(summary).map_err(|e| output(&summary_path)(&e))?)
-        .map_err(|e| output(&summary_path)(&e))?;
-    let ending = match ending {
-        Ending::Success => "success".to_string(),
-        Ending::Budget => format!("not reached within the budget of {what}"),
-        Ending::NoImprovement => format!("not reached: none of the {what} was predicted to improve on doing nothing"),
-        Ending::Stopped => "stopped".to_string(),
-    };
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| output(&summary_path)(&e))?;
+    std::fs::write(&summary_path, json).map_err(|e| output(&summary_path)(&e))?;
+    println!("{}: {}", out.display(), summary.line());
     println!(
-        "{}: CD+EMD {:.4} -> {:.4} (CD {:.4}, EMD {:.4}) in {} {what}, {:.0} s; {ending}",
-        out.display(),
-        from.total,
-        to.total,
-        to.cd,
-        to.emd,
-        summary["skills"],
-        summary["seconds"].as_f64().unwrap_or(0.0),
+        "  trajectory.mcap (Foxglove), final.ply, final.png (height maps and side views: start, end, target), \
+         final_particles.png (green target, light start, dark end), summary.json"
     );
-    println!("  trajectory.mcap (Foxglove), final.ply, final.png (green target, light start, dark end), summary.json");
     Ok(())
-}
-
-fn plan_pushing(args: &PlanArgs) -> Result<(), CliError> {
-    let hand = args.hand.load("ability")?;
-    let config = closed_loop_config(args)?;
-    let model = match &args.model {
-        Some(path) => DpiNet::load(path)?,
-        None => dexwm_plan::default_pushing_model()?,
-    };
-    let setup = PushingSetup::new(&hand, PushingConfig::default())?;
-    let target = match (&args.target, args.target_yaw) {
-        (Some(path), None) => load_target(path, setup.config().n_object)?,
-        (None, Some(yaw)) => {
-            let xy = match args.target_xy.as_deref() {
-                None => [0.0, 0.0],
-                Some(&[x, y]) if x.is_finite() && y.is_finite() && yaw.is_finite() => [x, y],
-                Some(v) => {
-                    return Err(CliError::Usage(format!("--target-xy: expected two finite numbers x,y, got {v:?}")));
-                }
-            };
-            if !yaw.is_finite() {
-                return Err(CliError::Usage(format!("--target-yaw: expected a finite angle, got {yaw}")));
-            }
-            setup.box_particles_at(xy, yaw)
-        }
-        _ => return Err(CliError::Usage("pushing: give either --target PLY or --target-yaw".into())),
-    };
-    let out = output_dir(args, &format!("push_yaw{}", args.target_yaw.unwrap_or(0.0)))?;
-    let pool = thread_pool(args)?;
-    // The box rests at the origin; the hand starts well above it.
-    let mut q0 = hand.rest_q();
-    if let Some(iz) = hand.q_index("mount_z") {
-        q0[iz] += 0.2;
-    }
-    let mut scene = setup.scene(&q0, [0.0, 0.0], 0.0)?;
-    let start = scene.object_particles();
-    let stop = stop_flag();
-    let bar = progress(args, config.max_skills, "pushes");
-    let dynamics = match args.dynamics {
-        DynamicsArg::Model => PushDynamics::Model(&model),
-        DynamicsArg::Simulator => PushDynamics::Simulator,
-    };
-    let space = PushSpace::default();
-    let t0 = Instant::now();
-    let report = pool.install(|| {
-        push_closed_loop(&mut scene, dynamics, &space, &target, &config, &stop, &mut |u| {
-            bar.inc(u.executed.len() as u64);
-            bar.set_message(format!(
-                "CD+EMD {:.4}; box at ({:.3}, {:.3}) yaw {:.2}; predicted {:.4}; {:.1} s/update",
-                u.after.total, u.pose.xy[0], u.pose.xy[1], u.pose.yaw, u.plan.cost, u.plan.seconds
-            ));
-        })
-    })?;
-    bar.finish_and_clear();
-    let seconds = t0.elapsed().as_secs_f64();
-    let target_pose = dexwm_plan::fit_box_pose(&setup, &target).ok();
-    let summary = serde_json::json!({
-        "task": "pushing",
-        "target": args.target,
-        "target_pose": target_pose,
-        "hand": hand.name(),
-        "model": args.model.as_ref().map(|p| p.display().to_string()).unwrap_or("embedded default".into()),
-        "dynamics": format!("{:?}", args.dynamics).to_lowercase(),
-        "start": report.start,
-        "end": report.end,
-        "box_start": report.poses[0],
-        "box_end": report.poses[1],
-        "success": report.success,
-        "success_threshold": config.success_threshold,
-        "skills": report.updates.iter().map(|u| u.executed.len()).sum::<usize>(),
-        "steps": report.steps,
-        "ending": report.ending,
-        "seconds": seconds,
-        "seconds_per_update": report.updates.iter().map(|u| u.plan.seconds).collect::<Vec<_>>(),
-        "threads": pool.current_num_threads(),
-        "config": config,
-        "space": space,
-        "updates": report.updates,
-    });
-    let end = scene.object_particles();
-    write_outputs(
-        &out,
-        &hand,
-        &target,
-        &start,
-        &end,
-        &report.episodes,
-        &summary,
-        report.ending,
-        (report.start, report.end),
-        "pushes",
-    )
-}
-
-fn plan_reshaping(args: &PlanArgs) -> Result<(), CliError> {
-    let hand = args.hand.load("ability")?;
-    let config = closed_loop_config(args)?;
-    let model = match &args.model {
-        Some(path) => DpiNet::load(path)?,
-        None => dexwm_plan::default_reshaping_model()?,
-    };
-    let setup = ReshapingSetup::new(&hand, ReshapingConfig::default())?;
-    let Some(target_path) = &args.target else {
-        return Err(CliError::Usage("reshaping: --target PLY is required (--target-yaw is for pushing)".into()));
-    };
-    let target = load_target(target_path, setup.config().n_object)?;
-    let out = output_dir(args, "plan")?;
-    let pool = thread_pool(args)?;
-
-    // The hand starts well above the clay; the first skill places it.
-    let mut q0 = hand.rest_q();
-    if let Some(iz) = hand.q_index("mount_z") {
-        q0[iz] += 0.2;
-    }
-    let mut scene = setup.scene(&q0)?;
-    scene.settle(1)?;
-    let start = scene.object_particles();
-    let stop = stop_flag();
-    let bar = progress(args, config.max_skills, "skills");
-    let dynamics = match args.dynamics {
-        DynamicsArg::Model => Dynamics::Model(&model),
-        DynamicsArg::Simulator => Dynamics::Simulator,
-    };
-    let t0 = Instant::now();
-    let report = pool.install(|| {
-        closed_loop(&mut scene, dynamics, &target, &config, &stop, &mut |u| {
-            bar.inc(u.executed.len() as u64);
-            bar.set_message(format!(
-                "CD+EMD {:.4} (CD {:.4}, EMD {:.4}); predicted {:.4}; {:.1} s/update",
-                u.after.total, u.after.cd, u.after.emd, u.plan.cost, u.plan.seconds
-            ));
-        })
-    })?;
-    bar.finish_and_clear();
-    let seconds = t0.elapsed().as_secs_f64();
-    let per_update: Vec<f64> = report.updates.iter().map(|u| u.plan.seconds).collect();
-    let summary = serde_json::json!({
-        "task": "reshaping",
-        "target": args.target,
-        "hand": hand.name(),
-        "model": args.model.as_ref().map(|p| p.display().to_string()).unwrap_or("embedded default".into()),
-        "dynamics": format!("{:?}", args.dynamics).to_lowercase(),
-        "start": report.start,
-        "end": report.end,
-        "cd": report.end.cd,
-        "emd": report.end.emd,
-        "success": report.success,
-        "success_threshold": config.success_threshold,
-        "skills": report.updates.iter().map(|u| u.executed.len()).sum::<usize>(),
-        "steps": report.steps,
-        "stopped": report.stopped,
-        "ending": report.ending,
-        "seconds": seconds,
-        "seconds_per_update": per_update,
-        "threads": pool.current_num_threads(),
-        "config": config,
-        "updates": report.updates,
-    });
-    let end = scene.object_particles();
-    write_outputs(
-        &out,
-        &hand,
-        &target,
-        &start,
-        &end,
-        &report.episodes,
-        &summary,
-        report.ending,
-        (report.start, report.end),
-        "skills",
-    )
 }

@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, clap::Subcommand)]
 pub enum TargetCommand {
-    /// A letter (X, R, T or A) of clay with the default block's volume, as PLY.
+    /// A letter (A to Z; the paper uses X, R, T and A) of clay with the default block's volume, as PLY.
+    #[command(after_help = "Example:\n  dexwm target letter --letter X --out X.ply")]
     Letter {
         /// The letter.
         #[arg(long)]
@@ -24,14 +25,23 @@ pub enum TargetCommand {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Every letter, as `<DIR>/<letter>.ply`.
+    /// Every letter (or those of --only), as `<DIR>/<letter>.ply`.
+    #[command(
+        after_help = "Examples:\n  dexwm target letters --out-dir targets/\n  dexwm target letters --only XRTA --out-dir examples/targets"
+    )]
     Letters {
         /// Output folder.
         #[arg(long)]
         out_dir: PathBuf,
+        /// Only these letters (default: A to Z).
+        #[arg(long)]
+        only: Option<String>,
     },
     /// Reachable targets: the skills of each `[[target]]` of a TOML script carried
     /// out in the simulator from the initial block, as `<DIR>/<name>.ply`.
+    #[command(
+        after_help = "Example:\n  dexwm target reachable --script examples/targets/reachable.toml --out-dir targets/"
+    )]
     Reachable {
         /// TOML with `[[target]]` tables: name, hand, steps, and `[[target.skills]]` placements.
         #[arg(long)]
@@ -63,8 +73,12 @@ pub fn run(command: &TargetCommand) -> Result<(), CliError> {
         TargetCommand::Letter { letter: c, points, out } => {
             write(out, letter(*c, &LetterConfig { points: *points, ..Default::default() })?)
         }
-        TargetCommand::Letters { out_dir } => {
-            for c in LETTERS {
+        TargetCommand::Letters { out_dir, only } => {
+            let chosen: Vec<char> = match only {
+                Some(s) => s.chars().map(|c| c.to_ascii_uppercase()).collect(),
+                None => LETTERS.to_vec(),
+            };
+            for c in chosen {
                 write(&out_dir.join(format!("{c}.ply")), letter(c, &LetterConfig::default())?)?;
             }
             Ok(())
@@ -77,12 +91,7 @@ pub fn run(command: &TargetCommand) -> Result<(), CliError> {
             for t in &script_data.target {
                 let hand = builtin_hand(&t.hand)?;
                 let setup = ReshapingSetup::new(&hand, ReshapingConfig::default())?;
-                let mut q0 = hand.rest_q();
-                if let Some(iz) = hand.q_index("mount_z") {
-                    q0[iz] += 0.2;
-                }
-                let mut scene = setup.scene(&q0)?;
-                scene.settle(1)?;
+                let mut scene = setup.start_scene()?;
                 let points = reachable(&mut scene, t)?;
                 write(&out_dir.join(format!("{}.ply", t.name)), points)?;
             }

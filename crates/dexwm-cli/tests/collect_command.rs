@@ -302,3 +302,26 @@ fn collect_in_the_pseudo_real_domain_writes_perceived_real_episodes() {
         assert!(!o.status.success() && text(&o).contains(needle), "{}", text(&o));
     }
 }
+
+#[test]
+fn collect_without_out_writes_a_file_named_after_the_hand_and_task_here() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_dexwm"))
+        .args(["collect", "--hand", "leap", "--episodes", "2", "--steps", "3", "--quiet"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let file = dir.path().join("leap_pushing.mcap");
+    assert!(text(&o).contains("leap_pushing.mcap"), "says where: {}", text(&o));
+    assert_eq!(DatasetReader::open(&file).unwrap().episodes().len(), 2);
+}
+
+#[test]
+fn negative_numbers_are_taken_as_values() {
+    // The values parse; `--samples 1` then stops the run before any planning.
+    let o =
+        dexwm(&["plan", "--task", "pushing", "--target-yaw", "-0.6", "--target-xy", "-0.04,0.03", "--samples", "1"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("at least 2 samples"), "{}", text(&o));
+}

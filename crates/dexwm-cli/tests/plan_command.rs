@@ -84,7 +84,7 @@ fn plan_and_target_refuse_bad_input_with_a_message() {
         (vec!["plan", "--task", "pushing", "--target-yaw", "0.3", "--target-xy", "1"], "two finite numbers"),
         (vec!["plan", "--task", "reshaping", "--target-yaw", "0.3"], "--target PLY is required"),
         (vec!["plan", "--task", "pushing"], "--target"),
-        (vec!["target", "letter", "--letter", "Q", "--out", "q.ply"], "known letters"),
+        (vec!["target", "letter", "--letter", "7", "--out", "seven.ply"], "known letters"),
     ] {
         let o = dexwm(&args);
         assert!(!o.status.success());

@@ -117,6 +117,15 @@ pub enum DataError {
 /// Result with [`DataError`].
 pub type Result<T, E = DataError> = std::result::Result<T, E>;
 
+impl From<dexwm_cloud::CloudError> for DataError {
+    fn from(e: dexwm_cloud::CloudError) -> Self {
+        match e {
+            dexwm_cloud::CloudError::Io { path, source } => Self::Io { path, source },
+            dexwm_cloud::CloudError::Ply { path, place, reason } => Self::Ply { path, place, reason },
+        }
+    }
+}
+
 impl DataError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Self::Io { path: path.into(), source }

@@ -10,8 +10,8 @@
 //! which the table top is the plane z = `table_z`.
 
 use crate::error::{DataError, Result};
-use crate::fps::farthest_point_sampling;
-use crate::ply::{Cloud, PlyEncoding, write_ply};
+use crate::ply::write_ply;
+use dexwm_cloud::{Cloud, PlyEncoding, farthest_point_sampling};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::Path;

@@ -53,19 +53,22 @@ impl DpiConfig {
     }
 
     /// Refuses sizes that make no model.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::GraphError> {
         if self.hidden == 0 || self.mlp_layers < 2 || self.propagation_steps == 0 {
-            return Err(format!(
+            return Err(crate::GraphError::Config(format!(
                 "hidden {} / mlp_layers {} / propagation_steps {} must be at least 1 / 2 / 1",
                 self.hidden, self.mlp_layers, self.propagation_steps
-            ));
+            )));
         }
         if !(self.radius_inner > 0.0
             && self.radius_outer > 0.0
             && self.radius_inner.is_finite()
             && self.radius_outer.is_finite())
         {
-            return Err(format!("radii must be positive, got {} and {}", self.radius_inner, self.radius_outer));
+            return Err(crate::GraphError::Config(format!(
+                "radii must be positive, got {} and {}",
+                self.radius_inner, self.radius_outer
+            )));
         }
         Ok(())
     }

@@ -21,6 +21,9 @@ pub enum GraphError {
         /// What is wrong.
         reason: String,
     },
+    /// A model configuration that makes no model.
+    #[error("model configuration: {0}")]
+    Config(String),
     /// A tensor the architecture needs is absent.
     #[error("{path}: missing tensor {name:?}")]
     MissingTensor {

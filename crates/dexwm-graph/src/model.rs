@@ -158,7 +158,7 @@ impl DpiNet {
             .and_then(|m| m.get("dexwm_config"))
             .ok_or_else(|| format("no `dexwm_config` metadata (save with dexwm_py.model.save)".into()))?;
         let config: DpiConfig = serde_json::from_str(config_json).map_err(|e| format(format!("dexwm_config: {e}")))?;
-        config.validate().map_err(format)?;
+        config.validate().map_err(|e| format(e.to_string()))?;
         let tensors = SafeTensors::deserialize(bytes).map_err(|e| format(format!("not a safetensors file: {e}")))?;
         let expected = Self::expected_tensors(&config);
         for name in tensors.names() {

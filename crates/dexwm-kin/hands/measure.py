@@ -30,13 +30,12 @@ import multiprocessing
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import generate
 import numpy as np
 from scipy.cluster.vq import kmeans2
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
-
-import generate
 
 HERE = Path(__file__).resolve().parent
 SHARED = HERE.parents[2] / "../shared/hands"
@@ -53,27 +52,39 @@ VENDOR = {
 # beside the current shapes and the k-means boxes: the rigid bodies at the root have
 # tapers, wrist flanges and knuckle housings that clusters of surface points miss.
 PALM_STARTS = {
-    "ability": [((0.0005, -0.014, 0.054), (0.078, 0.030, 0.104), (0, 0, 0)),
-                ((0.0005, 0.004, 0.045), (0.072, 0.030, 0.092), (0.27, 0, 0)),
-                ((0.001, -0.003, 0.007), (0.078, 0.050, 0.014), (0, 0, 0)),
-                ((0.0, -0.015, 0.098), (0.07, 0.02, 0.012), (0, 0, 0))],
-    "xhand": [((-0.003, 0.0, -0.06), (0.094, 0.048, 0.08), (0, 0, 0)),
-              ((0.0, 0.0, -0.012), (0.07, 0.046, 0.024), (0, 0, 0)),
-              ((-0.003, 0.0, -0.106), (0.085, 0.03, 0.014), (0, 0, 0))],
-    "leap": [((0.012, 0.012, 0.039), (0.046, 0.10, 0.078), (0, 0, 0)),
-             ((0.012, -0.045, 0.045), (0.046, 0.02, 0.08), (-0.35, 0, 0)),
-             ((0.010, 0.046, 0.089), (0.04, 0.034, 0.022), (0, 0, 0)),
-             ((0.010, 0.0, 0.089), (0.04, 0.034, 0.022), (0, 0, 0)),
-             ((0.010, -0.045, 0.089), (0.04, 0.034, 0.022), (0, 0, 0))],
-    "allegro": [((-0.009, 0.0, -0.0465), (0.041, 0.113, 0.097), (0, 0, 0)),
-                ((-0.009, 0.0, -0.085), (0.03, 0.10, 0.02), (0, 0, 0))],
-    "shadow-noforearm": [((0.0, 0.0, 0.045), (0.084, 0.023, 0.094), (0, 0, 0)),
-                         ((0.0, 0.0, 0.0), (0.06, 0.024, 0.024), (0, 0, 0)),
-                         ((0.02, -0.015, 0.02), (0.04, 0.012, 0.04), (0, 0, 0))],
+    "ability": [
+        ((0.0005, -0.014, 0.054), (0.078, 0.030, 0.104), (0, 0, 0)),
+        ((0.0005, 0.004, 0.045), (0.072, 0.030, 0.092), (0.27, 0, 0)),
+        ((0.001, -0.003, 0.007), (0.078, 0.050, 0.014), (0, 0, 0)),
+        ((0.0, -0.015, 0.098), (0.07, 0.02, 0.012), (0, 0, 0)),
+    ],
+    "xhand": [
+        ((-0.003, 0.0, -0.06), (0.094, 0.048, 0.08), (0, 0, 0)),
+        ((0.0, 0.0, -0.012), (0.07, 0.046, 0.024), (0, 0, 0)),
+        ((-0.003, 0.0, -0.106), (0.085, 0.03, 0.014), (0, 0, 0)),
+    ],
+    "leap": [
+        ((0.012, 0.012, 0.039), (0.046, 0.10, 0.078), (0, 0, 0)),
+        ((0.012, -0.045, 0.045), (0.046, 0.02, 0.08), (-0.35, 0, 0)),
+        ((0.010, 0.046, 0.089), (0.04, 0.034, 0.022), (0, 0, 0)),
+        ((0.010, 0.0, 0.089), (0.04, 0.034, 0.022), (0, 0, 0)),
+        ((0.010, -0.045, 0.089), (0.04, 0.034, 0.022), (0, 0, 0)),
+    ],
+    "allegro": [
+        ((-0.009, 0.0, -0.0465), (0.041, 0.113, 0.097), (0, 0, 0)),
+        ((-0.009, 0.0, -0.085), (0.03, 0.10, 0.02), (0, 0, 0)),
+    ],
+    "shadow-noforearm": [
+        ((0.0, 0.0, 0.045), (0.084, 0.023, 0.094), (0, 0, 0)),
+        ((0.0, 0.0, 0.0), (0.06, 0.024, 0.024), (0, 0, 0)),
+        ((0.02, -0.015, 0.02), (0.04, 0.012, 0.04), (0, 0, 0)),
+    ],
     # Shadow's forearm: (radius, length) cylinders, a shell rounded at the top and a neck.
-    "shadow": [((0.0, 0.0, 0.0875), (0.0672, 0.175), (0, 0, 0)),
-               ((0.0, 0.0, 0.18), (0.06, 0.012), (0, 0, 0)),
-               ((0.0, 0.0, 0.195), (0.035, 0.03), (0, 0, 0))],
+    "shadow": [
+        ((0.0, 0.0, 0.0875), (0.0672, 0.175), (0, 0, 0)),
+        ((0.0, 0.0, 0.18), (0.06, 0.012), (0, 0, 0)),
+        ((0.0, 0.0, 0.195), (0.035, 0.03), (0, 0, 0)),
+    ],
 }
 DENSITY = 0.4e6  # primitive surface samples per square metre
 PENALTY = 0.4e-3  # metres of Chamfer an extra primitive must win
@@ -98,7 +109,11 @@ def solids(kinds: list[str], x: np.ndarray) -> list[tuple]:
             out.append(("cyl", p[0:3], np.exp(p[3]), np.exp(p[4]), Rotation.from_rotvec(p[5:8]).as_matrix()))
         else:
             a, b, r = p[0:3], p[3:6], np.exp(p[6])
-            out += [("cyl", (a + b) / 2, r, np.linalg.norm(b - a) / 2, frame_along(b - a)), ("sph", a, r), ("sph", b, r)]
+            out += [
+                ("cyl", (a + b) / 2, r, np.linalg.norm(b - a) / 2, frame_along(b - a)),
+                ("sph", a, r),
+                ("sph", b, r),
+            ]
     return out
 
 
@@ -168,8 +183,10 @@ def load_cloud(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def vendor_moving_joints(path: Path) -> dict[str, str | None]:
     """Each vendor link's nearest non-fixed joint toward the root (None: rigid with the root)."""
     root = ET.parse(path).getroot()
-    up = {j.find("child").get("link"): (j.find("parent").get("link"), j.get("name"), j.get("type"))
-          for j in root.findall("joint")}
+    up = {
+        j.find("child").get("link"): (j.find("parent").get("link"), j.get("name"), j.get("type"))
+        for j in root.findall("joint")
+    }
 
     def moving(link: str) -> str | None:
         while link in up:
@@ -254,12 +271,18 @@ def cluster_boxes(points: np.ndarray, k: int) -> tuple[list[str], np.ndarray]:
         q = (p - m) @ r
         lo, hi = q.min(0), q.max(0)
         kinds.append("box")
-        x += [*(m + r @ ((lo + hi) / 2)), *np.log(np.maximum((hi - lo) / 2 - MIN_HALF, 1e-4)), *Rotation.from_matrix(r).as_rotvec()]
+        x += [
+            *(m + r @ ((lo + hi) / 2)),
+            *np.log(np.maximum((hi - lo) / 2 - MIN_HALF, 1e-4)),
+            *Rotation.from_matrix(r).as_rotvec(),
+        ]
     return kinds, np.array(x, float)
 
 
 # ------------------------------------------------------------ fitting
-def fit_link(target: np.ndarray, candidates: list[tuple[str, list[str], np.ndarray]]) -> tuple[str, list[str], np.ndarray, float, float]:
+def fit_link(
+    target: np.ndarray, candidates: list[tuple[str, list[str], np.ndarray]]
+) -> tuple[str, list[str], np.ndarray, float, float]:
     tree = cKDTree(target)
 
     def chamfer(kinds: list[str], x: np.ndarray) -> float:
@@ -273,8 +296,12 @@ def fit_link(target: np.ndarray, candidates: list[tuple[str, list[str], np.ndarr
         if not kinds:
             continue
         start = chamfer(kinds, x0)
-        r = minimize(lambda x: chamfer(kinds, x), x0, method="Powell",
-                     options=dict(maxfev=EVALS * len(kinds), xtol=1e-4, ftol=1e-6))
+        r = minimize(
+            lambda x, kinds=kinds: chamfer(kinds, x),
+            x0,
+            method="Powell",
+            options=dict(maxfev=EVALS * len(kinds), xtol=1e-4, ftol=1e-6),
+        )
         print(f"    {tag:8s} {len(kinds)} shapes: {start * 1e3:6.2f} -> {r.fun * 1e3:5.2f} mm", flush=True)
         score = r.fun + PENALTY * len(kinds)
         if best is None or score < best[0]:
@@ -292,7 +319,9 @@ def to_clamped(h: generate.HandDef, link: str, kinds: list[str], x: np.ndarray) 
         else:
             k = 6 if kind == "box" else 5
             x[i : i + 3] = turn @ x[i : i + 3] + t
-            x[i + k : i + k + 3] = Rotation.from_matrix(turn @ Rotation.from_rotvec(x[i + k : i + k + 3]).as_matrix()).as_rotvec()
+            x[i + k : i + k + 3] = Rotation.from_matrix(
+                turn @ Rotation.from_rotvec(x[i + k : i + k + 3]).as_matrix()
+            ).as_rotvec()
         i += SIZES[kind]
     return x
 
@@ -315,15 +344,23 @@ def entries(h: generate.HandDef, kinds: list[str], x: np.ndarray, link: str) -> 
             rot = turn @ s[3]
             out.append(("box", r4(move(s[1])), r4(2 * s[2]), r4(rot[:, 2]), r4(rot[:, 0])))
         else:
-            out.append(("cylinder", r4(move(s[1])), round(float(s[2]), 4), round(float(2 * s[3]), 4), r4((turn @ s[4])[:, 2])))
+            out.append(
+                ("cylinder", r4(move(s[1])), round(float(s[2]), 4), round(float(2 * s[3]), 4), r4((turn @ s[4])[:, 2]))
+            )
     return out
 
 
 def write_measured(measured: dict, scores: dict) -> None:
-    lines = ['"""Link geometry measured on the vendors\' visual meshes by measure.py (do not edit by hand).',
-             "", "Root-frame coordinates at the zero pose, metres. Entries: (\"box\", centre, size, axis, hint),",
-             '("capsule", a, b, radius), ("cylinder", centre, radius, length, axis). The comment after each',
-             "link is the fit's symmetric Chamfer distance to the vendor link's surface.", '"""', "", "MEASURED = {"]
+    lines = [
+        '"""Link geometry measured on the vendors\' visual meshes by measure.py (do not edit by hand).',
+        "",
+        'Root-frame coordinates at the zero pose, metres. Entries: ("box", centre, size, axis, hint),',
+        '("capsule", a, b, radius), ("cylinder", centre, radius, length, axis). The comment after each',
+        "link is the fit's symmetric Chamfer distance to the vendor link's surface.",
+        '"""',
+        "",
+        "MEASURED = {",
+    ]
     for hand in VENDOR:
         if hand not in measured:
             continue
@@ -370,9 +407,12 @@ def measure_hand(job: tuple[str, Path, list[str] | None, dict]) -> tuple[str, di
         candidates = [("current", kinds, to_clamped(h, link, kinds, x))]
         ks = (3, 4, 5) if ours[link] is None else (1, 2, 3)
         if ours[link] is None and hand in PALM_STARTS:
-            start = [("cylinder", [*c, math.log(sz[0]), math.log(sz[1] / 2), *rv]) if len(sz) == 2
-                     else ("box", [*c, *np.log(np.maximum(np.array(sz) / 2 - MIN_HALF, 1e-4)), *rv])
-                     for c, sz, rv in PALM_STARTS[hand]]
+            start = [
+                ("cylinder", [*c, math.log(sz[0]), math.log(sz[1] / 2), *rv])
+                if len(sz) == 2
+                else ("box", [*c, *np.log(np.maximum(np.array(sz) / 2 - MIN_HALF, 1e-4)), *rv])
+                for c, sz, rv in PALM_STARTS[hand]
+            ]
             candidates.append(("hand-made", [k for k, _ in start], np.array([v for _, p in start for v in p], float)))
         candidates += [(f"k-means {k}", *cluster_boxes(target, k)) for k in ks]
         tag, kinds, x, score, start = fit_link(target, candidates)
@@ -397,7 +437,9 @@ def main() -> None:
         measured = ast.literal_eval((HERE / "measured.py").read_text().split("MEASURED = ", 1)[1])
     scores = previous_scores()
     hands = args.hand or list(VENDOR)
-    jobs = [(h, args.dumps, args.link, args.root_only, {l: s for (hh, l), s in scores.items() if hh == h}) for h in hands]
+    jobs = [
+        (h, args.dumps, args.link, args.root_only, {l: s for (hh, l), s in scores.items() if hh == h}) for h in hands
+    ]
     with multiprocessing.Pool(args.jobs) as pool:
         for hand, found, found_scores in pool.imap_unordered(measure_hand, jobs):
             measured.setdefault(hand, {}).update(found)

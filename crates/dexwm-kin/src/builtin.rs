@@ -45,6 +45,6 @@ pub fn builtin_hand(name: &str) -> Result<Hand> {
     let spec_path = PathBuf::from(format!("<built-in {name}>/hand.toml"));
     // Built-in hands use primitives only, so no mesh folder is needed.
     let model = KinematicModel::from_urdf_str(urdf, &urdf_path, Path::new("."), &MeshResolver::default())?;
-    let spec = HandSpec::from_toml(spec_text).map_err(|reason| KinError::Spec { path: spec_path.clone(), reason })?;
+    let spec = HandSpec::from_toml(spec_text, &spec_path)?;
     Hand::new(model, urdf.to_string(), spec, spec_path)
 }

@@ -52,6 +52,14 @@ pub enum KinError {
         /// What is wrong.
         reason: String,
     },
+    /// A mesh file on its own (see [`crate::load_mesh`]) is missing, unreadable or empty.
+    #[error("{mesh}: {reason}")]
+    MeshFile {
+        /// The mesh file.
+        mesh: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// The hand spec is malformed or disagrees with the URDF.
     #[error("{path}: hand spec: {reason}")]
     Spec {

@@ -234,7 +234,7 @@ pub(crate) fn shape_from_urdf(
                 mesh: filename.into(),
                 reason: "package not found in the search path".into(),
             })?;
-            ShapeKind::Mesh(Arc::new(load_mesh(&file, scale).map_err(|reason| KinError::Mesh {
+            ShapeKind::Mesh(Arc::new(read_mesh(&file, scale).map_err(|reason| KinError::Mesh {
                 path: urdf.to_path_buf(),
                 element: element.to_string(),
                 mesh: file.clone(),
@@ -246,7 +246,11 @@ pub(crate) fn shape_from_urdf(
 }
 
 /// Loads an STL (binary or ASCII) or OBJ mesh, scaled per axis.
-pub fn load_mesh(file: &Path, scale: [f64; 3]) -> std::result::Result<TriMesh, String> {
+pub fn load_mesh(file: &Path, scale: [f64; 3]) -> Result<TriMesh> {
+    read_mesh(file, scale).map_err(|reason| KinError::MeshFile { mesh: file.to_path_buf(), reason })
+}
+
+fn read_mesh(file: &Path, scale: [f64; 3]) -> std::result::Result<TriMesh, String> {
     if !file.is_file() {
         return Err("file not found".into());
     }

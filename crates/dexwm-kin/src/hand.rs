@@ -46,8 +46,7 @@ impl Hand {
         let (spec, spec_source) = match spec {
             Some(p) => {
                 let s = std::fs::read_to_string(p).map_err(|e| KinError::Io { path: p.to_path_buf(), source: e })?;
-                let spec =
-                    HandSpec::from_toml(&s).map_err(|reason| KinError::Spec { path: p.to_path_buf(), reason })?;
+                let spec = HandSpec::from_toml(&s, p)?;
                 (spec, p.to_path_buf())
             }
             None => {

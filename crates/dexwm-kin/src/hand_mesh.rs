@@ -10,7 +10,7 @@ use crate::error::{KinError, Result};
 use crate::geometry::ShapeKind;
 use crate::hand::Hand;
 use crate::particles::{INTERIOR_MARGIN, ParticleSet};
-use dexwm_data::farthest_point_sampling;
+use dexwm_cloud::farthest_point_sampling;
 use nalgebra::Point3;
 use std::io::Write;
 use std::path::Path;

@@ -13,7 +13,7 @@ mod spec;
 
 pub use builtin::{BUILTIN_HANDS, builtin_hand, builtin_sources};
 /// Farthest-point sampling lives with the other point-cloud functions in dexwm-data.
-pub use dexwm_data::farthest_point_sampling;
+pub use dexwm_cloud::farthest_point_sampling;
 pub use error::{KinError, Result};
 pub use geometry::{Shape, ShapeKind, TriMesh, load_mesh, sample_surface};
 pub use hand::{FkScratch, Hand};

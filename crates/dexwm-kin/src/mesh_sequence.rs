@@ -5,7 +5,7 @@
 //! vertex: the same displacement-field action the kinematic hands have.
 
 use crate::error::{KinError, Result};
-use dexwm_data::farthest_point_sampling;
+use dexwm_cloud::farthest_point_sampling;
 use std::path::{Path, PathBuf};
 
 /// The vertices of every frame of a recorded hand.
@@ -41,7 +41,7 @@ impl MeshSequence {
         for f in &files {
             let is_ply = f.extension().is_some_and(|e| e.eq_ignore_ascii_case("ply"));
             let v: Vec<[f32; 3]> = if is_ply {
-                dexwm_data::read_ply(f).map_err(|e| err(f, e.to_string()))?.points
+                dexwm_cloud::read_ply(f).map_err(|e| err(f, e.to_string()))?.points
             } else {
                 obj_vertices(f)?
             };

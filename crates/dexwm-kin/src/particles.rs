@@ -5,7 +5,7 @@
 use crate::error::{KinError, Result};
 use crate::geometry::{ShapeKind, sample_surface};
 use crate::hand::Hand;
-use dexwm_data::farthest_point_sampling;
+use dexwm_cloud::farthest_point_sampling;
 use nalgebra::{Isometry3, Point3};
 use rand::SeedableRng;
 

@@ -209,9 +209,9 @@ impl HandSpec {
         }
     }
 
-    /// Parses TOML.
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        toml::from_str(text).map_err(|e| e.to_string())
+    /// Parses TOML; `source` names the file (or `<built-in NAME>`) in errors.
+    pub fn from_toml(text: &str, source: &std::path::Path) -> Result<Self, crate::KinError> {
+        toml::from_str(text).map_err(|e| crate::KinError::Spec { path: source.to_path_buf(), reason: e.to_string() })
     }
 
     /// Writes TOML.

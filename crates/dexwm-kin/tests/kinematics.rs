@@ -308,7 +308,7 @@ fn hand_spec_mistakes_are_named() {
     }
     // Round trip of a spec through TOML.
     let spec = builtin_hand("xhand").unwrap().spec().clone();
-    assert_eq!(HandSpec::from_toml(&spec.to_toml()).unwrap(), spec);
+    assert_eq!(HandSpec::from_toml(&spec.to_toml(), std::path::Path::new("spec.toml")).unwrap(), spec);
 }
 
 #[test]

@@ -1,16 +1,18 @@
-//! Closed-loop reshaping: plan with a model, carry out the first skills in
-//! the simulator (the plant), observe the clay, replan, until the target is
-//! reached or the skill budget is spent.
+//! The closed loop of both tasks: observe the object, plan with a model,
+//! carry out the first skills in the plant, observe again, until the target
+//! is reached or the skill budget is spent. What differs between tasks and
+//! plants (the simulator of either task; hardware) is behind [`Plant`].
 
 use crate::cost::{chamfer, emd};
 use crate::error::Result;
-use crate::planner::{PlanUpdate, PlannerConfig, WarmStart, plan_update};
-use crate::predictor::{ModelPredictor, SimPredictor, execute_skill};
+use crate::planner::{PlanUpdate, PlannerConfig, WarmStart, plan_update_in};
+use crate::predictor::{ModelPredictor, Placer, Predictor};
+use crate::space::ActionSpace;
 use dexwm_data::Task;
 use dexwm_graph::DpiNet;
-use dexwm_kin::SkillParams;
-use dexwm_sim::{EpisodeData, Obstacle, ReshapingScene, SkillPlacement, place_skill};
+use dexwm_sim::EpisodeData;
 use serde::{Deserialize, Serialize};
+use std::fmt::Debug;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The paper's success threshold on CD + EMD (m).
@@ -52,13 +54,23 @@ impl ClosedLoopConfig {
     }
 }
 
-/// Which model the planner predicts with.
+/// Which model the planner predicts with (either task).
 #[derive(Clone, Copy)]
 pub enum Dynamics<'m> {
     /// A learned world model.
     Model(&'m DpiNet),
     /// The plant's own simulator (known dynamics).
     Simulator,
+}
+
+impl Dynamics<'_> {
+    /// `"model"` or `"simulator"`, as `dexwm plan --dynamics` spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Model(_) => "model",
+            Self::Simulator => "simulator",
+        }
+    }
 }
 
 /// CD, EMD and their sum.
@@ -79,32 +91,6 @@ impl Distances {
         let emd = emd(object, target, None)?.0 as f64;
         Ok(Self { cd, emd, total: cd + emd })
     }
-}
-
-/// One skill carried out in the plant.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ExecutedSkill {
-    /// As planned.
-    pub placement: SkillPlacement,
-    /// As carried out (slowed down where the simulator needs it).
-    pub params: SkillParams,
-    /// How far the hand was raised over clay the observation missed (m).
-    pub lift: f64,
-    /// False where the hand could not be placed at all (skipped).
-    pub done: bool,
-}
-
-/// One planning update and what it led to.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct UpdateRecord {
-    /// Index of the update.
-    pub update: usize,
-    /// The planner's result.
-    pub plan: PlanUpdate,
-    /// Skills carried out.
-    pub executed: Vec<ExecutedSkill>,
-    /// The observed state's distances after them.
-    pub after: Distances,
 }
 
 /// Why a closed-loop run ended.
@@ -136,45 +122,174 @@ impl Ending {
     }
 }
 
+/// What the loop asks of the world it acts in: observe the object, place and
+/// carry out a skill (recording what happened), and, where the plant is a
+/// simulator, predict with its own dynamics. The reshaping and pushing
+/// simulators implement it; a hardware plant would too.
+pub trait Plant {
+    /// The task's action space.
+    type Space: ActionSpace;
+    /// How the task places its skills against an observed object.
+    type Placer: Placer<Placement = PlacementOf<Self>>;
+    /// The plant's own dynamics as a predictor (known dynamics).
+    type Simulator<'s>: Predictor<Placement = PlacementOf<Self>>
+    where
+        Self: 's;
+    /// What the loop records of one skill carried out.
+    type Executed: Clone + Debug + PartialEq + Serialize + Carried + Send;
+    /// Where the object is: the box's pose, the clay's centroid and extent.
+    type Pose: Copy + Debug + PartialEq + Serialize + Send;
+
+    /// The task.
+    const TASK: Task;
+
+    /// The task's space in `config`.
+    fn space(config: &PlannerConfig) -> &Self::Space;
+
+    /// The task's placement of skills.
+    fn placer(&self) -> &Self::Placer;
+
+    /// The object particles as observed now.
+    fn observe(&self) -> Vec<[f32; 3]>;
+
+    /// Where `object` (observed, predicted or a target) is.
+    fn pose(&self, object: &[[f32; 3]]) -> Result<Self::Pose>;
+
+    /// The plant's own dynamics from its current state.
+    fn simulator(&self) -> Result<Self::Simulator<'_>>;
+
+    /// Places `placement` against the object as observed now and carries it out.
+    fn execute(
+        &mut self,
+        placement: &PlacementOf<Self>,
+        context: &ExecutionContext,
+    ) -> Result<Execution<Self::Executed>>;
+}
+
+/// One skill of `P`'s space.
+pub type PlacementOf<P> = <<P as Plant>::Space as ActionSpace>::Placement;
+
+/// What a plant needs to know to carry out and record a skill.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExecutionContext {
+    /// Model steps of the skill.
+    pub steps: usize,
+    /// Index of the planning update that chose it.
+    pub update: usize,
+    /// The planner's seed (recorded with the episode).
+    pub seed: u64,
+}
+
+/// What carrying out one skill gave.
+#[derive(Debug, Clone)]
+pub struct Execution<E> {
+    /// What the loop records of it.
+    pub record: E,
+    /// The recorded episode (hand and object per step); `None` where the skill could not be carried out.
+    pub episode: Option<EpisodeData>,
+    /// Model steps carried out.
+    pub steps: usize,
+}
+
+/// Whether a record of an executed skill says it was carried out.
+pub trait Carried {
+    /// False where the plant skipped the skill.
+    fn carried_out(&self) -> bool;
+}
+
+/// One planning update and what it led to.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UpdateRecord<Pl, Ex, Po> {
+    /// Index of the update.
+    pub update: usize,
+    /// The planner's result.
+    pub plan: PlanUpdate<Pl>,
+    /// Skills carried out (or tried).
+    pub executed: Vec<Ex>,
+    /// The observed state's distances after them.
+    pub after: Distances,
+    /// Where the object is after them.
+    pub pose: Po,
+}
+
 /// What a closed-loop run did.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ClosedLoopReport {
+pub struct ClosedLoopReport<Pl, Ex, Po> {
     /// Distances at the start.
     pub start: Distances,
     /// Distances at the end.
     pub end: Distances,
+    /// Where the object was at the start and at the end.
+    pub poses: [Po; 2],
     /// Whether the end is below the success threshold.
     pub success: bool,
     /// Model steps carried out in the plant.
     pub steps: usize,
     /// Per planning update.
-    pub updates: Vec<UpdateRecord>,
+    pub updates: Vec<UpdateRecord<Pl, Ex, Po>>,
     /// Whether the stop flag ended the run.
     pub stopped: bool,
     /// Why the run ended.
     pub ending: Ending,
-    /// The executed trajectory: one episode per skill (hand and clay per step).
+    /// The executed trajectory: one episode per skill carried out (hand and object per step).
     #[serde(skip)]
     pub episodes: Vec<EpisodeData>,
 }
 
-/// Runs the closed loop on `scene` toward `target` (as many points as the
-/// scene's tracked object particles). `stop` is checked between updates;
+impl<Pl, Ex: Carried, Po> ClosedLoopReport<Pl, Ex, Po> {
+    /// Skills carried out in the plant (skipped ones not counted): one episode each.
+    pub fn skills(&self) -> usize {
+        self.updates.iter().flat_map(|u| &u.executed).filter(|e| e.carried_out()).count()
+    }
+}
+
+/// The report of plant `P`.
+pub type ReportOf<P> = ClosedLoopReport<PlacementOf<P>, <P as Plant>::Executed, <P as Plant>::Pose>;
+
+/// The update record of plant `P`.
+pub type UpdateOf<P> = UpdateRecord<PlacementOf<P>, <P as Plant>::Executed, <P as Plant>::Pose>;
+
+/// One planning update on `plant` as observed now, predicting with
+/// `dynamics`; `update` numbers the updates of a run (its random stream),
+/// `warm` is the previous update's carry-over.
+pub fn plan_on<P: Plant>(
+    plant: &P,
+    dynamics: Dynamics<'_>,
+    config: &PlannerConfig,
+    target: &[[f32; 3]],
+    warm: Option<&WarmStart>,
+    update: u64,
+) -> Result<(PlanUpdate<PlacementOf<P>>, WarmStart)> {
+    let space = P::space(config);
+    match dynamics {
+        Dynamics::Model(model) => {
+            let predictor = ModelPredictor::new(plant.placer(), model, plant.observe());
+            plan_update_in(config, space, &predictor, target, warm, update)
+        }
+        Dynamics::Simulator => plan_update_in(config, space, &plant.simulator()?, target, warm, update),
+    }
+}
+
+/// Runs the closed loop on `plant` toward `target` (as many points as the
+/// plant's observed object particles). `stop` is checked between updates;
 /// `on_update` is called after each.
-pub fn closed_loop(
-    scene: &mut ReshapingScene<'_>,
+pub fn closed_loop<P: Plant>(
+    plant: &mut P,
     dynamics: Dynamics<'_>,
     target: &[[f32; 3]],
     config: &ClosedLoopConfig,
     stop: &AtomicBool,
-    on_update: &mut dyn FnMut(&UpdateRecord),
-) -> Result<ClosedLoopReport> {
+    on_update: &mut dyn FnMut(&UpdateOf<P>),
+) -> Result<ReportOf<P>> {
     config.planner.validate()?;
-    let setup = scene.setup();
-    let start = Distances::between(&scene.object_particles(), target)?;
+    let space = P::space(&config.planner);
+    let observed = plant.observe();
+    let start = Distances::between(&observed, target)?;
+    let pose = plant.pose(&observed)?;
     let mut report = ClosedLoopReport {
         start,
         end: start,
+        poses: [pose, pose],
         success: start.total < config.success_threshold,
         steps: 0,
         updates: Vec::new(),
@@ -183,74 +298,34 @@ pub fn closed_loop(
         episodes: Vec::new(),
     };
     let mut warm: Option<WarmStart> = None;
-    let mut skills = 0;
-    let mut idle = 0;
+    let (mut skills, mut idle) = (0, 0);
     while !report.success && skills < config.max_skills && idle < config.patience.max(1) {
         if stop.load(Ordering::Relaxed) {
             report.stopped = true;
             break;
         }
         let update = report.updates.len();
-        let (plan, carry) = match dynamics {
-            Dynamics::Model(model) => {
-                let predictor = ModelPredictor::new(setup, model, scene.object_particles());
-                plan_update(&config.planner, &predictor, target, warm.as_ref(), update as u64)?
-            }
-            Dynamics::Simulator => {
-                let predictor = SimPredictor::new(scene);
-                plan_update(&config.planner, &predictor, target, warm.as_ref(), update as u64)?
-            }
-        };
-        let mut executed = Vec::new();
+        let (plan, carry) = plan_on(plant, dynamics, &config.planner, target, warm.as_ref(), update as u64)?;
         // Doing nothing is a candidate too: carry out only plans predicted to beat it.
         let improves = plan.cost < plan.current_cost;
         idle = if improves { 0 } else { idle + 1 };
         let budget = if improves { config.planner.execute.min(config.max_skills - skills) } else { 0 };
+        let context = ExecutionContext { steps: space.steps(), update, seed: config.planner.seed };
+        let mut executed = Vec::new();
         for placement in plan.placements.iter().take(budget) {
-            let observed = scene.object_particles();
-            let placed = place_skill(setup, &Obstacle::Cloud(&observed), placement, config.planner.space.steps)?;
-            let (hand, set, c) = (setup.hand(), &setup.hand_particles, setup.config());
-            let step_dt = c.solver.dt * c.substeps_per_step as f64;
-            let mut episode = EpisodeData::new(
-                hand,
-                set,
-                Task::Reshaping,
-                c.n_object,
-                step_dt,
-                config.planner.seed,
-                placed.targets.len() + 1,
-            );
-            let lift = execute_skill(scene, &placed, &mut |s, target| {
-                episode.record(hand, set, s.q(), target, s.object_particles())?;
-                Ok(())
-            })?;
+            let done = plant.execute(placement, &context)?;
             skills += 1;
-            if let Some(lift) = lift {
-                let q = scene.q().to_vec();
-                episode.record(hand, set, &q, &q, scene.object_particles())?;
-                report.steps += placed.targets.len();
-                episode.frames = (placed.targets.len() * c.substeps_per_step) as u64;
-                episode.info.params = serde_json::json!({
-                    "source": "dexwm plan (closed loop)",
-                    "update": update,
-                    "placement": placement,
-                    "skill": placed.params,
-                    "lift": lift,
-                    "final_step_has_no_action": true,
-                });
-                report.episodes.push(episode);
-            }
-            executed.push(ExecutedSkill {
-                placement: *placement,
-                params: placed.params,
-                lift: lift.unwrap_or(0.0),
-                done: lift.is_some(),
-            });
+            report.steps += done.steps;
+            report.episodes.extend(done.episode);
+            executed.push(done.record);
         }
-        let after = Distances::between(&scene.object_particles(), target)?;
+        let observed = plant.observe();
+        let after = Distances::between(&observed, target)?;
+        let pose = plant.pose(&observed)?;
         report.end = after;
+        report.poses[1] = pose;
         report.success = after.total < config.success_threshold;
-        let record = UpdateRecord { update, plan, executed, after };
+        let record = UpdateRecord { update, plan, executed, after, pose };
         on_update(&record);
         report.updates.push(record);
         warm = Some(carry);

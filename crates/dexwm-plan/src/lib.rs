@@ -9,13 +9,15 @@ mod optimizer;
 mod planner;
 mod predictor;
 mod pushing;
+mod reshaping;
 mod space;
+mod summary;
 mod targets;
 
 pub use assignment::{Assignment, solve};
 pub use closed_loop::{
-    ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, ExecutedSkill, SUCCESS_THRESHOLD, UpdateRecord,
-    closed_loop,
+    Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, Execution, ExecutionContext, PlacementOf,
+    Plant, ReportOf, SUCCESS_THRESHOLD, UpdateOf, UpdateRecord, closed_loop, plan_on,
 };
 pub use cost::{cd_emd_batch, chamfer, cost_matrix, emd};
 pub use default_model::{
@@ -24,10 +26,18 @@ pub use default_model::{
 pub use error::{PlanError, Result};
 pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution, refit};
 pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update, plan_update_in};
-pub use predictor::{MAX_PLACEMENT_LIFT, ModelPredictor, ModelScratch, Predictor, SimPredictor, Timing, execute_skill};
-pub use pushing::{
-    BoxPose, PushDynamics, PushLoopReport, PushModelPredictor, PushSimPredictor, PushUpdateRecord, fit_box_pose,
-    push_closed_loop,
-};
-pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, wrap_unit};
+pub use predictor::{JointMotion, ModelPredictor, ModelScratch, Placer, Predictor, Timing};
+pub use pushing::{BoxPose, PushingSimPredictor, fit_box_pose};
+pub use reshaping::{ClayPose, ExecutedSkill, ReshapingSimPredictor};
+
+/// The report of a reshaping run.
+pub type ReshapingReport = ClosedLoopReport<dexwm_sim::SkillPlacement, ExecutedSkill, ClayPose>;
+/// The report of a pushing run.
+pub type PushingReport = ClosedLoopReport<dexwm_sim::PushPlacement, dexwm_sim::PushPlacement, BoxPose>;
+/// One update of a reshaping run.
+pub type ReshapingUpdate = UpdateRecord<dexwm_sim::SkillPlacement, ExecutedSkill, ClayPose>;
+/// One update of a pushing run.
+pub type PushingUpdate = UpdateRecord<dexwm_sim::PushPlacement, dexwm_sim::PushPlacement, BoxPose>;
+pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, footprint_offset, wrap_unit};
+pub use summary::{RunInfo, RunSummary};
 pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};

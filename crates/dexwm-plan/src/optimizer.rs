@@ -39,19 +39,33 @@ impl Default for Optimizer {
 
 impl Optimizer {
     /// Refuses parameters outside their ranges.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::PlanError> {
         match *self {
             Optimizer::Mppi { temperature, .. } if !(temperature.is_finite() && temperature > 0.0) => {
-                Err(format!("mppi temperature must be positive, got {temperature}"))
+                Err(crate::PlanError::Config(format!("mppi temperature must be positive, got {temperature}")))
             }
             Optimizer::Cem { elite_fraction, smoothing }
                 if !(elite_fraction > 0.0 && elite_fraction <= 1.0 && (0.0..1.0).contains(&smoothing)) =>
             {
-                Err(format!(
+                Err(crate::PlanError::Config(format!(
                     "cem needs elite_fraction in (0, 1] and smoothing in [0, 1), got {elite_fraction}, {smoothing}"
-                ))
+                )))
             }
             _ => Ok(()),
+        }
+    }
+}
+
+impl std::str::FromStr for Optimizer {
+    type Err = crate::PlanError;
+
+    /// `mppi` (the default MPPI) or `cem` (CEM with 10 % elites and smoothing 0.1),
+    /// as `dexwm plan --optimizer` and `dexwm_py.Planner(optimizer=...)` take them.
+    fn from_str(name: &str) -> Result<Self, Self::Err> {
+        match name {
+            "mppi" => Ok(Self::default()),
+            "cem" => Ok(Self::Cem { elite_fraction: 0.1, smoothing: 0.1 }),
+            other => Err(crate::PlanError::Config(format!("unknown optimizer {other:?}; use mppi or cem"))),
         }
     }
 }

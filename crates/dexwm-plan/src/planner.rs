@@ -8,7 +8,7 @@ use crate::cost::{chamfer, emd};
 use crate::error::{PlanError, Result};
 use crate::optimizer::{Optimizer, SkillDistribution, refit};
 use crate::predictor::{Predictor, Timing};
-use crate::space::{ActionSpace, PARAMS_PER_SKILL, SkillChoice, SkillSpace};
+use crate::space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace};
 use dexwm_data::Task;
 use dexwm_sim::SkillPlacement;
 use rand::SeedableRng;
@@ -33,8 +33,10 @@ pub struct PlannerConfig {
     /// Initial standard deviation of each normalised parameter
     /// (offset x, offset y, start yaw, rotation, amount).
     pub init_std: [f64; PARAMS_PER_SKILL],
-    /// The search space of reshaping (pushing takes its [`crate::PushSpace`] separately).
+    /// The search space of reshaping (`[planner.space]`).
     pub space: SkillSpace,
+    /// The search space of pushing (`[planner.push_space]`).
+    pub push_space: PushSpace,
     /// Seed of the sampling; the same seed gives the same plans for any thread count.
     pub seed: u64,
 }
@@ -50,6 +52,7 @@ impl Default for PlannerConfig {
             optimizer: Optimizer::default(),
             init_std: [0.6, 0.6, 1.0, 0.6, 0.6],
             space: SkillSpace::default(),
+            push_space: PushSpace::default(),
             seed: 0,
         }
     }
@@ -94,8 +97,9 @@ impl PlannerConfig {
         if !self.init_std.iter().all(|s| s.is_finite() && *s > 0.0) {
             return bad(format!("init_std must be positive: {:?}", self.init_std));
         }
-        self.optimizer.validate().map_err(PlanError::Config)?;
-        self.space.validate().map_err(PlanError::Config)
+        self.optimizer.validate()?;
+        self.space.validate()?;
+        self.push_space.validate()
     }
 }
 
@@ -169,7 +173,7 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
     update: u64,
 ) -> Result<(PlanUpdate<S::Placement>, WarmStart)> {
     config.validate()?;
-    space.validate().map_err(PlanError::Config)?;
+    space.validate()?;
     if predictor.object().len() != target.len() {
         return Err(PlanError::Input(format!(
             "the target has {} points and the object {}; EMD needs equal sizes (resample the target)",
@@ -208,7 +212,8 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
             .zip(assignments.par_iter())
             .map_init(P::Scratch::default, |scratch, (choices, warm_assignment)| {
                 let mut t = Timing::default();
-                let placements: Vec<S::Placement> = choices.iter().map(|c| space.decode(c)).collect();
+                let placements: Vec<S::Placement> =
+                    choices.iter().map(|c| space.decode(c, predictor.object())).collect();
                 let Some(prediction) = predictor.predict(&placements, space.steps(), scratch, &mut t)? else {
                     return Ok((f64::INFINITY, None, t));
                 };
@@ -267,7 +272,7 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
             .collect(),
         best: choices[e..].to_vec(),
     };
-    let placements = choices.iter().map(|c| space.decode(c)).collect();
+    let placements = choices.iter().map(|c| space.decode(c, predictor.object())).collect();
     let result = PlanUpdate {
         choices,
         placements,

@@ -1,11 +1,12 @@
 //! What the planner asks of a dynamics model: the object after a sequence of
-//! skills. The learned model answers through forward kinematics and batched
-//! graph rollouts; the simulator answers by branching the scene (the
-//! known-dynamics reference of the tests).
+//! skills. The learned model answers for either task through a [`Placer`]
+//! (the task's skills as joint motions), forward kinematics and batched graph
+//! rollouts ([`ModelPredictor`]); each task's simulator answers by running the
+//! skills itself (the known-dynamics reference, in the task's module).
 
 use crate::error::Result;
 use dexwm_graph::{DpiNet, ObjectCache, Workspace};
-use dexwm_sim::{Obstacle, ReshapePlan, ReshapingScene, ReshapingSetup, SkillPlacement, place_skill};
+use dexwm_kin::{Hand, ParticleSet};
 use std::time::{Duration, Instant};
 
 /// CPU time spent per stage, summed over threads.
@@ -38,9 +39,6 @@ impl std::ops::AddAssign for Timing {
     }
 }
 
-/// Lifts allowed when the simulator places a hand over clay the observation missed (m).
-pub const MAX_PLACEMENT_LIFT: f64 = 0.03;
-
 /// A dynamics model the planner can query, from one current state.
 pub trait Predictor: Sync {
     /// Per-thread buffers.
@@ -63,60 +61,52 @@ pub trait Predictor: Sync {
     ) -> Result<Option<Vec<[f32; 3]>>>;
 }
 
-/// The learned world model as a predictor.
-pub struct ModelPredictor<'a> {
-    setup: &'a ReshapingSetup,
+/// The joint motion of one placed skill: where the hand starts and the
+/// target of each model step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointMotion {
+    /// Start configuration.
+    pub q0: Vec<f64>,
+    /// Joint target of each model step.
+    pub targets: Vec<Vec<f64>>,
+}
+
+/// How a task turns its skills into hand motion next to an observed object:
+/// what a world model needs to predict a skill (the hand, its particles, the
+/// joint motion).
+pub trait Placer: Sync {
+    /// What one skill is.
+    type Placement;
+
+    /// The hand.
+    fn hand(&self) -> &Hand;
+
+    /// The hand's particles.
+    fn hand_particles(&self) -> &ParticleSet;
+
+    /// The joint motion of `placement` over `steps` model steps next to `object`.
+    fn place(&self, object: &[[f32; 3]], placement: &Self::Placement, steps: usize) -> Result<JointMotion>;
+}
+
+/// The learned world model as a predictor, for any task: each skill is placed
+/// against the current (predicted) object and rolled out.
+pub struct ModelPredictor<'a, T> {
+    placer: &'a T,
     model: &'a DpiNet,
     object: Vec<[f32; 3]>,
     /// The observed object's part of every candidate's first step, computed once.
     shared: Option<ObjectCache>,
 }
 
-impl<'a> ModelPredictor<'a> {
-    /// Predicts from the observed `object` particles with the hand of `setup`.
-    pub fn new(setup: &'a ReshapingSetup, model: &'a DpiNet, object: Vec<[f32; 3]>) -> Self {
+impl<'a, T: Placer> ModelPredictor<'a, T> {
+    /// Predicts from the observed `object` particles with the hand of `placer`.
+    pub fn new(placer: &'a T, model: &'a DpiNet, object: Vec<[f32; 3]>) -> Self {
         let shared = model.object_cache(&object);
-        Self { setup, model, object, shared }
+        Self { placer, model, object, shared }
     }
 }
 
-/// Moves `object` by the world model through the hand's motion from `q0` along
-/// `targets`: joint targets → FK → particle actions → one rollout (into the
-/// scratch buffers), the first step's object part from `shared` where it was
-/// built for `object`. Shared by the reshaping and pushing model predictors.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn roll_out_joint_targets(
-    model: &DpiNet,
-    shared: Option<&ObjectCache>,
-    hand: &dexwm_kin::Hand,
-    set: &dexwm_kin::ParticleSet,
-    q0: &[f64],
-    targets: &[Vec<f64>],
-    object: &mut [[f32; 3]],
-    scratch: &mut ModelScratch,
-    timing: &mut Timing,
-) -> Result<()> {
-    let t = Instant::now();
-    let start = hand.particles(set, q0)?;
-    scratch.actions.clear();
-    let mut prev = q0;
-    for target in targets {
-        let u: Vec<f64> = target.iter().zip(prev).map(|(a, b)| a - b).collect();
-        scratch.actions.extend(hand.particle_action(set, prev, &u)?);
-        prev = target;
-    }
-    timing.fk += t.elapsed();
-    let t = Instant::now();
-    let (n, no) = (targets.len(), object.len());
-    scratch.out.resize(n * no, [0.0; 3]);
-    let shared = shared.filter(|c| c.object() == object);
-    model.rollout_in(object, &start, &scratch.actions, n, shared, &mut scratch.ws, &mut scratch.out)?;
-    object.copy_from_slice(&scratch.out[(n - 1) * no..]);
-    timing.model += t.elapsed();
-    Ok(())
-}
-
-/// Buffers of one thread of [`ModelPredictor`] (and the pushing model predictor).
+/// Buffers of one thread of [`ModelPredictor`].
 #[derive(Default)]
 pub struct ModelScratch {
     ws: Workspace,
@@ -124,9 +114,9 @@ pub struct ModelScratch {
     out: Vec<[f32; 3]>,
 }
 
-impl Predictor for ModelPredictor<'_> {
+impl<T: Placer> Predictor for ModelPredictor<'_, T> {
     type Scratch = ModelScratch;
-    type Placement = SkillPlacement;
+    type Placement = T::Placement;
 
     fn object(&self) -> &[[f32; 3]] {
         &self.object
@@ -134,98 +124,51 @@ impl Predictor for ModelPredictor<'_> {
 
     fn predict(
         &self,
-        skills: &[SkillPlacement],
+        skills: &[T::Placement],
         steps: usize,
         scratch: &mut ModelScratch,
         timing: &mut Timing,
     ) -> Result<Option<Vec<[f32; 3]>>> {
-        let (hand, set) = (self.setup.hand(), &self.setup.hand_particles);
         let mut object = self.object.clone();
         for placement in skills {
             let t = Instant::now();
-            let plan = place_skill(self.setup, &Obstacle::Cloud(&object), placement, steps)?;
+            let motion = self.placer.place(&object, placement, steps)?;
             timing.placement += t.elapsed();
-            let shared = self.shared.as_ref();
-            roll_out_joint_targets(
-                self.model,
-                shared,
-                hand,
-                set,
-                &plan.q0,
-                &plan.targets,
-                &mut object,
-                scratch,
-                timing,
-            )?;
+            self.roll_out(&motion, &mut object, scratch, timing)?;
         }
         Ok(Some(object))
     }
 }
 
-/// The simulator itself as a predictor: each query branches the scene.
-pub struct SimPredictor<'s, 'a> {
-    scene: &'s ReshapingScene<'a>,
-    object: Vec<[f32; 3]>,
-}
-
-impl<'s, 'a> SimPredictor<'s, 'a> {
-    /// Predicts from the state of `scene`.
-    pub fn new(scene: &'s ReshapingScene<'a>) -> Self {
-        Self { object: scene.object_particles(), scene }
-    }
-}
-
-impl Predictor for SimPredictor<'_, '_> {
-    type Scratch = ();
-    type Placement = SkillPlacement;
-
-    fn object(&self) -> &[[f32; 3]] {
-        &self.object
-    }
-
-    fn predict(
+impl<T: Placer> ModelPredictor<'_, T> {
+    /// Moves `object` by the world model through `motion`: joint targets → FK →
+    /// particle actions → one rollout (into the scratch buffers), the first
+    /// step's object part from the shared cache where it was built for `object`.
+    fn roll_out(
         &self,
-        skills: &[SkillPlacement],
-        steps: usize,
-        _: &mut (),
+        motion: &JointMotion,
+        object: &mut [[f32; 3]],
+        scratch: &mut ModelScratch,
         timing: &mut Timing,
-    ) -> Result<Option<Vec<[f32; 3]>>> {
-        let mut scene = self.scene.clone();
-        for placement in skills {
-            let t = Instant::now();
-            let plan = place_skill(scene.setup(), &Obstacle::Cloud(&scene.object_particles()), placement, steps)?;
-            timing.placement += t.elapsed();
-            let t = Instant::now();
-            let done = execute_skill(&mut scene, &plan, &mut |_, _| Ok(()))?;
-            timing.model += t.elapsed();
-            if done.is_none() {
-                return Ok(None);
-            }
+    ) -> Result<()> {
+        let (hand, set) = (self.placer.hand(), self.placer.hand_particles());
+        let t = Instant::now();
+        let start = hand.particles(set, &motion.q0)?;
+        scratch.actions.clear();
+        let mut prev = motion.q0.as_slice();
+        for target in &motion.targets {
+            let u: Vec<f64> = target.iter().zip(prev).map(|(a, b)| a - b).collect();
+            scratch.actions.extend(hand.particle_action(set, prev, &u)?);
+            prev = target;
         }
-        Ok(Some(scene.object_particles()))
+        timing.fk += t.elapsed();
+        let t = Instant::now();
+        let (n, no) = (motion.targets.len(), object.len());
+        scratch.out.resize(n * no, [0.0; 3]);
+        let shared = self.shared.as_ref().filter(|c| c.object() == object);
+        self.model.rollout_in(object, &start, &scratch.actions, n, shared, &mut scratch.ws, &mut scratch.out)?;
+        object.copy_from_slice(&scratch.out[(n - 1) * no..]);
+        timing.model += t.elapsed();
+        Ok(())
     }
-}
-
-/// Carries out a placed skill in the simulator: places the hand at its start
-/// (raised where the clay is higher than observed), then steps through the
-/// targets, calling `on_step(scene, target)` before each step. Returns the lift,
-/// or `None` where the hand cannot be placed within [`MAX_PLACEMENT_LIFT`].
-pub fn execute_skill(
-    scene: &mut ReshapingScene<'_>,
-    plan: &ReshapePlan,
-    on_step: &mut dyn FnMut(&ReshapingScene<'_>, &[f64]) -> Result<()>,
-) -> Result<Option<f64>> {
-    let Ok(lift) = scene.place_hand_above(&plan.q0, MAX_PLACEMENT_LIFT) else {
-        return Ok(None);
-    };
-    let iz = scene.setup().hand().q_index("mount_z");
-    for target in &plan.targets {
-        let mut target = target.clone();
-        if let Some(iz) = iz {
-            target[iz] += lift;
-        }
-        on_step(scene, &target)?;
-        scene.step_to(&target)?;
-    }
-    Ok(Some(lift))
 }

@@ -3,6 +3,7 @@
 //! relative to the object: a [`SkillPlacement`] on clay ([`SkillSpace`]) or a
 //! straight-line [`PushPlacement`] against the box ([`PushSpace`]).
 
+use crate::error::PlanError;
 use dexwm_kin::Skill;
 use dexwm_sim::{PushPlacement, SkillPlacement};
 use serde::{Deserialize, Serialize};
@@ -22,8 +23,14 @@ pub const YAW0: usize = 2;
 pub struct SkillSpace {
     /// Skills the planner may choose.
     pub skills: Vec<Skill>,
-    /// Largest offset of the contact point from the object's centre, per axis (m).
+    /// Largest offset of the contact point from the object's centre, per axis (m),
+    /// where `footprint_margin` is not set.
     pub offset: f64,
+    /// Where set, the contact point ranges over the observed object's footprint
+    /// (its bounding box in the table plane) and this far beyond its edges (m),
+    /// so that pinches can work across an edge or a corner and presses one part
+    /// only; `offset` is then not used.
+    pub footprint_margin: Option<f64>,
     /// Largest rotation about z during a skill (rad).
     pub yaw: f64,
     /// Range of the closing fraction of pinches.
@@ -43,6 +50,7 @@ impl Default for SkillSpace {
         Self {
             skills: Skill::ALL.to_vec(),
             offset: 0.01,
+            footprint_margin: None,
             yaw: 0.6,
             close: [0.3, 0.9],
             depth: [0.005, 0.02],
@@ -63,23 +71,26 @@ pub struct SkillChoice {
 
 impl SkillSpace {
     /// Refuses empty or reversed ranges.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let margin = self.footprint_margin.unwrap_or(0.0);
         let finite =
-            [self.offset, self.yaw, self.close[0], self.close[1], self.depth[0], self.depth[1], self.clearance];
+            [self.offset, margin, self.yaw, self.close[0], self.close[1], self.depth[0], self.depth[1], self.clearance];
         if self.skills.is_empty() || self.steps == 0 {
-            return Err("the skill space needs at least one skill and one step".into());
+            return Err(PlanError::Config("the skill space needs at least one skill and one step".into()));
         }
         if !finite.iter().all(|v| v.is_finite() && *v >= 0.0) {
-            return Err(format!("skill space ranges must be finite and non-negative: {self:?}"));
+            return Err(PlanError::Config(format!("skill space ranges must be finite and non-negative: {self:?}")));
         }
         if self.close[0] > self.close[1] || self.close[1] > 1.0 || self.depth[0] > self.depth[1] {
-            return Err(format!("close must be an increasing range within [0, 1] and depth increasing: {self:?}"));
+            return Err(PlanError::Config(format!(
+                "close must be an increasing range within [0, 1] and depth increasing: {self:?}"
+            )));
         }
         Ok(())
     }
 
-    /// The placement a choice stands for.
-    pub fn decode(&self, choice: &SkillChoice) -> SkillPlacement {
+    /// The placement a choice stands for, next to `object` (the observed particles).
+    pub fn decode(&self, choice: &SkillChoice, object: &[[f32; 3]]) -> SkillPlacement {
         let skill = self.skills[choice.skill.min(self.skills.len() - 1)];
         let v = choice.params.map(|x| x.clamp(-1.0, 1.0));
         let lerp = |r: [f64; 2], x: f64| r[0] + (r[1] - r[0]) * (x + 1.0) / 2.0;
@@ -93,7 +104,10 @@ impl SkillSpace {
             yaw: self.yaw * v[3],
             close,
             depth,
-            offset: [self.offset * v[0], self.offset * v[1]],
+            offset: match self.footprint_margin {
+                None => [self.offset * v[0], self.offset * v[1]],
+                Some(margin) => footprint_offset(object, margin, [v[0], v[1]]),
+            },
             clearance: self.clearance,
         }
     }
@@ -101,7 +115,7 @@ impl SkillSpace {
 
 /// What the optimiser searches: discrete skills, each with
 /// [`PARAMS_PER_SKILL`] normalised parameters, decoded to a placement.
-pub trait ActionSpace: Sync {
+pub trait ActionSpace: Sync + Serialize {
     /// What one decoded skill is.
     type Placement: Clone + Send + Sync + Serialize + std::fmt::Debug;
 
@@ -111,11 +125,11 @@ pub trait ActionSpace: Sync {
     /// Model steps per skill.
     fn steps(&self) -> usize;
 
-    /// The placement a choice stands for.
-    fn decode(&self, choice: &SkillChoice) -> Self::Placement;
+    /// The placement a choice stands for, next to `object` (the observed particles).
+    fn decode(&self, choice: &SkillChoice, object: &[[f32; 3]]) -> Self::Placement;
 
     /// Refuses empty or reversed ranges.
-    fn validate(&self) -> Result<(), String>;
+    fn validate(&self) -> Result<(), PlanError>;
 }
 
 impl ActionSpace for SkillSpace {
@@ -129,11 +143,11 @@ impl ActionSpace for SkillSpace {
         self.steps
     }
 
-    fn decode(&self, choice: &SkillChoice) -> SkillPlacement {
-        SkillSpace::decode(self, choice)
+    fn decode(&self, choice: &SkillChoice, object: &[[f32; 3]]) -> SkillPlacement {
+        SkillSpace::decode(self, choice, object)
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), PlanError> {
         SkillSpace::validate(self)
     }
 }
@@ -175,7 +189,7 @@ impl ActionSpace for PushSpace {
         self.steps
     }
 
-    fn decode(&self, choice: &SkillChoice) -> PushPlacement {
+    fn decode(&self, choice: &SkillChoice, _: &[[f32; 3]]) -> PushPlacement {
         let v = choice.params.map(|x| x.clamp(-1.0, 1.0));
         let lerp = |r: [f64; 2], x: f64| r[0] + (r[1] - r[0]) * (x + 1.0) / 2.0;
         PushPlacement {
@@ -187,16 +201,36 @@ impl ActionSpace for PushSpace {
         }
     }
 
-    fn validate(&self) -> Result<(), String> {
+    fn validate(&self) -> Result<(), PlanError> {
         let values = [self.offset, self.yaw, self.distance[0], self.distance[1], self.gap];
         if self.steps == 0 || !values.iter().all(|v| v.is_finite() && *v >= 0.0) || self.distance[0] > self.distance[1]
         {
-            return Err(format!(
+            return Err(PlanError::Config(format!(
                 "push space: ranges must be finite, non-negative and increasing, steps >= 1: {self:?}"
-            ));
+            )));
         }
         Ok(())
     }
+}
+
+/// The offset from the particles' mean (where skills are placed from) of the
+/// point `v` ∈ [-1, 1]² over their bounding box in the table plane grown by
+/// `margin`: -1 and 1 are `margin` beyond the edges.
+pub fn footprint_offset(object: &[[f32; 3]], margin: f64, v: [f64; 2]) -> [f64; 2] {
+    if object.is_empty() {
+        return [0.0, 0.0];
+    }
+    let n = object.len() as f64;
+    let mut out = [0.0; 2];
+    for (k, o) in out.iter_mut().enumerate() {
+        let (lo, hi, sum) = object.iter().fold((f64::INFINITY, f64::NEG_INFINITY, 0.0), |(lo, hi, s), p| {
+            let x = p[k] as f64;
+            (lo.min(x), hi.max(x), s + x)
+        });
+        let (mid, half) = ((lo + hi) / 2.0, (hi - lo) / 2.0 + margin);
+        *o = mid + v[k].clamp(-1.0, 1.0) * half - sum / n;
+    }
+    out
 }
 
 /// Wraps a normalised angle into [-1, 1).

@@ -1,15 +1,17 @@
-//! Target shapes for reshaping: letters of clay with the volume of the
-//! initial block (the paper's X, R, T, A), and reachable targets made by
+//! Target shapes for reshaping: letters A to Z of clay with the volume of
+//! the initial block (the paper uses X, R, T, A), and reachable targets made by
 //! carrying out scripted skills in the simulator.
 
 use crate::error::{PlanError, Result};
-use crate::predictor::execute_skill;
 use dexwm_kin::farthest_point_sampling;
 use dexwm_sim::{Obstacle, ReshapingScene, SkillPlacement, place_skill};
 use serde::{Deserialize, Serialize};
 
-/// Letters [`letter`] knows.
-pub const LETTERS: [char; 4] = ['X', 'R', 'T', 'A'];
+/// Letters [`letter`] knows: A to Z (the paper uses X, R, T and A).
+pub const LETTERS: [char; 26] = [
+    'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H', 'I', 'J', 'K', 'L', 'M', 'N', 'O', 'P', 'Q', 'R', 'S', 'T', 'U', 'V', 'W',
+    'X', 'Y', 'Z',
+];
 
 /// Shape of a letter target.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,13 +36,67 @@ impl Default for LetterConfig {
     }
 }
 
-/// Strokes of a letter in a unit square centred on the origin.
-fn strokes(c: char) -> Option<Vec<[[f64; 2]; 2]>> {
-    let polyline = |p: &[[f64; 2]]| p.windows(2).map(|w| [w[0], w[1]]).collect::<Vec<_>>();
+type Segment = [[f64; 2]; 2];
+
+/// The segments joining consecutive points.
+fn polyline(p: &[[f64; 2]]) -> Vec<Segment> {
+    p.windows(2).map(|w| [w[0], w[1]]).collect()
+}
+
+/// Points on an elliptical arc about `c` with radii `r`, from angle `a0` to `a1` (degrees).
+fn arc(c: [f64; 2], r: [f64; 2], a0: f64, a1: f64) -> Vec<[f64; 2]> {
+    let n = (((a1 - a0).abs() / 15.0).ceil() as usize).max(2);
+    (0..=n)
+        .map(|k| {
+            let a = (a0 + (a1 - a0) * k as f64 / n as f64).to_radians();
+            [c[0] + r[0] * a.cos(), c[1] + r[1] * a.sin()]
+        })
+        .collect()
+}
+
+/// Strokes (centreline segments) of a capital letter in a unit square centred on
+/// the origin, drawn as a sans-serif capital: straight strokes as segments,
+/// bowls and curves as polylines every 15°.
+fn strokes(c: char) -> Option<Vec<Segment>> {
+    let cat = |parts: &[&[[f64; 2]]]| parts.iter().flat_map(|p| polyline(p)).collect::<Vec<_>>();
+    let stem = [[-0.4, -0.5], [-0.4, 0.5]];
     Some(match c.to_ascii_uppercase() {
-        'X' => vec![[[-0.5, -0.5], [0.5, 0.5]], [[-0.5, 0.5], [0.5, -0.5]]],
-        'T' => vec![[[-0.5, 0.5], [0.5, 0.5]], [[0.0, 0.5], [0.0, -0.5]]],
         'A' => vec![[[-0.5, -0.5], [0.0, 0.5]], [[0.0, 0.5], [0.5, -0.5]], [[-0.25, -0.05], [0.25, -0.05]]],
+        'B' => cat(&[
+            &stem,
+            &[[-0.4, 0.5], [0.15, 0.5], [0.35, 0.38], [0.35, 0.12], [0.15, 0.0], [-0.4, 0.0]],
+            &[[0.15, 0.0], [0.4, -0.12], [0.4, -0.38], [0.15, -0.5], [-0.4, -0.5]],
+        ]),
+        'C' => polyline(&arc([0.05, 0.0], [0.45, 0.5], 45.0, 315.0)),
+        'D' => cat(&[
+            &stem,
+            &[[-0.4, 0.5], [0.05, 0.5], [0.35, 0.3], [0.45, 0.0], [0.35, -0.3], [0.05, -0.5], [-0.4, -0.5]],
+        ]),
+        'E' => cat(&[&stem, &[[-0.4, 0.5], [0.4, 0.5]], &[[-0.4, 0.0], [0.25, 0.0]], &[[-0.4, -0.5], [0.4, -0.5]]]),
+        'F' => cat(&[&stem, &[[-0.4, 0.5], [0.4, 0.5]], &[[-0.4, 0.0], [0.25, 0.0]]]),
+        'G' => {
+            let mut p = arc([0.05, 0.0], [0.45, 0.5], 45.0, 330.0);
+            p.extend([[0.45, -0.05], [0.1, -0.05]]);
+            polyline(&p)
+        }
+        'H' => vec![stem, [[0.4, -0.5], [0.4, 0.5]], [[-0.4, 0.0], [0.4, 0.0]]],
+        'I' => vec![[[0.0, -0.5], [0.0, 0.5]], [[-0.3, 0.5], [0.3, 0.5]], [[-0.3, -0.5], [0.3, -0.5]]],
+        'J' => {
+            let mut p = vec![[-0.1, 0.5], [0.3, 0.5], [0.3, -0.2]];
+            p.extend(arc([0.0, -0.2], [0.3, 0.3], 0.0, -180.0));
+            polyline(&p)
+        }
+        'K' => vec![stem, [[0.4, 0.5], [-0.4, -0.05]], [[-0.12, 0.14], [0.4, -0.5]]],
+        'L' => cat(&[&stem, &[[-0.4, -0.5], [0.4, -0.5]]]),
+        'M' => polyline(&[[-0.45, -0.5], [-0.45, 0.5], [0.0, -0.1], [0.45, 0.5], [0.45, -0.5]]),
+        'N' => polyline(&[[-0.4, -0.5], [-0.4, 0.5], [0.4, -0.5], [0.4, 0.5]]),
+        'O' => polyline(&arc([0.0, 0.0], [0.45, 0.5], 0.0, 360.0)),
+        'P' => cat(&[&stem, &[[-0.4, 0.5], [0.2, 0.5], [0.4, 0.35], [0.4, 0.15], [0.2, 0.0], [-0.4, 0.0]]]),
+        'Q' => {
+            let mut s = polyline(&arc([0.0, 0.05], [0.45, 0.45], 0.0, 360.0));
+            s.push([[0.1, -0.15], [0.5, -0.5]]);
+            s
+        }
         'R' => {
             let mut s = polyline(&[
                 [-0.4, -0.5],
@@ -54,11 +110,37 @@ fn strokes(c: char) -> Option<Vec<[[f64; 2]; 2]>> {
             s.push([[0.05, -0.02], [0.45, -0.5]]);
             s
         }
+        'S' => polyline(&[
+            [0.4, 0.4],
+            [0.2, 0.5],
+            [-0.2, 0.5],
+            [-0.4, 0.35],
+            [-0.4, 0.15],
+            [-0.2, 0.02],
+            [0.2, -0.02],
+            [0.4, -0.15],
+            [0.4, -0.35],
+            [0.2, -0.5],
+            [-0.2, -0.5],
+            [-0.4, -0.4],
+        ]),
+        'T' => vec![[[-0.5, 0.5], [0.5, 0.5]], [[0.0, 0.5], [0.0, -0.5]]],
+        'U' => {
+            let mut p = vec![[-0.4, 0.5], [-0.4, -0.1]];
+            p.extend(arc([0.0, -0.1], [0.4, 0.4], 180.0, 360.0));
+            p.push([0.4, 0.5]);
+            polyline(&p)
+        }
+        'V' => polyline(&[[-0.5, 0.5], [0.0, -0.5], [0.5, 0.5]]),
+        'W' => polyline(&[[-0.5, 0.5], [-0.25, -0.5], [0.0, 0.2], [0.25, -0.5], [0.5, 0.5]]),
+        'X' => vec![[[-0.5, -0.5], [0.5, 0.5]], [[-0.5, 0.5], [0.5, -0.5]]],
+        'Y' => vec![[[-0.45, 0.5], [0.0, 0.0]], [[0.45, 0.5], [0.0, 0.0]], [[0.0, 0.0], [0.0, -0.5]]],
+        'Z' => polyline(&[[-0.4, 0.5], [0.4, 0.5], [-0.4, -0.5], [0.4, -0.5]]),
         _ => return None,
     })
 }
 
-fn segment_distance(p: [f64; 2], [a, b]: [[f64; 2]; 2]) -> f64 {
+fn segment_distance(p: [f64; 2], [a, b]: Segment) -> f64 {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     let len2 = dx * dx + dy * dy;
     let t = if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
@@ -70,9 +152,8 @@ fn segment_distance(p: [f64; 2], [a, b]: [[f64; 2]; 2]) -> f64 {
 /// that gives `volume`, filled with a lattice and reduced by farthest-point
 /// sampling to `points` particles, as the simulator chooses its tracked particles.
 pub fn letter(c: char, config: &LetterConfig) -> Result<Vec<[f32; 3]>> {
-    let strokes = strokes(c).ok_or_else(|| {
-        PlanError::Input(format!("no letter target for {c:?}; known letters: {}", LETTERS.iter().collect::<String>()))
-    })?;
+    let strokes =
+        strokes(c).ok_or_else(|| PlanError::Input(format!("no letter target for {c:?}; known letters: A to Z")))?;
     let LetterConfig { size, stroke, volume, points, spacing } = *config;
     if !([size, stroke, volume, spacing].iter().all(|v| v.is_finite() && *v > 0.0) && stroke < size && points > 0) {
         return Err(PlanError::Input(format!(
@@ -134,7 +215,7 @@ pub fn reachable(scene: &mut ReshapingScene<'_>, target: &ReachableTarget) -> Re
     for (k, placement) in target.skills.iter().enumerate() {
         let observed = scene.object_particles();
         let plan = place_skill(scene.setup(), &Obstacle::Cloud(&observed), placement, target.steps)?;
-        if execute_skill(scene, &plan, &mut |_, _| Ok(()))?.is_none() {
+        if scene.execute_skill::<PlanError>(&plan, &mut |_, _| Ok(()))?.is_none() {
             return Err(PlanError::Infeasible(format!(
                 "target {}: skill {k} ({:?}) cannot place the hand over the clay",
                 target.name, placement.skill

@@ -6,18 +6,13 @@ mod common;
 use common::small_setup;
 
 use dexwm_kin::Skill;
-use dexwm_plan::{
-    Optimizer, PlannerConfig, Predictor, SimPredictor, SkillSpace, Timing, cost, execute_skill, plan_update,
-};
+use dexwm_plan::{Optimizer, PlannerConfig, Predictor, ReshapingSimPredictor, SkillSpace, Timing, cost, plan_update};
 use dexwm_sim::{Obstacle, ReshapingSetup, SkillPlacement, place_skill};
 
 const STEPS: usize = 4;
 
 fn lifted_rest(setup: &ReshapingSetup) -> Vec<f64> {
-    let hand = setup.hand();
-    let mut q = hand.rest_q();
-    q[hand.q_index("mount_z").unwrap()] += 0.2;
-    q
+    dexwm_sim::start_q(setup.hand())
 }
 
 fn press() -> SkillPlacement {
@@ -54,9 +49,9 @@ fn mppi_and_cem_halve_the_cost_of_a_reachable_target() {
     let mut reached = scene.clone();
     let observed = reached.object_particles();
     let plan = place_skill(&setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
-    assert!(execute_skill(&mut reached, &plan, &mut |_, _| Ok(())).unwrap().is_some());
+    assert!(reached.execute_skill::<dexwm_sim::SimError>(&plan, &mut |_, _| Ok(())).unwrap().is_some());
     let target = reached.object_particles();
-    let predictor = SimPredictor::new(&scene);
+    let predictor = ReshapingSimPredictor::new(&scene);
     let (start_cost, _) = cost(predictor.object(), &target, None).unwrap();
     assert!(start_cost > 0.004, "the press must change the clay measurably: J0 = {start_cost}");
     for optimizer in [Optimizer::default(), Optimizer::Cem { elite_fraction: 0.25, smoothing: 0.1 }] {
@@ -83,7 +78,7 @@ fn mppi_and_cem_halve_the_cost_of_a_reachable_target() {
         assert!((j - update.cost).abs() < 1e-9);
         let observed = check.object_particles();
         let placed = place_skill(&setup, &Obstacle::Cloud(&observed), &update.placements[0], STEPS).unwrap();
-        execute_skill(&mut check, &placed, &mut |_, _| Ok(())).unwrap().unwrap();
+        check.execute_skill::<dexwm_sim::SimError>(&placed, &mut |_, _| Ok(())).unwrap().unwrap();
         let (executed, _) = cost(&check.object_particles(), &target, None).unwrap();
         assert!((executed - update.cost).abs() < 1e-9);
     }
@@ -98,10 +93,10 @@ fn plans_do_not_depend_on_the_thread_count() {
         let mut s = scene.clone();
         let observed = s.object_particles();
         let plan = place_skill(&setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
-        execute_skill(&mut s, &plan, &mut |_, _| Ok(())).unwrap();
+        s.execute_skill::<dexwm_sim::SimError>(&plan, &mut |_, _| Ok(())).unwrap();
         s.object_particles()
     };
-    let predictor = SimPredictor::new(&scene);
+    let predictor = ReshapingSimPredictor::new(&scene);
     let c = PlannerConfig { samples: 4, iterations: 2, ..config(Optimizer::default()) };
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -117,7 +112,7 @@ fn plans_do_not_depend_on_the_thread_count() {
 fn bad_settings_and_targets_are_refused() {
     let setup = small_setup();
     let scene = setup.scene(&lifted_rest(&setup)).unwrap();
-    let predictor = SimPredictor::new(&scene);
+    let predictor = ReshapingSimPredictor::new(&scene);
     let target = predictor.object().to_vec();
     let bad = [
         PlannerConfig { samples: 1, ..config(Optimizer::default()) },

@@ -5,21 +5,12 @@
 
 use dexwm_data::Task;
 use dexwm_kin::builtin_hand;
-use dexwm_plan::{
-    ClosedLoopConfig, PlannerConfig, PushDynamics, PushLoopReport, PushSpace, fit_box_pose, push_closed_loop,
-};
+use dexwm_plan::{ClosedLoopConfig, Dynamics, PlannerConfig, PushingReport, closed_loop, fit_box_pose};
 use dexwm_sim::{PushPlacement, PushingConfig, PushingSetup, place_push};
 use std::sync::atomic::AtomicBool;
 
 fn setup(hand: &str) -> PushingSetup {
     PushingSetup::new(&builtin_hand(hand).unwrap(), PushingConfig::default()).unwrap()
-}
-
-fn raised(setup: &PushingSetup) -> Vec<f64> {
-    let hand = setup.hand();
-    let mut q = hand.rest_q();
-    q[hand.q_index("mount_z").unwrap()] += 0.2;
-    q
 }
 
 #[test]
@@ -65,12 +56,11 @@ fn a_placed_push_starts_clear_of_the_box_and_moves_it_along_its_direction() {
 
 /// A closed loop of the Ability Hand toward `target` from the box at rest at
 /// the origin, with the simulator as the planner's model.
-fn push_with_known_dynamics(target: &[[f32; 3]], config: &ClosedLoopConfig) -> PushLoopReport {
+fn push_with_known_dynamics(target: &[[f32; 3]], config: &ClosedLoopConfig) -> PushingReport {
     let s = setup("ability");
-    let mut scene = s.scene(&raised(&s), [0.0, 0.0], 0.0).unwrap();
+    let mut scene = s.start_scene().unwrap();
     let stop = AtomicBool::new(false);
-    push_closed_loop(&mut scene, PushDynamics::Simulator, &PushSpace::default(), target, config, &stop, &mut |_| {})
-        .unwrap()
+    closed_loop(&mut scene, Dynamics::Simulator, target, config, &stop, &mut |_| {}).unwrap()
 }
 
 #[test]

@@ -37,7 +37,7 @@ pub fn closed_loop_err(e: plan::PlanError) -> PyErr {
     }
 }
 
-/// A letter target (X, R, T or A) of clay with the default block's volume: `(points, 3)` float32.
+/// A letter target (A to Z; the paper uses X, R, T and A) of clay with the default block's volume: `(points, 3)` float32.
 #[pyfunction]
 #[pyo3(signature = (letter, points = 300))]
 fn letter_target(py: Python<'_>, letter: char, points: usize) -> PyResult<Py<PyAny>> {
@@ -73,30 +73,34 @@ fn plan_reshaping(
     let base = self::preset(preset, dexwm_data::Task::Reshaping)?;
     let planner = planner_config(py, base.planner.clone(), None, samples, iterations, optimizer, Some(seed))?;
     let config = plan::ClosedLoopConfig { planner, max_skills: max_skills.unwrap_or(base.max_skills), ..base };
-    let model = model.map(|p| p.into_pyobject(py)).transpose()?;
-    let net = dynamics_model(model.as_ref().map(|m| m.as_any()), dynamics, dexwm_data::Task::Reshaping)?;
-    let report = crate::threads::run_stoppable(py, |stop| -> plan::Result<(plan::ClosedLoopReport, Vec<[f32; 3]>)> {
-        let mut q0 = kin.rest_q();
-        if let Some(iz) = kin.q_index("mount_z") {
-            q0[iz] += 0.2;
-        }
-        let mut scene = setup.scene(&q0)?;
-        scene.settle(1)?;
-        let dyn_ = match net.as_deref() {
-            Some(n) => plan::Dynamics::Model(n),
-            None => plan::Dynamics::Simulator,
+    let model_arg = model.as_ref().map(|p| p.into_pyobject(py)).transpose()?;
+    let net = dynamics_model(model_arg.as_ref().map(|m| m.as_any()), dynamics, dexwm_data::Task::Reshaping)?;
+    let started = std::time::Instant::now();
+    let run = crate::threads::run_stoppable(py, |stop| -> plan::Result<(serde_json::Value, Vec<[f32; 3]>)> {
+        let mut scene = setup.start_scene()?;
+        let dynamics = dynamics_of(net.as_deref());
+        let report = plan::closed_loop(&mut scene, dynamics, &target, &config, stop, &mut |_| {})?;
+        let info = plan::RunInfo {
+            hand: kin.name(),
+            model: model.as_deref(),
+            dynamics: dynamics.name(),
+            target: None,
+            seconds: started.elapsed().as_secs_f64(),
+            threads: rayon::current_num_threads(),
         };
-        let r = plan::closed_loop(&mut scene, dyn_, &target, &config, stop, &mut |_| {})?;
-        Ok((r, scene.object_particles()))
-    })?
-    .map_err(closed_loop_err)?;
-    let (report, end) = report;
-    let summary = serde_json::to_value(&report).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let summary = plan::RunSummary::of(&scene, &report, &target, &config, &info)?;
+        let value = serde_json::to_value(&summary).map_err(|e| plan::PlanError::Input(e.to_string()))?;
+        Ok((value, scene.object_particles()))
+    })?;
+    let (summary, end) = run.map_err(closed_loop_err)?;
     let out = crate::convert::from_json(py, &summary)?;
-    let d = out.bind(py);
-    d.set_item("skills", report.updates.iter().map(|u| u.executed.iter().filter(|e| e.done).count()).sum::<usize>())?;
-    d.set_item("final", crate::convert::points_array(py, end)?)?;
+    out.bind(py).set_item("final", crate::convert::points_array(py, end)?)?;
     Ok(out)
+}
+
+/// The world model where there is one, else the simulator.
+fn dynamics_of(model: Option<&DpiNet>) -> plan::Dynamics<'_> {
+    model.map_or(plan::Dynamics::Simulator, plan::Dynamics::Model)
 }
 
 /// The closed-loop preset `name` of `task` (its planner and its budget of skills).
@@ -130,11 +134,8 @@ fn planner_config(
     planner.samples = samples.unwrap_or(planner.samples);
     planner.iterations = iterations.unwrap_or(planner.iterations);
     planner.seed = seed.unwrap_or(planner.seed);
-    match optimizer {
-        None => {}
-        Some("mppi") => planner.optimizer = plan::Optimizer::default(),
-        Some("cem") => planner.optimizer = plan::Optimizer::Cem { elite_fraction: 0.1, smoothing: 0.1 },
-        Some(o) => return Err(PyValueError::new_err(format!("optimizer: unknown {o:?}; use mppi or cem"))),
+    if let Some(name) = optimizer {
+        planner.optimizer = name.parse().map_err(|e| PyValueError::new_err(format!("optimizer: {e}")))?;
     }
     planner.validate().map_err(plan_err)?;
     Ok(planner)
@@ -186,7 +187,6 @@ fn dynamics_model(
 pub struct Planner {
     config: plan::PlannerConfig,
     task: dexwm_data::Task,
-    push_space: plan::PushSpace,
     model: Option<Arc<DpiNet>>,
     warm: Option<plan::WarmStart>,
     updates: u64,
@@ -213,7 +213,7 @@ impl Planner {
         let base = self::preset(preset, task)?.planner;
         let config = planner_config(py, base, config, samples, iterations, optimizer, seed)?;
         let model = dynamics_model(model, dynamics, task)?;
-        Ok(Self { config, task, push_space: plan::PushSpace::default(), model, warm: None, updates: 0 })
+        Ok(Self { config, task, model, warm: None, updates: 0 })
     }
 
     /// The planner's settings as a dict (accepted back as `config`).
@@ -258,12 +258,8 @@ impl Planner {
                 let scene = scene.borrow();
                 let scene = scene.scene();
                 let target = points(target, "target", Some(scene.setup().config().n_object))?;
-                let (result, next) = crate::threads::run(py, || match model {
-                    Some(net) => {
-                        let predictor = plan::ModelPredictor::new(scene.setup(), net, scene.object_particles());
-                        plan::plan_update(config, &predictor, &target, warm, update)
-                    }
-                    None => plan::plan_update(config, &plan::SimPredictor::new(scene), &target, warm, update),
+                let (result, next) = crate::threads::run(py, || {
+                    plan::plan_on(scene, dynamics_of(model), config, &target, warm, update)
                 })?
                 .map_err(closed_loop_err)?;
                 (serde_json::to_value(&result), next)
@@ -273,19 +269,10 @@ impl Planner {
                     pyo3::exceptions::PyTypeError::new_err("scene: a pushing Planner plans on a PushingScene")
                 })?;
                 let scene = scene.borrow();
-                let setup = scene.setup();
-                let target = points(target, "target", Some(setup.config().n_object))?;
-                let object = scene.object_particles_vec();
-                let space = &self.push_space;
-                let (result, next) = crate::threads::run(py, || match model {
-                    Some(net) => {
-                        let predictor = plan::PushModelPredictor::new(setup, net, object);
-                        plan::plan_update_in(config, space, &predictor, &target, warm, update)
-                    }
-                    None => {
-                        let predictor = plan::PushSimPredictor::new(setup, object);
-                        plan::plan_update_in(config, space, &predictor, &target, warm, update)
-                    }
+                let plant = scene.scene();
+                let target = points(target, "target", Some(scene.setup().config().n_object))?;
+                let (result, next) = crate::threads::run(py, || {
+                    plan::plan_on(plant, dynamics_of(model), config, &target, warm, update)
                 })?
                 .map_err(closed_loop_err)?;
                 (serde_json::to_value(&result), next)

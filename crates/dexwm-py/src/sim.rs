@@ -40,7 +40,8 @@ fn collect(
     let config = config.with_steps(steps);
     // Ctrl-C stops after the episode in flight; the file keeps every finished episode.
     let report = crate::threads::run_stoppable(py, |stop| {
-        dexwm_sim::collect_file(&hand, task, &config, seed, episodes, &out, resume, stop, &|_| {}, &|_| {})
+        let job = dexwm_sim::CollectJob { hand: &hand, task, config: &config, seed, episodes, out: &out, resume };
+        dexwm_sim::collect_file(&job, stop, &|_| {}, &|_| {})
     })?
     .map_err(sim_err)?;
     Ok(report.written)
@@ -84,17 +85,13 @@ fn joint_target(hand: &dexwm_kin::Hand, q: &Bound<'_, PyAny>) -> PyResult<Vec<f6
     Ok(hand.clamp(&q))
 }
 
-/// A scene's start: `q` as given (checked and clamped), or the rest pose raised
-/// 0.2 m, clear of the object.
+/// A scene's start: `q` as given (checked and clamped), or the library's start
+/// ([`dexwm_sim::start_q`]: the rest pose raised clear of the object).
 fn start_q(hand: &dexwm_kin::Hand, q: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<f64>> {
     if let Some(q) = q {
         return joint_target(hand, q);
     }
-    let mut q = hand.rest_q();
-    if let Some(iz) = hand.q_index("mount_z") {
-        q[iz] += 0.2;
-    }
-    Ok(q)
+    Ok(dexwm_sim::start_q(hand))
 }
 
 /// A scene's hand: the argument (see [`hand_arg`]), or the Ability Hand.
@@ -202,14 +199,14 @@ impl ReshapingScene {
     fn execute_skill(&mut self, py: Python<'_>, placement: &Bound<'_, PyAny>, steps: usize) -> PyResult<Option<f64>> {
         let placement: dexwm_sim::SkillPlacement = from_dict(py, placement, "placement")?;
         py.detach(|| {
-            self.with_scene_mut(|s| -> dexwm_plan::Result<Option<f64>> {
+            self.with_scene_mut(|s| -> dexwm_sim::Result<Option<f64>> {
                 let observed = s.object_particles();
                 let plan =
                     dexwm_sim::place_skill(s.setup(), &dexwm_sim::Obstacle::Cloud(&observed), &placement, steps)?;
-                dexwm_plan::execute_skill(s, &plan, &mut |_, _| Ok(()))
+                s.execute_skill(&plan, &mut |_, _| Ok(()))
             })
         })
-        .map_err(crate::plan::closed_loop_err)
+        .map_err(sim_err)
     }
 
     /// Places one skill (a dict as in `Planner.plan(...)["placements"]`) next to
@@ -298,7 +295,8 @@ pub struct PushingScene {
 }
 
 impl PushingScene {
-    fn scene(&self) -> &dexwm_sim::PushingScene<'_> {
+    /// The Rust scene.
+    pub fn scene(&self) -> &dexwm_sim::PushingScene<'_> {
         self.cell.borrow_dependent()
     }
 

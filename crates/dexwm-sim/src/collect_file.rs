@@ -52,24 +52,38 @@ pub struct FileReport {
     pub run: CollectReport,
 }
 
-/// Collects `episodes` episodes of `task` with `hand` into `out` on the
-/// current rayon pool. With `resume`, the episodes already in `out` (same
-/// hand, task and seed) are kept and only the missing ones simulated; the
-/// file is replaced atomically at the end. `on_start(todo)` is called once
-/// the number of episodes to simulate is known.
-#[allow(clippy::too_many_arguments)]
+/// What [`collect_file`] writes: `episodes` episodes of `task` with `hand` into `out`.
+#[derive(Debug, Clone, Copy)]
+pub struct CollectJob<'a> {
+    /// The hand.
+    pub hand: &'a Hand,
+    /// The task.
+    pub task: Task,
+    /// Physics, sampler and observer settings.
+    pub config: &'a CollectConfig,
+    /// Seed of the run; episode `e` is seeded by (seed, e).
+    pub seed: u64,
+    /// Episodes the file ends with.
+    pub episodes: usize,
+    /// The dataset file.
+    pub out: &'a Path,
+    /// Keep the episodes already in `out` (same hand, task, seed and parameters) and add the missing ones.
+    pub resume: bool,
+}
+
+/// Collects `job` on the current rayon pool. With `resume`, the episodes
+/// already in the file (same hand, task and seed) are kept and only the
+/// missing ones simulated; the file is replaced atomically at the end.
+/// `on_start(todo)` is called once the number of episodes to simulate is
+/// known, `on_episode(frames)` after each; `stop` ends the run between
+/// batches with finished episodes kept.
 pub fn collect_file(
-    hand: &Hand,
-    task: Task,
-    config: &CollectConfig,
-    seed: u64,
-    episodes: usize,
-    out: &Path,
-    resume: bool,
+    job: &CollectJob<'_>,
     stop: &AtomicBool,
     on_start: &dyn Fn(usize),
     on_episode: &(dyn Fn(u64) + Sync),
 ) -> Result<FileReport> {
+    let &CollectJob { hand, task, config, seed, episodes, out, resume } = job;
     // Both setups check their configuration before any file is touched.
     enum Setup {
         Pushing(PushingSetup),

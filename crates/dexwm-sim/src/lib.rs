@@ -11,16 +11,24 @@ mod push_sampler;
 mod pushing;
 mod reshape_sampler;
 mod reshaping;
+mod skill_placement;
+mod start;
 
 pub use collect::{
     CollectReport, EpisodeData, collect_episodes, collect_pushing, collect_reshaping, pushing_episode,
     reshaping_episode, reshaping_episode_observed,
 };
-pub use collect_file::{CollectConfig, FileReport, collect_file};
+pub use collect_file::{CollectConfig, CollectJob, FileReport, collect_file};
 pub use error::{Result, SimError};
 pub use pseudo_real::{PseudoRealConfig, default_rig, observe, render_frames};
 pub use push_placement::{PushPlacement, PushPlan, place_push};
 pub use push_sampler::{PushEpisodePlan, PushSampler};
-pub use pushing::{PushingConfig, PushingScene, PushingSetup, point};
-pub use reshape_sampler::{CLOUD_CONTACT_MARGIN, Obstacle, ReshapePlan, ReshapeSampler, SkillPlacement, place_skill};
-pub use reshaping::{Domain, MAX_CELLS_PER_SUBSTEP, PLACE_LIFT_STEP, ReshapingConfig, ReshapingScene, ReshapingSetup};
+pub use pushing::{PushingConfig, PushingScene, PushingSetup};
+pub use reshape_sampler::ReshapeSampler;
+pub use reshaping::{
+    MAX_CELLS_PER_SUBSTEP, PLACE_LIFT_STEP, ReshapingConfig, ReshapingScene, ReshapingSetup, UnitCube,
+};
+pub use skill_placement::{
+    CLOUD_CONTACT_MARGIN, MAX_PLACEMENT_LIFT, Obstacle, OnStep, ReshapePlan, SkillPlacement, fastest_step, place_skill,
+};
+pub use start::{START_HEIGHT, start_q};

@@ -2,7 +2,7 @@
 //! quadratic B-splines) for elastoplastic clay: corotated elasticity with
 //! von Mises plasticity by return mapping in log (Hencky) strain, as in
 //! PlasticineLab. Everything runs in a normalised cube [0, 1]³ so the
-//! published parameters apply unchanged; [`Domain`](crate::Domain) maps it to metres.
+//! published parameters apply unchanged; [`UnitCube`](crate::UnitCube) maps it to metres.
 //!
 //! Determinism: every phase is either per particle or per node, except the
 //! particle-to-grid scatter, which runs over a fixed partition of the

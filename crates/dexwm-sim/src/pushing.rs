@@ -10,7 +10,7 @@
 use crate::colliders::{TableGuard, link_colliders, to_pose};
 use crate::error::{Result, SimError, check_positive, config_err};
 use dexwm_kin::{FkScratch, Hand, ParticleSet, ShapeKind, farthest_point_sampling, sample_surface};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use rand::SeedableRng;
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -388,9 +388,4 @@ impl<'a> PushingScene<'a> {
         self.setup.hand_particles.place(self.setup.hand.fk_into(&self.q, &mut scratch), &mut out);
         out
     }
-}
-
-/// A point in the world as nalgebra, for tests and callers that work in f64.
-pub fn point(p: [f32; 3]) -> Point3<f64> {
-    Point3::new(p[0] as f64, p[1] as f64, p[2] as f64)
 }

@@ -59,16 +59,16 @@ pub const MAX_CELLS_PER_SUBSTEP: f64 = 0.5;
 /// Height step of [`ReshapingScene::place_hand_above`] (m).
 pub const PLACE_LIFT_STEP: f64 = 0.002;
 
-/// The map between world metres and the unit simulation cube.
+/// The map between world metres and the unit simulation cube of the MPM.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Domain {
+pub struct UnitCube {
     /// World position of the cube's corner (0, 0, 0).
     pub origin: Vector3<f64>,
     /// Edge length (m).
     pub size: f64,
 }
 
-impl Domain {
+impl UnitCube {
     /// World → unit cube.
     pub fn to_unit(&self, p: &Vector3<f64>) -> Vector3<f32> {
         ((p - self.origin) / self.size).cast::<f32>()
@@ -86,7 +86,7 @@ struct LinkCollider<'a> {
     from: Isometry3<f64>,
     to: Isometry3<f64>,
     to_pose: Pose,
-    domain: Domain,
+    cube: UnitCube,
     /// World seconds per substep cancel out: velocities are unit-cube lengths per substep time.
     dt: f64,
     friction: f32,
@@ -98,7 +98,7 @@ impl<'a> LinkCollider<'a> {
         shapes: &'a [(Pose, SharedShape)],
         from: Isometry3<f64>,
         to: Isometry3<f64>,
-        domain: Domain,
+        cube: UnitCube,
         dt: f64,
         friction: f32,
     ) -> Self {
@@ -110,14 +110,14 @@ impl<'a> LinkCollider<'a> {
                 let aabb = shape.compute_aabb(&(pose * *local));
                 for k in 0..3 {
                     let (a, b) = (aabb.mins[k] as f64, aabb.maxs[k] as f64);
-                    let o = domain.origin[k];
-                    lo[k] = lo[k].min(((a - o) / domain.size) as f32);
-                    hi[k] = hi[k].max(((b - o) / domain.size) as f32);
+                    let o = cube.origin[k];
+                    lo[k] = lo[k].min(((a - o) / cube.size) as f32);
+                    hi[k] = hi[k].max(((b - o) / cube.size) as f32);
                 }
             }
         }
         let inside = (0..3).all(|k| hi[k] >= 0.0 && lo[k] <= 1.0);
-        Self { shapes, from, to, to_pose: target_pose, domain, dt, friction, bounds: inside.then_some((lo, hi)) }
+        Self { shapes, from, to, to_pose: target_pose, cube, dt, friction, bounds: inside.then_some((lo, hi)) }
     }
 }
 
@@ -127,7 +127,7 @@ impl Collider for LinkCollider<'_> {
     }
 
     fn query(&self, p: Vector3<f32>, band: f32) -> Option<(f32, Vector3<f32>, Vector3<f32>)> {
-        let w = self.domain.to_world(&p);
+        let w = self.cube.to_world(&p);
         let pw = Vector::new(w.x as f32, w.y as f32, w.z as f32);
         let mut best: Option<(f32, Vector3<f32>)> = None;
         for (local, shape) in self.shapes {
@@ -135,7 +135,7 @@ impl Collider for LinkCollider<'_> {
             let delta = pw - proj.point;
             let dist = delta.length();
             let (d, n) = if proj.is_inside { (-dist, -delta) } else { (dist, delta) };
-            let d_unit = d / self.domain.size as f32;
+            let d_unit = d / self.cube.size as f32;
             if best.is_none_or(|(bd, _)| d_unit < bd) && dist > 1e-9 {
                 best = Some((d_unit, Vector3::new(n.x, n.y, n.z) / dist));
             }
@@ -147,7 +147,7 @@ impl Collider for LinkCollider<'_> {
         // The velocity of the point carried by the link's rigid motion over the substep.
         let point = nalgebra::Point3::from(w);
         let before = self.from * self.to.inverse_transform_point(&point);
-        let vc = ((point - before) / (self.domain.size * self.dt)).cast::<f32>();
+        let vc = ((point - before) / (self.cube.size * self.dt)).cast::<f32>();
         Some((d, n, vc))
     }
 
@@ -163,7 +163,7 @@ pub struct ReshapingSetup {
     /// Recorded hand particles.
     pub hand_particles: ParticleSet,
     links: Vec<(usize, Vec<(Pose, SharedShape)>)>,
-    domain: Domain,
+    cube: UnitCube,
     guard: TableGuard,
 }
 
@@ -202,11 +202,11 @@ impl ReshapingSetup {
             return Err(SimError::Hand { hand: hand.name().into(), reason: "no link has collision geometry".into() });
         }
         let bound_z = config.solver.bound as f64 / config.solver.grid as f64 * config.domain_size;
-        let domain = Domain {
+        let cube = UnitCube {
             origin: Vector3::new(-config.domain_size / 2.0, -config.domain_size / 2.0, -bound_z),
             size: config.domain_size,
         };
-        Ok(Self { hand: hand.clone(), config, hand_particles, links, domain, guard })
+        Ok(Self { hand: hand.clone(), config, hand_particles, links, cube, guard })
     }
 
     /// The hand.
@@ -227,12 +227,12 @@ impl ReshapingSetup {
 
     /// The farthest a hand surface point may move in one model step (m).
     pub fn max_travel_per_step(&self) -> f64 {
-        MAX_CELLS_PER_SUBSTEP * self.domain.size / self.config.solver.grid as f64 * self.config.substeps_per_step as f64
+        MAX_CELLS_PER_SUBSTEP * self.cube.size / self.config.solver.grid as f64 * self.config.substeps_per_step as f64
     }
 
     /// World ↔ unit cube.
-    pub fn domain(&self) -> Domain {
-        self.domain
+    pub fn unit_cube(&self) -> UnitCube {
+        self.cube
     }
 
     /// A fresh scene: the clay block at rest on the table, the hand at `q`.
@@ -241,11 +241,11 @@ impl ReshapingSetup {
         let c = &self.config;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(c.seed);
         let half = [c.block_size[0] / 2.0, c.block_size[1] / 2.0];
-        let lo = self.domain.to_unit(&Vector3::new(-half[0], -half[1], 0.0)).cast::<f64>();
-        let hi = self.domain.to_unit(&Vector3::new(half[0], half[1], c.block_size[2])).cast::<f64>();
+        let lo = self.cube.to_unit(&Vector3::new(-half[0], -half[1], 0.0)).cast::<f64>();
+        let hi = self.cube.to_unit(&Vector3::new(half[0], half[1], c.block_size[2])).cast::<f64>();
         let clay =
             Clay::block([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z], &c.solver, &c.material, c.particles_per_axis, &mut rng);
-        let world: Vec<[f32; 3]> = clay.x.iter().map(|p| self.domain.to_world(p).cast::<f32>().into()).collect();
+        let world: Vec<[f32; 3]> = clay.x.iter().map(|p| self.cube.to_world(p).cast::<f32>().into()).collect();
         let tracked = farthest_point_sampling(&world, c.n_object, 0);
         Ok(ReshapingScene {
             setup: self,
@@ -351,8 +351,8 @@ impl<'a> ReshapingScene<'a> {
         let mut prev = hand.fk_into(&start, &mut scratch).to_vec();
         let mut next = prev.clone();
         let mut colliders: Vec<LinkCollider<'_>> = Vec::with_capacity(self.setup.links.len());
-        let (domain, dt, friction) =
-            (self.setup.domain, self.setup.config.solver.dt, self.setup.config.hand_friction as f32);
+        let (cube, dt, friction) =
+            (self.setup.cube, self.setup.config.solver.dt, self.setup.config.hand_friction as f32);
         for k in 1..=n {
             let s = k as f64 / n as f64;
             for ((v, a), b) in q.iter_mut().zip(&start).zip(target) {
@@ -361,7 +361,7 @@ impl<'a> ReshapingScene<'a> {
             next.copy_from_slice(hand.fk_into(&q, &mut scratch));
             colliders.clear();
             for (l, shapes) in &self.setup.links {
-                let c = LinkCollider::new(shapes, prev[*l], next[*l], domain, dt, friction);
+                let c = LinkCollider::new(shapes, prev[*l], next[*l], cube, dt, friction);
                 if c.bounds.is_some() {
                     colliders.push(c);
                 }
@@ -440,12 +440,12 @@ impl<'a> ReshapingScene<'a> {
 
     /// The recorded object particles in world coordinates (tracked by index).
     pub fn object_particles(&self) -> Vec<[f32; 3]> {
-        self.tracked.iter().map(|&i| self.setup.domain.to_world(&self.clay.x[i]).cast::<f32>().into()).collect()
+        self.tracked.iter().map(|&i| self.setup.cube.to_world(&self.clay.x[i]).cast::<f32>().into()).collect()
     }
 
     /// Every clay particle in world coordinates.
     pub fn clay_world(&self) -> Vec<[f32; 3]> {
-        self.clay.x.iter().map(|p| self.setup.domain.to_world(p).cast::<f32>().into()).collect()
+        self.clay.x.iter().map(|p| self.setup.cube.to_world(p).cast::<f32>().into()).collect()
     }
 
     /// Hand particles at the current configuration.

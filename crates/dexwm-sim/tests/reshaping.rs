@@ -258,3 +258,32 @@ fn pseudo_real_episodes_are_perceived_clay_without_correspondence() {
         scene.step_to(&target.iter().map(|&v| v as f64).collect::<Vec<_>>()).unwrap();
     }
 }
+
+/// The peak surface speed of random skills (the sampler's defaults, default
+/// clay): per hand, the median and the largest over 64 skills of the fastest
+/// hand particle's travel in one model step over the step's duration. The
+/// simulator's own limit (half a grid cell per substep) bounds them.
+/// `cargo test --release -p dexwm-sim --test reshaping skill_speeds -- --nocapture`
+#[test]
+fn skill_speeds_of_the_random_data_stay_under_the_simulators_limit() {
+    use rand::SeedableRng;
+    let sampler = ReshapeSampler::default();
+    for name in ["ability", "xhand", "leap"] {
+        let hand = builtin_hand(name).unwrap();
+        let setup = ReshapingSetup::new(&hand, ReshapingConfig::default()).unwrap();
+        let c = setup.config();
+        let step_dt = c.solver.dt * c.substeps_per_step as f64;
+        let limit = setup.max_travel_per_step() / step_dt;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut speeds: Vec<f64> = (0..64)
+            .map(|_| {
+                let plan = sampler.plan(&setup, &mut rng).unwrap();
+                dexwm_sim::fastest_step(&setup, &plan.q0, &plan.targets).unwrap() / step_dt
+            })
+            .collect();
+        speeds.sort_by(f64::total_cmp);
+        let (median, max) = (speeds[speeds.len() / 2], speeds[speeds.len() - 1]);
+        println!("{name}: peak skill speed median {median:.2} m/s, max {max:.2} m/s (simulator limit {limit:.1} m/s)");
+        assert!(speeds[0] > 0.0 && max <= limit, "{speeds:?} against {limit}");
+    }
+}

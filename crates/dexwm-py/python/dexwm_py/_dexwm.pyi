@@ -1,8 +1,9 @@
 """Type stubs of the compiled extension (checked by mypy in the test suite)."""
 
+from collections.abc import Mapping, Sequence
 from os import PathLike
 from types import TracebackType
-from typing import Any, Literal, Mapping, Sequence, TypedDict, final
+from typing import Any, Literal, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
@@ -104,7 +105,6 @@ def write_ply(
     *,
     ascii: bool = False,
 ) -> None: ...
-
 def perceive(
     cameras: StrPath,
     frames: StrPath,
@@ -203,10 +203,8 @@ class WorldModel:
 def chamfer(a: FloatArray, b: FloatArray) -> float: ...
 def emd(a: FloatArray, b: FloatArray) -> tuple[float, npt.NDArray[np.int64]]: ...
 def linear_sum_assignment(cost: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]: ...
-
 def set_num_threads(n: int) -> None: ...
 def get_num_threads() -> int: ...
-
 def collect(
     hand: str | Hand,
     task: Literal["pushing", "reshaping"],
@@ -218,7 +216,6 @@ def collect(
     config: Mapping[str, Any] | None = None,
     resume: bool = False,
 ) -> int: ...
-
 def letter_target(letter: str, points: int = 300) -> npt.NDArray[np.float32]: ...
 def plan_reshaping(
     target: FloatArray,

@@ -51,7 +51,8 @@ class Mlp(nn.Module):
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.layers(x)
+        out: torch.Tensor = self.layers(x)
+        return out
 
 
 def node_inputs(obj: torch.Tensor, hand: torch.Tensor, action: torch.Tensor, scale: float) -> torch.Tensor:
@@ -127,7 +128,8 @@ class DPINet(nn.Module):
             agg = torch.zeros_like(effect).index_add_(0, tgt, message)
             update = self.node_propagator(torch.cat([node_code, agg], dim=1))
             effect = torch.relu(update + effect) if self.config.residual else torch.relu(update)
-        return obj + self.predictor(effect[:no]) / s
+        motion: torch.Tensor = self.predictor(effect[:no])
+        return obj + motion / s
 
     def rollout(self, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Object positions after each of `actions` `(H, Nh, 3)`: `(H, No, 3)`; edges rebuilt every step."""
@@ -158,6 +160,8 @@ def load(path: str | Path) -> nn.Module:
     with safe_open(str(path), framework="pt") as f:
         meta = f.metadata() or {}
     config = json.loads(meta["dexwm_config"])
-    model: nn.Module = PointTransformer(PtConfig(**config)) if meta.get("dexwm_arch") == "pt" else DPINet(DpiConfig(**config))
+    model: nn.Module = (
+        PointTransformer(PtConfig(**config)) if meta.get("dexwm_arch") == "pt" else DPINet(DpiConfig(**config))
+    )
     model.load_state_dict(load_file(str(path)))
     return model

@@ -38,9 +38,10 @@ class PointTransformerLayer(nn.Module):
         self.gamma = Mlp([h, h, h], final_relu=False)
 
     def forward(self, x: torch.Tensor, p: torch.Tensor, neighbours: torch.Tensor) -> torch.Tensor:
-        delta = self.theta(p[:, None, :] - p[neighbours])
-        logits = self.gamma(self.phi(x)[:, None, :] - self.psi(x)[neighbours] + delta)
-        return (torch.softmax(logits, dim=1) * (self.alpha(x)[neighbours] + delta)).sum(dim=1)
+        delta: torch.Tensor = self.theta(p[:, None, :] - p[neighbours])
+        logits: torch.Tensor = self.gamma(self.phi(x)[:, None, :] - self.psi(x)[neighbours] + delta)
+        values: torch.Tensor = self.alpha(x)[neighbours]
+        return (torch.softmax(logits, dim=1) * (values + delta)).sum(dim=1)
 
 
 class PointTransformer(nn.Module):
@@ -70,7 +71,8 @@ class PointTransformer(nn.Module):
         x = self.encoder(node_inputs(obj, hand, action, s))
         for layer, norm in zip(self.layers, self.norms):
             x = x + torch.relu(layer(norm(x), pos, neighbours))
-        return obj + self.predictor(x[: obj.shape[0]]) / s
+        motion: torch.Tensor = self.predictor(x[: obj.shape[0]])
+        return obj + motion / s
 
     def rollout(self, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Object positions after each of `actions` `(H, Nh, 3)`: `(H, No, 3)`."""

@@ -2,6 +2,8 @@
 
     python -m dexwm_py.train --data a.mcap b.mcap --task reshaping --out model.safetensors
 
+or from Python, `train(TrainConfig(data=["a.mcap"], task="reshaping", out=Path("m.safetensors")))`.
+
 The training follows the paper's authors: windows of `--seq` consecutive steps
 (5) are rolled out from the first state with the recorded hand displacements,
 the graph rebuilt from the predictions at every step, gradients through the
@@ -20,8 +22,9 @@ import math
 import random
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -42,7 +45,9 @@ class Window:
     source: int = 0  # index of the --data file it came from
 
 
-def load_windows(paths: list[Path], task: str, seq: int, val_fraction: float, seed: int) -> tuple[list[Window], list[Window], list[str]]:
+def load_windows(
+    paths: list[Path], task: str, seq: int, val_fraction: float, seed: int
+) -> tuple[list[Window], list[Window], list[str]]:
     """Windows of every episode of `task`, split into train and validation by episode."""
     episodes: list[tuple[str, int, Path]] = []
     source_of = {path: k for k, path in enumerate(paths)}
@@ -52,7 +57,7 @@ def load_windows(paths: list[Path], task: str, seq: int, val_fraction: float, se
             if h["task"] == task and h["steps"] > seq:
                 episodes.append((h["hand"], h["index"], path))
     if not episodes:
-        raise SystemExit(f"no {task} episodes with more than {seq} steps in {', '.join(map(str, paths))}")
+        raise ValueError(f"no {task} episodes with more than {seq} steps in {', '.join(map(str, paths))}")
     rng = random.Random(seed)
     order = list(range(len(episodes)))
     rng.shuffle(order)
@@ -68,7 +73,13 @@ def load_windows(paths: list[Path], task: str, seq: int, val_fraction: float, se
         corr = bool(ds.episodes[index]["object_correspondence"])
         steps = e["object"].shape[0]
         for t in range(steps - seq):
-            w = Window(e["object"][t : t + seq + 1], e["hand"][t : t + seq + 1], np.diff(e["hand"][t : t + seq + 1], axis=0), corr, source_of[path])
+            w = Window(
+                e["object"][t : t + seq + 1],
+                e["hand"][t : t + seq + 1],
+                np.diff(e["hand"][t : t + seq + 1], axis=0),
+                corr,
+                source_of[path],
+            )
             (val if k in val_ids else train).append(w)
     return train, val, hands
 
@@ -84,7 +95,7 @@ def parse_data(entries: list[str]) -> tuple[list[Path], list[float]]:
         except ValueError:
             head, weight = entry, 1.0
         if weight < 0 or not math.isfinite(weight):
-            raise SystemExit(f"--data {entry}: the weight must be a non-negative number")
+            raise ValueError(f"data {entry}: the weight must be a non-negative number")
         paths.append(Path(head if sep and head else entry))
         weights.append(weight)
     return paths, weights
@@ -145,7 +156,17 @@ def do_nothing_loss(w: Window) -> float:
     if w.correspondence:
         return float(np.mean([np.mean((w.obj[0] - w.obj[t + 1]) ** 2) for t in range(seq)]))
     still = torch.from_numpy(w.obj[0])
-    return float(np.mean([(0.5 * chamfer(still, torch.from_numpy(w.obj[t + 1])) + 0.5 * emd(still, torch.from_numpy(w.obj[t + 1]))).item() for t in range(seq)]))
+    return float(
+        np.mean(
+            [
+                (
+                    0.5 * chamfer(still, torch.from_numpy(w.obj[t + 1]))
+                    + 0.5 * emd(still, torch.from_numpy(w.obj[t + 1]))
+                ).item()
+                for t in range(seq)
+            ]
+        )
+    )
 
 
 def evaluate(net: torch.nn.Module, windows: list[Window]) -> float:
@@ -153,82 +174,191 @@ def evaluate(net: torch.nn.Module, windows: list[Window]) -> float:
         return float(np.mean([window_loss(net, w).item() for w in windows])) if windows else float("nan")
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m dexwm_py.train", description=__doc__.split("\n\n")[0])
-    p.add_argument("--data", nargs="+", required=True, help="dexwm .mcap datasets, each PATH or PATH:WEIGHT (windows drawn per epoch: WEIGHT × the file's; default 1)")
+@dataclass
+class TrainConfig:
+    """One training run: the command line's options as fields (same names, same defaults)."""
+
+    data: list[str]
+    """dexwm .mcap datasets, each PATH or PATH:WEIGHT (windows drawn per epoch: WEIGHT × the file's)."""
+    task: Literal["pushing", "reshaping"]
+    out: Path
+    """Output .safetensors (best validation loss); OUT.last and OUT.epochNNN beside it."""
+    arch: Literal["dpi", "pt"] = "dpi"
+    k: int = 16
+    epochs: int = 200
+    batch: int = 16
+    seq: int = 5
+    lr: float = 1e-4
+    hidden: int = 150
+    length_scale: float = 1.0
+    val_fraction: float = 0.1
+    max_windows: int | None = None
+    checkpoint_every: int = 0
+    init: Path | None = None
+    seed: int = 0
+    threads: int | None = None
+    log: Path | None = None
+    quiet: bool = False
+
+
+@dataclass
+class TrainResult:
+    """What a training run gave."""
+
+    out: Path
+    best_loss: float
+    """Best validation loss (training loss without validation windows)."""
+    do_nothing_loss: float
+    """The validation loss of predicting no motion."""
+    train_windows: int
+    val_windows: int
+    hands: list[str]
+    log: Path
+    epochs: list[dict[str, float]] = field(default_factory=list)
+    """One record per epoch, as in the log."""
+
+    def line(self) -> str:
+        """The one-line summary the command prints."""
+        return (
+            f"{self.out}: best validation loss {self.best_loss:.4e} (do-nothing {self.do_nothing_loss:.4e}); "
+            f"{self.train_windows} train / {self.val_windows} validation windows of {', '.join(self.hands)}; log {self.log}"
+        )
+
+
+def train(config: TrainConfig) -> TrainResult:
+    """Trains one model; raises ValueError on data or settings it cannot use."""
+    from tqdm import tqdm
+
+    c = config
+    if c.threads:
+        torch.set_num_threads(c.threads)
+    torch.manual_seed(c.seed)
+    paths, weights = parse_data(c.data)
+    train_w, val, hands = load_windows(paths, c.task, c.seq, c.val_fraction, c.seed)
+    net: torch.nn.Module
+    if c.init:
+        net = dm.load(c.init)
+    elif c.arch == "pt":
+        net = PointTransformer(PtConfig(hidden=c.hidden, k=c.k, length_scale=c.length_scale))
+    else:
+        base = dm.DpiConfig.pushing() if c.task == "pushing" else dm.DpiConfig()
+        net = dm.DPINet(dm.DpiConfig(**{**asdict(base), "hidden": c.hidden, "length_scale": c.length_scale}))
+    arch = "pt" if isinstance(net, PointTransformer) else "dpi"  # init keeps the file's
+    opt = torch.optim.Adam(net.parameters(), lr=c.lr)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.8, patience=3)
+    baseline = float(np.nanmean([do_nothing_loss(w) for w in val])) if val else float("nan")
+    log_path = c.log or c.out.with_suffix(".log.jsonl")
+    c.out.parent.mkdir(parents=True, exist_ok=True)
+    best = math.inf
+    rng = random.Random(c.seed)
+    records: list[dict[str, float]] = []
+    with open(log_path, "w") as log:
+        bar = tqdm(range(c.epochs), desc="epochs", disable=c.quiet)
+        for epoch in bar:
+            t0 = time.time()
+            order = epoch_order([w.source for w in train_w], weights, rng)
+            if c.max_windows:
+                order = order[: c.max_windows]
+            losses = []
+            for start in range(0, len(order), c.batch):
+                opt.zero_grad()
+                batch = [train_w[i] for i in order[start : start + c.batch]]
+                loss = torch.stack([window_loss(net, w) for w in batch]).mean()
+                loss.backward()  # type: ignore[no-untyped-call]
+                opt.step()
+                losses.append(loss.item())
+            train_loss = float(np.mean(losses))
+            val_loss = evaluate(net, val)
+            sched.step(train_loss)
+            record = {
+                "epoch": epoch,
+                "train_loss": train_loss,
+                "val_loss": val_loss,
+                "do_nothing_val_loss": baseline,
+                "lr": opt.param_groups[0]["lr"],
+                "seconds": time.time() - t0,
+            }
+            records.append(record)
+            log.write(json.dumps(record) + "\n")
+            log.flush()
+            extra = {"task": c.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": arch}
+            score = val_loss if val else train_loss
+            if score < best:
+                best = score
+                dm.save(net, c.out, extra=extra)
+            dm.save(net, c.out.with_suffix(".last.safetensors"), extra=extra)
+            if c.checkpoint_every and (epoch + 1) % c.checkpoint_every == 0:
+                dm.save(net, c.out.with_name(f"{c.out.stem}.epoch{epoch:03d}.safetensors"), extra=extra)
+            bar.set_postfix(train=f"{train_loss:.3e}", val=f"{val_loss:.3e}", base=f"{baseline:.3e}")
+    return TrainResult(c.out, best, baseline, len(train_w), len(val), hands, log_path, records)
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command line of `python -m dexwm_py.train` (the fields of TrainConfig)."""
+    p = argparse.ArgumentParser(prog="python -m dexwm_py.train", description=(__doc__ or "").split("\n\n")[0])
+    p.add_argument(
+        "--data",
+        nargs="+",
+        required=True,
+        help="dexwm .mcap datasets, each PATH or PATH:WEIGHT (windows drawn per epoch: WEIGHT × the file's; default 1)",
+    )
     p.add_argument("--task", choices=["pushing", "reshaping"], required=True)
     p.add_argument("--out", type=Path, required=True, help="output .safetensors (best validation loss)")
-    p.add_argument("--arch", choices=["dpi", "pt"], default="dpi", help="model architecture: DPI-Net or the Point Transformer baseline (PyTorch only)")
+    p.add_argument(
+        "--arch",
+        choices=["dpi", "pt"],
+        default="dpi",
+        help="model architecture: DPI-Net or the Point Transformer baseline (PyTorch only)",
+    )
     p.add_argument("--k", type=int, default=16, help="pt: neighbours per particle")
     p.add_argument("--epochs", type=int, default=200)
     p.add_argument("--batch", type=int, default=16, help="windows per optimiser step")
     p.add_argument("--seq", type=int, default=5, help="rollout steps per training window")
     p.add_argument("--lr", type=float, default=1e-4)
     p.add_argument("--hidden", type=int, default=150)
-    p.add_argument("--length-scale", type=float, default=1.0, help="network length units per metre (1: the authors' metres; 100: cm)")
+    p.add_argument(
+        "--length-scale",
+        type=float,
+        default=1.0,
+        help="network length units per metre (1: the authors' metres; 100: cm)",
+    )
     p.add_argument("--val-fraction", type=float, default=0.1)
     p.add_argument("--max-windows", type=int, default=None, help="use at most this many training windows per epoch")
-    p.add_argument("--checkpoint-every", type=int, default=0, help="also keep OUT.epochNNN.safetensors every N epochs (0: only the best and OUT.last)")
-    p.add_argument("--init", type=Path, default=None, help="start from these weights (a .safetensors of this trainer; its architecture is kept)")
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=0,
+        help="also keep OUT.epochNNN.safetensors every N epochs (0: only the best and OUT.last)",
+    )
+    p.add_argument(
+        "--init",
+        type=Path,
+        default=None,
+        help="start from these weights (a .safetensors of this trainer; its architecture is kept)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
-    p.add_argument("--log", type=Path, default=None, help="loss log, one JSON object per epoch (default: OUT.log.jsonl)")
+    p.add_argument(
+        "--log", type=Path, default=None, help="loss log, one JSON object per epoch (default: OUT.log.jsonl)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    args = p.parse_args(argv)
+    return p
 
-    from tqdm import tqdm
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    torch.manual_seed(args.seed)
-    paths, weights = parse_data(args.data)
-    train, val, hands = load_windows(paths, args.task, args.seq, args.val_fraction, args.seed)
-    net: torch.nn.Module
-    if args.init:
-        net = dm.load(args.init)
-    elif args.arch == "pt":
-        net = PointTransformer(PtConfig(hidden=args.hidden, k=args.k, length_scale=args.length_scale))
-    else:
-        base = dm.DpiConfig.pushing() if args.task == "pushing" else dm.DpiConfig()
-        net = dm.DPINet(dm.DpiConfig(**{**asdict(base), "hidden": args.hidden, "length_scale": args.length_scale}))
-    arch = "pt" if isinstance(net, PointTransformer) else "dpi"  # --init keeps the file's
-    opt = torch.optim.Adam(net.parameters(), lr=args.lr)
-    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.8, patience=3)
-    baseline = float(np.nanmean([do_nothing_loss(w) for w in val])) if val else float("nan")
-    log_path = args.log or args.out.with_suffix(".log.jsonl")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    best = math.inf
-    rng = random.Random(args.seed)
-    with open(log_path, "w") as log:
-        bar = tqdm(range(args.epochs), desc="epochs", disable=args.quiet)
-        for epoch in bar:
-            t0 = time.time()
-            order = epoch_order([w.source for w in train], weights, rng)
-            if args.max_windows:
-                order = order[: args.max_windows]
-            losses = []
-            for start in range(0, len(order), args.batch):
-                opt.zero_grad()
-                batch = [train[i] for i in order[start : start + args.batch]]
-                loss = torch.stack([window_loss(net, w) for w in batch]).mean()
-                loss.backward()
-                opt.step()
-                losses.append(loss.item())
-            train_loss = float(np.mean(losses))
-            val_loss = evaluate(net, val)
-            sched.step(train_loss)
-            record = {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "do_nothing_val_loss": baseline, "lr": opt.param_groups[0]["lr"], "seconds": time.time() - t0}
-            log.write(json.dumps(record) + "\n")
-            log.flush()
-            score = val_loss if val else train_loss
-            if score < best:
-                best = score
-                dm.save(net, args.out, extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": arch})
-            dm.save(net, args.out.with_suffix(".last.safetensors"), extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": arch})
-            if args.checkpoint_every and (epoch + 1) % args.checkpoint_every == 0:
-                dm.save(net, args.out.with_name(f"{args.out.stem}.epoch{epoch:03d}.safetensors"), extra={"task": args.task, "hands": hands, "epoch": epoch, "val_loss": val_loss, "arch": arch})
-            bar.set_postfix(train=f"{train_loss:.3e}", val=f"{val_loss:.3e}", base=f"{baseline:.3e}")
-    print(f"{args.out}: best validation loss {best:.4e} (do-nothing {baseline:.4e}); {len(train)} train / {len(val)} validation windows of {', '.join(hands)}; log {log_path}")
+def config_from_args(argv: list[str] | None = None) -> TrainConfig:
+    """A TrainConfig from command-line arguments."""
+    args = parser().parse_args(argv)
+    values: dict[str, Any] = vars(args)
+    return TrainConfig(**{f.name: values[f.name] for f in fields(TrainConfig)})
+
+
+def main(argv: list[str] | None = None) -> int:
+    config = config_from_args(argv)
+    try:
+        result = train(config)
+    except ValueError as e:
+        raise SystemExit(f"python -m dexwm_py.train: error: {e}") from e
+    print(result.line())
     return 0
 
 

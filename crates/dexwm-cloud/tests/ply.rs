@@ -1,7 +1,7 @@
 //! PLY round trips in both encodings and refusal of malformed files.
 #![allow(clippy::unwrap_used)]
 
-use dexwm_data::{Cloud, DataError, PlyEncoding, parse_ply, read_ply, write_ply};
+use dexwm_cloud::{Cloud, CloudError, PlyEncoding, parse_ply, read_ply, write_ply};
 use std::path::Path;
 
 fn sample() -> Cloud {
@@ -55,7 +55,7 @@ fn reads_other_types_elements_and_big_endian() {
 
 fn ply_error(bytes: &[u8]) -> String {
     match parse_ply(bytes, Path::new("bad.ply")) {
-        Err(e @ DataError::Ply { .. }) => e.to_string(),
+        Err(e @ CloudError::Ply { .. }) => e.to_string(),
         other => panic!("expected a PLY error, got {other:?}"),
     }
 }
@@ -89,4 +89,17 @@ fn writer_refuses_nan_and_ragged_properties() {
     assert!(write_ply(&path, &nan, PlyEncoding::Ascii).unwrap_err().to_string().contains("vertex 0"));
     let ragged = Cloud { points: vec![[0.0; 3]; 2], properties: vec![("id".into(), vec![1.0])] };
     assert!(write_ply(&path, &ragged, PlyEncoding::BinaryLittleEndian).unwrap_err().to_string().contains("\"id\""));
+}
+
+#[test]
+fn header_counts_beyond_the_file_fail_at_the_first_missing_row_without_allocating_them() {
+    let huge = b"ply\nformat ascii 1.0\nelement vertex 99999999999999999\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n";
+    let e = parse_ply(huge, Path::new("huge.ply")).unwrap_err().to_string();
+    assert!(e.contains("huge.ply") && e.contains("vertex 1") && e.contains("fewer elements"), "{e}");
+    let binary = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n\0\0\0\0\0\0\0\0\0\0\0\0";
+    let e = parse_ply(binary, Path::new("short.ply")).unwrap_err().to_string();
+    assert!(e.contains("vertex 1") && e.contains("fewer elements"), "{e}");
+    // An element with no properties claims nothing it must read.
+    let empty = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nelement note 99999999999999999\nend_header\n1 2 3\n";
+    assert_eq!(parse_ply(empty, Path::new("note.ply")).unwrap().points, vec![[1.0, 2.0, 3.0]]);
 }

@@ -1,0 +1,208 @@
+//! Plasticine Reshaping as a plant of the closed loop: skills placed next to
+//! the observed clay, the MPM simulator as the plant and as the
+//! known-dynamics predictor, and where the clay is.
+
+use crate::closed_loop::{Carried, Execution, ExecutionContext, Plant};
+use crate::error::{PlanError, Result};
+use crate::planner::PlannerConfig;
+use crate::predictor::{JointMotion, Placer, Predictor, Timing};
+use crate::space::SkillSpace;
+use dexwm_data::Task;
+use dexwm_kin::{Hand, ParticleSet, SkillParams};
+use dexwm_sim::{EpisodeData, Obstacle, ReshapingScene, ReshapingSetup, SkillPlacement, fastest_step, place_skill};
+use serde::Serialize;
+use std::time::Instant;
+
+impl Placer for ReshapingSetup {
+    type Placement = SkillPlacement;
+
+    fn hand(&self) -> &Hand {
+        ReshapingSetup::hand(self)
+    }
+
+    fn hand_particles(&self) -> &ParticleSet {
+        &self.hand_particles
+    }
+
+    fn place(&self, object: &[[f32; 3]], placement: &SkillPlacement, steps: usize) -> Result<JointMotion> {
+        let plan = place_skill(self, &Obstacle::Cloud(object), placement, steps)?;
+        Ok(JointMotion { q0: plan.q0, targets: plan.targets })
+    }
+}
+
+/// Where the clay is: the centroid and the extent (bounding-box edges) of its
+/// particles (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ClayPose {
+    /// Mean particle position.
+    pub centroid: [f64; 3],
+    /// Edge lengths of the particles' axis-aligned bounding box.
+    pub extent: [f64; 3],
+}
+
+impl ClayPose {
+    /// Of `particles`; refuses an empty or non-finite cloud.
+    pub fn of(particles: &[[f32; 3]]) -> Result<Self> {
+        if particles.is_empty() || particles.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(PlanError::Input(format!(
+                "clay particles: expected a non-empty finite cloud, got {} points",
+                particles.len()
+            )));
+        }
+        let (mut lo, mut hi, mut sum) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3], [0.0; 3]);
+        for p in particles {
+            for k in 0..3 {
+                let v = p[k] as f64;
+                lo[k] = lo[k].min(v);
+                hi[k] = hi[k].max(v);
+                sum[k] += v;
+            }
+        }
+        let n = particles.len() as f64;
+        Ok(Self { centroid: sum.map(|s| s / n), extent: [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]] })
+    }
+}
+
+/// One skill carried out in the plant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExecutedSkill {
+    /// As planned.
+    pub placement: SkillPlacement,
+    /// As carried out (slowed down where the simulator needs it).
+    pub params: SkillParams,
+    /// How far the hand was raised over clay the observation missed (m).
+    pub lift: f64,
+    /// False where the hand could not be placed at all (skipped).
+    pub done: bool,
+    /// The fastest any hand particle moved in one model step, over the step's duration (m/s).
+    pub peak_speed: f64,
+    /// The largest displacement of a tracked clay particle over the skill (m): near 0
+    /// where the hand did not touch the clay.
+    pub clay_moved: f64,
+}
+
+impl Carried for ExecutedSkill {
+    fn carried_out(&self) -> bool {
+        self.done
+    }
+}
+
+/// The reshaping simulator itself as a predictor: each query branches the scene.
+pub struct ReshapingSimPredictor<'s, 'a> {
+    scene: &'s ReshapingScene<'a>,
+    object: Vec<[f32; 3]>,
+}
+
+impl<'s, 'a> ReshapingSimPredictor<'s, 'a> {
+    /// Predicts from the state of `scene`.
+    pub fn new(scene: &'s ReshapingScene<'a>) -> Self {
+        Self { object: scene.object_particles(), scene }
+    }
+}
+
+impl Predictor for ReshapingSimPredictor<'_, '_> {
+    type Scratch = ();
+    type Placement = SkillPlacement;
+
+    fn object(&self) -> &[[f32; 3]] {
+        &self.object
+    }
+
+    fn predict(
+        &self,
+        skills: &[SkillPlacement],
+        steps: usize,
+        _: &mut (),
+        timing: &mut Timing,
+    ) -> Result<Option<Vec<[f32; 3]>>> {
+        let mut scene = self.scene.clone();
+        for placement in skills {
+            let t = Instant::now();
+            let plan = place_skill(scene.setup(), &Obstacle::Cloud(&scene.object_particles()), placement, steps)?;
+            timing.placement += t.elapsed();
+            let t = Instant::now();
+            let done = scene.execute_skill::<PlanError>(&plan, &mut |_, _| Ok(()))?;
+            timing.model += t.elapsed();
+            if done.is_none() {
+                return Ok(None);
+            }
+        }
+        Ok(Some(scene.object_particles()))
+    }
+}
+
+impl<'a> Plant for ReshapingScene<'a> {
+    type Space = SkillSpace;
+    type Placer = ReshapingSetup;
+    type Simulator<'s>
+        = ReshapingSimPredictor<'s, 'a>
+    where
+        Self: 's;
+    type Executed = ExecutedSkill;
+    type Pose = ClayPose;
+
+    const TASK: Task = Task::Reshaping;
+
+    fn space(config: &PlannerConfig) -> &SkillSpace {
+        &config.space
+    }
+
+    fn placer(&self) -> &ReshapingSetup {
+        self.setup()
+    }
+
+    fn observe(&self) -> Vec<[f32; 3]> {
+        self.object_particles()
+    }
+
+    fn pose(&self, object: &[[f32; 3]]) -> Result<ClayPose> {
+        ClayPose::of(object)
+    }
+
+    fn simulator(&self) -> Result<ReshapingSimPredictor<'_, 'a>> {
+        Ok(ReshapingSimPredictor::new(self))
+    }
+
+    fn execute(&mut self, placement: &SkillPlacement, context: &ExecutionContext) -> Result<Execution<ExecutedSkill>> {
+        let setup = self.setup();
+        let observed = self.object_particles();
+        let placed = place_skill(setup, &Obstacle::Cloud(&observed), placement, context.steps)?;
+        let (hand, set, c) = (setup.hand(), &setup.hand_particles, setup.config());
+        let step_dt = c.solver.dt * c.substeps_per_step as f64;
+        let mut episode =
+            EpisodeData::new(hand, set, Task::Reshaping, c.n_object, step_dt, context.seed, placed.targets.len() + 1);
+        let lift = self.execute_skill::<PlanError>(&placed, &mut |s, target| {
+            episode.record(hand, set, s.q(), target, s.object_particles())?;
+            Ok(())
+        })?;
+        let after = self.object_particles();
+        let clay_moved = observed
+            .iter()
+            .zip(&after)
+            .map(|(a, b)| (0..3).map(|k| ((a[k] - b[k]) as f64).powi(2)).sum::<f64>().sqrt())
+            .fold(0.0, f64::max);
+        let record = ExecutedSkill {
+            placement: *placement,
+            params: placed.params,
+            lift: lift.unwrap_or(0.0),
+            done: lift.is_some(),
+            peak_speed: fastest_step(setup, &placed.q0, &placed.targets)? / step_dt,
+            clay_moved,
+        };
+        let Some(lift) = lift else {
+            return Ok(Execution { record, episode: None, steps: 0 });
+        };
+        let q = self.q().to_vec();
+        episode.record(hand, set, &q, &q, self.object_particles())?;
+        episode.frames = (placed.targets.len() * c.substeps_per_step) as u64;
+        episode.info.params = serde_json::json!({
+            "source": "dexwm plan (closed loop)",
+            "update": context.update,
+            "placement": placement,
+            "skill": placed.params,
+            "lift": lift,
+            "final_step_has_no_action": true,
+        });
+        Ok(Execution { record, episode: Some(episode), steps: placed.targets.len() })
+    }
+}

@@ -1,0 +1,145 @@
+//! The summary of a closed-loop run (`summary.json` of `dexwm plan`, the dict
+//! of `dexwm_py.plan_reshaping`): one definition, so that every front end
+//! reports the same run the same way.
+
+use crate::closed_loop::{Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Ending, Plant, UpdateRecord};
+use crate::error::{PlanError, Result};
+use dexwm_data::Task;
+use serde::Serialize;
+use std::path::Path;
+
+/// What a run was, beside what it did.
+#[derive(Debug, Clone, Copy)]
+pub struct RunInfo<'a> {
+    /// The hand's name.
+    pub hand: &'a str,
+    /// The world model's file; `None`: the embedded default (or the simulator).
+    pub model: Option<&'a Path>,
+    /// `"model"` or `"simulator"` ([`crate::Dynamics::name`]).
+    pub dynamics: &'static str,
+    /// The target's file, where it came from one.
+    pub target: Option<&'a Path>,
+    /// Wall-clock seconds of the whole run.
+    pub seconds: f64,
+    /// Worker threads the planner ran on.
+    pub threads: usize,
+}
+
+/// The summary of one run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary<'r, Pl, Ex, Po> {
+    /// The task.
+    pub task: Task,
+    /// The target's file.
+    pub target: Option<&'r Path>,
+    /// Where the target puts the object (box pose; clay centroid and extent).
+    pub target_pose: Po,
+    /// The hand.
+    pub hand: &'r str,
+    /// The model's file, or `"embedded default"`.
+    pub model: String,
+    /// `"model"` or `"simulator"`.
+    pub dynamics: &'static str,
+    /// Distances to the target at the start.
+    pub start: Distances,
+    /// Distances to the target at the end.
+    pub end: Distances,
+    /// Chamfer distance at the end (m).
+    pub cd: f64,
+    /// EMD at the end (m).
+    pub emd: f64,
+    /// Where the object was at the start.
+    pub start_pose: Po,
+    /// Where it was at the end.
+    pub end_pose: Po,
+    /// Whether the end is below the threshold.
+    pub success: bool,
+    /// The success threshold on CD + EMD (m).
+    pub success_threshold: f64,
+    /// Skills carried out (one episode each in the trajectory; skipped ones not counted).
+    pub skills: usize,
+    /// Model steps carried out.
+    pub steps: usize,
+    /// Whether a stop request ended the run.
+    pub stopped: bool,
+    /// Why the run ended.
+    pub ending: Ending,
+    /// Wall-clock seconds of the run.
+    pub seconds: f64,
+    /// Wall-clock seconds of each planning update.
+    pub seconds_per_update: Vec<f64>,
+    /// Worker threads.
+    pub threads: usize,
+    /// The closed-loop configuration.
+    pub config: &'r ClosedLoopConfig,
+    /// The task's search space (from `config`).
+    pub space: serde_json::Value,
+    /// Every planning update.
+    pub updates: &'r [UpdateRecord<Pl, Ex, Po>],
+}
+
+impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
+    /// The summary of `report`, a run of plant `P` toward `target` with `config`.
+    pub fn of<P>(
+        plant: &P,
+        report: &'r ClosedLoopReport<Pl, Ex, Po>,
+        target: &[[f32; 3]],
+        config: &'r ClosedLoopConfig,
+        info: &RunInfo<'r>,
+    ) -> Result<Self>
+    where
+        P: Plant<Executed = Ex, Pose = Po>,
+    {
+        let space = serde_json::to_value(P::space(&config.planner)).map_err(|e| PlanError::Input(e.to_string()))?;
+        Ok(Self {
+            task: P::TASK,
+            target: info.target,
+            target_pose: plant.pose(target)?,
+            hand: info.hand,
+            model: match (info.dynamics, info.model) {
+                ("simulator", _) => "none (the simulator predicts)".into(),
+                (_, Some(path)) => path.display().to_string(),
+                (_, None) => "embedded default".into(),
+            },
+            dynamics: info.dynamics,
+            start: report.start,
+            end: report.end,
+            cd: report.end.cd,
+            emd: report.end.emd,
+            start_pose: report.poses[0],
+            end_pose: report.poses[1],
+            success: report.success,
+            success_threshold: config.success_threshold,
+            skills: report.skills(),
+            steps: report.steps,
+            stopped: report.stopped,
+            ending: report.ending,
+            seconds: info.seconds,
+            seconds_per_update: report.updates.iter().map(|u| u.plan.seconds).collect(),
+            threads: info.threads,
+            config,
+            space,
+            updates: &report.updates,
+        })
+    }
+
+    /// One line for a terminal: the distances, skills, time and why the run ended.
+    pub fn line(&self) -> String {
+        let what = match self.task {
+            Task::Reshaping => "skills",
+            Task::Pushing => "pushes",
+        };
+        let ending = match self.ending {
+            Ending::Success => "success".to_string(),
+            Ending::Budget => format!("not reached within the budget of {what}"),
+            Ending::NoImprovement => {
+                format!("not reached: none of the {what} was predicted to improve on doing nothing")
+            }
+            Ending::Stopped => "stopped".to_string(),
+        };
+        format!(
+            "CD+EMD {:.4} -> {:.4} (CD {:.4}, EMD {:.4}) in {} {what}, {:.0} s; {ending}",
+            self.start.total, self.end.total, self.end.cd, self.end.emd, self.skills, self.seconds
+        )
+    }
+}
