@@ -75,6 +75,9 @@ pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(),
             t += horizon;
         }
     }
+    if per_hand.is_empty() {
+        return Err(CliError::Usage(format!("{}: no episodes to evaluate on", data.display())));
+    }
     if json {
         let doc: serde_json::Map<String, serde_json::Value> = per_hand
             .iter()
@@ -90,12 +93,7 @@ pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(),
         println!("{:#}", serde_json::Value::Object(doc));
         return Ok(());
     }
-    println!(
-        "{}: {} on {}",
-        model.display(),
-        if per_hand.is_empty() { "no episodes" } else { "prediction error" },
-        data.display()
-    );
+    println!("{}: {} on {}", model.display(), "prediction error", data.display());
     println!(
         "{:<18} {:>9} {:>11} {:>11} {:>11}   {:>11} {:>11} {:>11}",
         "hand", "horizon", "MSE (m²)", "CD (m)", "EMD (m)", "still: MSE", "CD", "EMD"

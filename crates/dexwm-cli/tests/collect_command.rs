@@ -325,3 +325,14 @@ fn negative_numbers_are_taken_as_values() {
     assert!(!o.status.success());
     assert!(text(&o).contains("at least 2 samples"), "{}", text(&o));
 }
+
+#[test]
+fn eval_on_a_dataset_without_episodes_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("empty.mcap");
+    dexwm_data::DatasetWriter::create(&empty).unwrap().finish().unwrap();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/reshaping.safetensors");
+    let o = dexwm(&["eval", "--model", model, "--data", empty.to_str().unwrap()]);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("empty.mcap") && text(&o).contains("no episodes"), "{}", text(&o));
+}

@@ -123,6 +123,16 @@ impl StepArray {
         Self { steps, rows, cols, data: vec![0.0; steps * rows * cols] }
     }
 
+    /// [`Self::zeros`], or `None` where the size overflows or the memory cannot be
+    /// had: for sizes read from a file, which must not abort the process.
+    pub fn try_zeros(steps: usize, rows: usize, cols: usize) -> Option<Self> {
+        let len = steps.checked_mul(rows)?.checked_mul(cols)?;
+        let mut data = Vec::new();
+        data.try_reserve_exact(len).ok()?;
+        data.resize(len, 0.0);
+        Some(Self { steps, rows, cols, data })
+    }
+
     /// Wraps `data`; `None` if its length is not `steps * rows * cols`.
     pub fn from_vec(steps: usize, rows: usize, cols: usize, data: Vec<f32>) -> Option<Self> {
         (data.len() == steps * rows * cols).then_some(Self { steps, rows, cols, data })

@@ -166,14 +166,24 @@ impl DatasetReader {
         }
         let info = &entry.info;
         let n = range.len();
+        // The sizes come from the file's metadata: refuse what cannot be held
+        // instead of aborting on the allocation.
+        let array = |rows: usize, cols: usize, what: &str| {
+            StepArray::try_zeros(n, rows, cols).ok_or_else(|| {
+                DataError::format(
+                    &self.path,
+                    format!("episode {episode}: {n} steps of {rows} × {cols} {what} values do not fit in memory"),
+                )
+            })
+        };
         let mut out = Episode {
             index: episode,
             info: info.clone(),
-            hand: StepArray::zeros(n, info.n_hand, 3),
-            object: StepArray::zeros(n, info.n_object, 3),
-            q: StepArray::zeros(n, 1, info.dof()),
-            u: StepArray::zeros(n, 1, info.dof()),
-            particle_action: StepArray::zeros(n, info.n_hand, 3),
+            hand: array(info.n_hand, 3, "hand particle")?,
+            object: array(info.n_object, 3, "object particle")?,
+            q: array(1, info.dof(), "joint")?,
+            u: array(1, info.dof(), "joint action")?,
+            particle_action: array(info.n_hand, 3, "particle action")?,
             object_pose: None,
         };
         if n == 0 {

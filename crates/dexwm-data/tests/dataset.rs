@@ -241,3 +241,11 @@ fn non_mcap_input_is_refused_with_the_file_name() {
     let err = DatasetReader::open(dir.path().join("missing.mcap")).err().unwrap();
     assert!(matches!(err, DataError::Io { .. }) && err.to_string().contains("missing.mcap"));
 }
+
+#[test]
+fn array_sizes_from_a_file_that_cannot_be_held_are_refused_not_aborted() {
+    use dexwm_data::StepArray;
+    assert!(StepArray::try_zeros(1 << 40, 1 << 40, 3).is_none(), "overflowing size");
+    assert!(StepArray::try_zeros(1 << 30, 1 << 30, 3).is_none(), "more memory than there is");
+    assert_eq!(StepArray::try_zeros(2, 3, 3).unwrap(), StepArray::zeros(2, 3, 3));
+}

@@ -143,8 +143,18 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
         w.writerows(rows)
 
 
+class Spec(Protocol):
+    """One job of a study: anything with a unique `id` (the name of its run record)."""
+
+    @property
+    def id(self) -> str: ...
+
+
+S = TypeVar("S", bound=Spec)
+
+
 def run_all(
-    specs: list[dict[str, Any]],
+    specs: list[S],
     job: Callable[..., dict[str, Any]],
     args: tuple[Any, ...],
     out: Path,
@@ -159,11 +169,11 @@ def run_all(
     for p in (out / "runs").glob("*.json") if (out / "runs").exists() else []:
         r = json.loads(p.read_text())
         done[r["id"]] = r
-    todo = [sp for sp in specs if sp["id"] not in done]
+    todo = [sp for sp in specs if sp.id not in done]
     from tqdm import tqdm
 
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), disable=quiet, desc="runs")
-    results = [done[sp["id"]] for sp in specs if sp["id"] in done]
+    results = [done[sp.id] for sp in specs if sp.id in done]
     if ray_address is not None:
         import ray
 
@@ -191,13 +201,13 @@ def run_all(
                         results.append(f.result())
                         bar.update()
                     except Exception as e:  # one retry, then the sweep fails with the cause
-                        if sp["id"] in retried:
-                            raise RuntimeError(f"run {sp['id']} failed twice") from e
-                        retried.add(sp["id"])
+                        if sp.id in retried:
+                            raise RuntimeError(f"run {sp.id} failed twice") from e
+                        retried.add(sp.id)
                         futures[pool.submit(job, sp, *args)] = sp
                     break
     bar.close()
-    order = {sp["id"]: i for i, sp in enumerate(specs)}
+    order = {sp.id: i for i, sp in enumerate(specs)}
     return sorted(results, key=lambda r: order.get(r["id"], len(order)))
 
 

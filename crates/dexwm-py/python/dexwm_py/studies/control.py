@@ -37,7 +37,7 @@ from dexwm_py.studies.common import (
     with_intervals,
     write_csv,
 )
-from dexwm_py.studies.cotrain import CotrainConfig, cotrain_data, cotrain_job
+from dexwm_py.studies.cotrain import CotrainConfig, CotrainRun, cotrain_data, cotrain_job
 
 
 @dataclass
@@ -126,49 +126,51 @@ CONTROL_MODELS = {"human_only": 0.0, "cotrained": None}  # None: the config's si
 SIMULATOR = "simulator"  # the known-dynamics reference's model column
 
 
-def control_model_specs(c: ControlConfig) -> list[dict[str, Any]]:
+@dataclass(frozen=True)
+class ControlTrial:
+    """One closed loop of the study."""
+
+    id: str
+    model: str  # a CONTROL_MODELS name, or SIMULATOR
+    hand: str
+    letter: str
+    trial: int  # also the planner's seed
+
+
+def control_model_specs(c: ControlConfig) -> list[CotrainRun]:
     if c.sim_ratio <= 0 or abs(2 * c.sim_ratio - round(2 * c.sim_ratio)) > 1e-9:
         raise ValueError(f"sim_ratio: {c.sim_ratio} is not a positive multiple of 0.5")
-    return [
-        {
-            "id": f"model__{name}",
-            "kind": name,
-            "ratio": c.sim_ratio if r is None else r,
-            "real": True,
-            "blocks": int(round(2 * (c.sim_ratio if r is None else r))),
-            "seed": 0,
-        }
-        for name, r in CONTROL_MODELS.items()
-    ]
+    ratios = {name: c.sim_ratio if r is None else r for name, r in CONTROL_MODELS.items()}
+    return [CotrainRun(f"model__{name}", name, r, True, int(round(2 * r)), 0) for name, r in ratios.items()]
 
 
-def control_trial(spec: dict[str, Any], c: dict[str, Any], models: dict[str, str], out: str) -> dict[str, Any]:
+def control_trial(spec: ControlTrial, c: dict[str, Any], models: dict[str, str], out: str) -> dict[str, Any]:
     import dexwm_py
 
     cfg, root = ControlConfig(**c), Path(out)
     started = time.time()
     dexwm_py.set_num_threads(cfg.threads)
-    target = dexwm_py.letter_target(spec["letter"])
-    known = spec["model"] == SIMULATOR
+    target = dexwm_py.letter_target(spec.letter)
+    known = spec.model == SIMULATOR
     summary = dexwm_py.plan_reshaping(
         target,
-        hand=spec["hand"],
-        model=None if known else models[spec["model"]],
+        hand=spec.hand,
+        model=None if known else models[spec.model],
         preset=cfg.preset,
         max_skills=cfg.max_skills,
         samples=cfg.samples,
         iterations=cfg.iterations,
-        seed=spec["trial"],
+        seed=spec.trial,
         dynamics="simulator" if known else "model",
     )
     return save_run(
         root,
         {
-            "id": spec["id"],
-            "model": spec["model"],
-            "hand": spec["hand"],
-            "letter": spec["letter"],
-            "trial": spec["trial"],
+            "id": spec.id,
+            "model": spec.model,
+            "hand": spec.hand,
+            "letter": spec.letter,
+            "trial": spec.trial,
             "start_cd": summary["start"]["cd"],
             "start_emd": summary["start"]["emd"],
             "cd": summary["end"]["cd"],
@@ -298,18 +300,13 @@ def run(argv: list[str]) -> int:
         model_specs, cotrain_job, (asdict(training), files, str(a.out)), a.out, a.workers, a.ray, c.threads, a.quiet
     )
     models = {m["kind"]: str(a.out / "models" / f"{m['id']}.safetensors") for m in trained}
-    specs = [
-        {"id": f"trial__{m}__{h}__{letter}__t{t}", "model": m, "hand": h, "letter": letter, "trial": t}
-        for m in CONTROL_MODELS
-        for h in c.hands
-        for letter in c.letters
-        for t in range(c.trials)
-    ]
+
+    def trial(m: str, h: str, letter: str, t: int) -> ControlTrial:
+        return ControlTrial(f"trial__{m}__{h}__{letter}__t{t}", m, h, letter, t)
+
+    specs = [trial(m, h, x, t) for m in CONTROL_MODELS for h in c.hands for x in c.letters for t in range(c.trials)]
     specs += [
-        {"id": f"trial__{SIMULATOR}__{h}__{letter}__t{t}", "model": SIMULATOR, "hand": h, "letter": letter, "trial": t}
-        for h in c.simulator_hands
-        for letter in c.letters
-        for t in range(c.simulator_trials)
+        trial(SIMULATOR, h, x, t) for h in c.simulator_hands for x in c.letters for t in range(c.simulator_trials)
     ]
     results = run_all(
         specs, control_trial, (asdict(c), models, str(a.out)), a.out, a.workers, a.ray, c.threads, a.quiet

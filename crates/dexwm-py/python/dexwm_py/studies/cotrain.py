@@ -92,33 +92,28 @@ class CotrainConfig:
         return int(round(2 * max(self.ratios))) if self.ratios else 0
 
 
-def cotrain_runs(c: CotrainConfig) -> list[dict[str, Any]]:
+@dataclass(frozen=True)
+class CotrainRun:
+    """One model of the study: its data mixture and seed."""
+
+    id: str
+    kind: str  # "real_only", "cotrain", "sim_only"; the control study names its models here
+    ratio: float  # simulated data as a multiple of the real amount
+    real: bool  # whether the real data is in the mixture
+    blocks: int  # blocks of simulated data (half the real amount each)
+    seed: int
+
+
+def cotrain_runs(c: CotrainConfig) -> list[CotrainRun]:
     specs = []
     for seed in c.seeds:
         for r in c.ratios:
             if r < 0 or abs(2 * r - round(2 * r)) > 1e-9:
                 raise ValueError(f"ratios: {r} is not a non-negative multiple of 0.5")
-            specs.append(
-                {
-                    "id": f"cotrain__r{r:g}__s{seed}",
-                    "kind": "real_only" if r == 0 else "cotrain",
-                    "ratio": r,
-                    "real": True,
-                    "blocks": int(round(2 * r)),
-                    "seed": seed,
-                }
-            )
+            kind = "real_only" if r == 0 else "cotrain"
+            specs.append(CotrainRun(f"cotrain__r{r:g}__s{seed}", kind, r, True, int(round(2 * r)), seed))
         if c.sim_only:
-            specs.append(
-                {
-                    "id": f"sim_only__s{seed}",
-                    "kind": "sim_only",
-                    "ratio": max(c.ratios),
-                    "real": False,
-                    "blocks": c.blocks(),
-                    "seed": seed,
-                }
-            )
+            specs.append(CotrainRun(f"sim_only__s{seed}", "sim_only", max(c.ratios), False, c.blocks(), seed))
     return specs
 
 
@@ -171,21 +166,21 @@ def cloud_errors(model_path: Path | None, test: Path, horizon: int) -> dict[str,
     return out
 
 
-def cotrain_job(spec: dict[str, Any], c: dict[str, Any], files: dict[str, str], out: str) -> dict[str, Any]:
+def cotrain_job(spec: CotrainRun, c: dict[str, Any], files: dict[str, str], out: str) -> dict[str, Any]:
     """One run: train on the spec's real and simulated data, score on the held-out real episodes (a worker's job)."""
     cfg, root = CotrainConfig(**c), Path(out)
     started = time.time()
-    data = ([files["real_train"]] if spec["real"] else []) + [files[f"sim_{b}"] for b in range(spec["blocks"])]
-    model = root / "models" / f"{spec['id']}.safetensors"
-    train_model(data, "reshaping", model, cfg, spec["seed"])
+    data = ([files["real_train"]] if spec.real else []) + [files[f"sim_{b}"] for b in range(spec.blocks)]
+    model = root / "models" / f"{spec.id}.safetensors"
+    train_model(data, "reshaping", model, cfg, spec.seed)
     errors = cloud_errors(model, Path(files["real_test"]), cfg.horizon)
     return save_run(
         root,
         {
-            "id": spec["id"],
-            "kind": spec["kind"],
-            "ratio": spec["ratio"],
-            "seed": spec["seed"],
+            "id": spec.id,
+            "kind": spec.kind,
+            "ratio": spec.ratio,
+            "seed": spec.seed,
             **errors,
             "seconds": round(time.time() - started, 1),
         },

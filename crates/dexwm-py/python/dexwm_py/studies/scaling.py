@@ -221,9 +221,9 @@ def prediction_error(model_path: Path | None, test: Path, horizon: int, arch: st
     return {"mse_1": float(np.mean(one)), f"mse_{horizon}": float(np.mean(roll)) if roll else math.nan}
 
 
-def train_and_evaluate(run: dict[str, Any], c: dict[str, Any], files: dict[str, str], out: str) -> dict[str, Any]:
+def train_and_evaluate(r: Run, c: dict[str, Any], files: dict[str, str], out: str) -> dict[str, Any]:
     """One run: train on the run's hands, evaluate on the target's test episodes (a worker's job)."""
-    r, cfg, root = Run(**{k: v for k, v in run.items() if k != "id"}), ScalingConfig(**c), Path(out)
+    cfg, root = ScalingConfig(**c), Path(out)
     started = time.time()
     split = "equal" if r.kind == "equal_data" else "train"
     model = root / "models" / f"{r.id}.safetensors"
@@ -363,7 +363,7 @@ def run(argv: list[str]) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
     files = data_files(a.out, c)
-    specs = [{**asdict(r), "id": r.id} for r in runs]
+    specs = runs
     job_args = (asdict(c), {k: str(v) for k, v in files.items()}, str(a.out))
     results = run_all(specs, train_and_evaluate, job_args, a.out, a.workers, a.ray, c.threads, a.quiet)
     write_csv(a.out / "results.csv", results)
