@@ -93,7 +93,7 @@ pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(),
         println!("{:#}", serde_json::Value::Object(doc));
         return Ok(());
     }
-    println!("{}: {} on {}", model.display(), "prediction error", data.display());
+    println!("{}: prediction error on {}", model.display(), data.display());
     println!(
         "{:<18} {:>9} {:>11} {:>11} {:>11}   {:>11} {:>11} {:>11}",
         "hand", "horizon", "MSE (m²)", "CD (m)", "EMD (m)", "still: MSE", "CD", "EMD"
