@@ -136,6 +136,23 @@ def save_figure(fig: Any, path: Path) -> None:
     pyplot().close(fig)
 
 
+def save_config(out: Path, config: Any) -> None:
+    """Creates the study's folder and records its config (`config.json`)."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(asdict(config), indent=2))
+
+
+def save_tables(
+    a: argparse.Namespace, results: list[dict[str, Any]], summary: list[dict[str, Any]], figure: str, what: str = "runs"
+) -> int:
+    """Writes `results.csv` and `summary.csv` beside the figure and report, says so; the exit status."""
+    write_csv(a.out / "results.csv", results)
+    write_csv(a.out / "summary.csv", summary)
+    if not a.quiet:
+        print(f"{a.out}: {len(results)} {what}; results.csv, summary.csv, {figure}, report.md")
+    return 0
+
+
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

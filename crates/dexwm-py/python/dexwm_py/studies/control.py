@@ -17,7 +17,6 @@ Table I). Results: results.csv, summary.csv, control.png, report.md.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -30,12 +29,13 @@ from dexwm_py.studies.common import (
     configured,
     pyplot,
     run_all,
+    save_config,
     save_figure,
     save_run,
+    save_tables,
     study_arguments,
     updated,
     with_intervals,
-    write_csv,
 )
 from dexwm_py.studies.cotrain import CotrainConfig, CotrainRun, cotrain_data, cotrain_job
 
@@ -291,8 +291,7 @@ def run(argv: list[str]) -> int:
         raise SystemExit(
             f"config: letters must be among X, R, T, A (got {unknown}), trials and simulator_trials at least 1"
         )
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
+    save_config(a.out, c)
     training = c.cotrain_config()
     files = cotrain_data(a.out, training)
     model_specs = control_model_specs(c)
@@ -311,11 +310,7 @@ def run(argv: list[str]) -> int:
     results = run_all(
         specs, control_trial, (asdict(c), models, str(a.out)), a.out, a.workers, a.ray, c.threads, a.quiet
     )
-    write_csv(a.out / "results.csv", results)
     summary = control_summary(results)
-    write_csv(a.out / "summary.csv", summary)
     control_plot(a.out / "control.png", summary, results)
     control_report(a.out / "report.md", c, summary, trained, ["control", *argv], results)
-    if not a.quiet:
-        print(f"{a.out}: {len(results)} trials; results.csv, summary.csv, control.png, report.md")
-    return 0
+    return save_tables(a, results, summary, "control.png", "trials")

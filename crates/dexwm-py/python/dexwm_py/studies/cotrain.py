@@ -13,7 +13,6 @@ results.csv, summary.csv, cotrain.png, report.md.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -28,13 +27,14 @@ from dexwm_py.studies.common import (
     configured,
     pyplot,
     run_all,
+    save_config,
     save_figure,
     save_run,
+    save_tables,
     study_arguments,
     train_model,
     updated,
     with_intervals,
-    write_csv,
 )
 
 SMALL_CLAY = {"block_size": [0.04, 0.04, 0.03], "substeps_per_step": 30, "n_object": 100, "n_hand": 50}
@@ -257,8 +257,7 @@ def run(argv: list[str]) -> int:
     a = study_arguments("cotrain", __doc__ or "", "CotrainConfig", argv)
     c = configured(CotrainConfig.preset, a)
     specs = cotrain_runs(c)
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
+    save_config(a.out, c)
     files = cotrain_data(a.out, c)
     results = run_all(specs, cotrain_job, (asdict(c), files, str(a.out)), a.out, a.workers, a.ray, c.threads, a.quiet)
     still = {
@@ -270,11 +269,7 @@ def run(argv: list[str]) -> int:
         "seconds": 0.0,
     }
     results.append(still)
-    write_csv(a.out / "results.csv", results)
     summary = cotrain_summary(results, c.horizon)
-    write_csv(a.out / "summary.csv", summary)
     cotrain_plot(a.out / "cotrain.png", summary, c.horizon)
     cotrain_report(a.out / "report.md", c, summary, ["cotrain", *argv], results)
-    if not a.quiet:
-        print(f"{a.out}: {len(results)} runs; results.csv, summary.csv, cotrain.png, report.md")
-    return 0
+    return save_tables(a, results, summary, "cotrain.png")

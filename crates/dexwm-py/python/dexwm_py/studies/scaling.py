@@ -24,7 +24,6 @@ local processes or over Ray (`--ray local` starts a local instance).
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import time
 from collections.abc import Callable
@@ -40,13 +39,14 @@ from dexwm_py.studies.common import (
     configured,
     pyplot,
     run_all,
+    save_config,
     save_figure,
     save_run,
+    save_tables,
     study_arguments,
     train_model,
     updated,
     with_intervals,
-    write_csv,
 )
 
 Predict = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -360,17 +360,11 @@ def run(argv: list[str]) -> int:
     if c.task not in ("pushing", "reshaping"):
         raise SystemExit(f"config: task must be pushing or reshaping, got {c.task!r}")
     runs = plan_runs(c)
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "config.json").write_text(json.dumps(asdict(c), indent=2))
+    save_config(a.out, c)
     files = data_files(a.out, c)
-    specs = runs
     job_args = (asdict(c), {k: str(v) for k, v in files.items()}, str(a.out))
-    results = run_all(specs, train_and_evaluate, job_args, a.out, a.workers, a.ray, c.threads, a.quiet)
-    write_csv(a.out / "results.csv", results)
+    results = run_all(runs, train_and_evaluate, job_args, a.out, a.workers, a.ray, c.threads, a.quiet)
     summary = summarise(results, c.horizon) + no_motion_rows(c, files)
-    write_csv(a.out / "summary.csv", summary)
     plot(a.out / "scaling.png", summary, c.horizon)
     report(a.out / "report.md", c, summary, ["scaling", *argv], results)
-    if not a.quiet:
-        print(f"{a.out}: {len(results)} runs; results.csv, summary.csv, scaling.png, report.md")
-    return 0
+    return save_tables(a, results, summary, "scaling.png")
