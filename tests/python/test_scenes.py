@@ -115,7 +115,8 @@ def test_one_planning_update_from_python_matches_the_cost_functions_and_carries_
     current = dexwm_py.chamfer(obj, target) + dexwm_py.emd(obj, target)[0]
     assert update["current_cost"] == pytest.approx(current, rel=1e-5)
     assert len(update["iterations"]) == 2 and update["iterations"][0]["feasible"] > 0
-    assert update["cost"] <= update["iterations"][0]["best"] + 1e-12
+    # The plan is the best candidate of all iterations, not of the first only.
+    assert update["cost"] == pytest.approx(min(it["best"] for it in update["iterations"]), rel=1e-12)
     assert planner.updates == 1
     # The same seed gives the same plan; the second update starts warm (a new random stream).
     again = dexwm_py.Planner(samples=8, iterations=2, seed=3).plan(scene, target)

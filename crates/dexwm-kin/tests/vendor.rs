@@ -214,5 +214,6 @@ fn builtin_hands_match_vendor_kinematics_and_shape() {
         worst_all = worst_all.max(worst);
         assert!((ab + ba) < 5e-3, "{}: zero-pose Chamfer {:.2} mm", pair.builtin, (ab + ba) * 1e3);
     }
-    assert!(worst_all < 5e-3, "worst fingertip error {:.3} mm", worst_all * 1e3);
+    // Measured 0.02 to 0.13 mm: a few times that catches a moved joint.
+    assert!(worst_all < 5e-4, "worst fingertip error {:.3} mm", worst_all * 1e3);
 }

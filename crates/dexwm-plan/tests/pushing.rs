@@ -83,7 +83,9 @@ fn the_planner_with_known_dynamics_pushes_the_box_toward_a_target_pose() {
         report.poses[0],
         report.poses[1]
     );
-    assert!(first.cost <= first.iterations[0].best);
+    // The first plan is predicted to beat leaving the box where it is, and is the best candidate seen.
+    assert!(first.cost < first.current_cost, "{:.4} vs doing nothing {:.4}", first.cost, first.current_cost);
+    assert_eq!(first.cost, first.iterations.iter().map(|i| i.best).fold(f64::INFINITY, f64::min));
     assert!(report.end.total < 0.6 * report.start.total, "{:?} -> {:?}", report.start, report.end);
     assert_eq!(report.episodes.len(), report.updates.iter().map(|u| u.executed.len()).sum::<usize>());
     for e in &report.episodes {
