@@ -51,7 +51,14 @@ fn ability_captured_replies_decode() {
     assert_eq!(frames[0].len(), 39);
     assert_eq!(frames[0][5], 0x7E);
     assert_eq!(*frames[0].last().unwrap(), 0x7E);
-    ah::decode_reply(&frames[0]).unwrap();
+    // Values read off the unstuffed bytes by the spec's layout (variant 3: i16 LE position and
+    // current per finger, then rotor velocities), independently of the decoder.
+    let r = ah::decode_reply(&frames[0]).unwrap();
+    assert_eq!(r.variant, ah::Variant::V3);
+    close(&r.position_deg, &[46.977, 55.657, 59.593, 57.950, 50.690, -40.870], 1e-3);
+    assert_eq!(r.current, Some([17, 34, 69, -23, -65, 8]));
+    assert_eq!(r.rotor_velocity, Some([2886, 1732, 264, -1385, -2777, 882]));
+    assert_eq!(r.limiting, 0);
 
     let frames = ppp::Unstuffer::default().push_all(&hex(AH_V3));
     assert_eq!(frames.len(), 1, "the 00 padding is absorbed");
