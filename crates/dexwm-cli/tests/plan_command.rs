@@ -103,3 +103,18 @@ fn the_committed_targets_are_what_the_generator_makes() {
         assert_eq!(made.points, committed.points, "{l}");
     }
 }
+
+#[test]
+fn the_example_planner_configs_parse() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/configs");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let config: dexwm_plan::ClosedLoopConfig =
+            toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        config.planner.validate().unwrap();
+        n += 1;
+    }
+    assert!(n >= 2, "{n} example configs");
+}
