@@ -76,7 +76,12 @@ fn plan_and_target_refuse_bad_input_with_a_message() {
     let small = dir.path().join("small.ply");
     let o = dexwm(&["target", "letter", "--letter", "T", "--points", "50", "--out", small.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
+    // A header that claims far more vertices than the file holds (it once aborted on the allocation).
+    let huge = dir.path().join("huge.ply");
+    let claim = "element vertex 99999999999999999\nproperty float x\nproperty float y\nproperty float z";
+    std::fs::write(&huge, format!("ply\nformat ascii 1.0\n{claim}\nend_header\n0 0 0\n")).unwrap();
     for (args, needle) in [
+        (vec!["plan", "--target", huge.to_str().unwrap()], "fewer elements than the header says"),
         (vec!["plan", "--target", small.to_str().unwrap()], "50 points"),
         (vec!["plan", "--target", "nope.ply"], "nope.ply"),
         (vec!["plan", "--target", small.to_str().unwrap(), "--preset", "huge"], "unknown preset"),
