@@ -228,3 +228,12 @@ def test_object_poses_round_trip(tmp_path: Path) -> None:
         dexwm_py.DatasetWriter(tmp_path / "x.mcap").write_step(
             np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 3)), np.zeros(6)
         )
+
+
+def test_a_ply_header_claiming_more_vertices_than_the_file_holds_raises(tmp_path: Path) -> None:
+    # It once took the interpreter down with a failed allocation of 4 * 10^17 bytes.
+    path = tmp_path / "huge.ply"
+    claim = "element vertex 99999999999999999\nproperty float x\nproperty float y\nproperty float z"
+    path.write_text(f"ply\nformat ascii 1.0\n{claim}\nend_header\n0 0 0\n")
+    with pytest.raises(dexwm_py.DataError, match="fewer elements than the header says"):
+        dexwm_py.read_ply(path)
