@@ -38,6 +38,6 @@ pub type PushingReport = ClosedLoopReport<dexwm_sim::PushPlacement, dexwm_sim::P
 pub type ReshapingUpdate = UpdateRecord<dexwm_sim::SkillPlacement, ExecutedSkill, ClayPose>;
 /// One update of a pushing run.
 pub type PushingUpdate = UpdateRecord<dexwm_sim::PushPlacement, dexwm_sim::PushPlacement, BoxPose>;
-pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, footprint_offset, wrap_unit};
+pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, wrap_unit};
 pub use summary::{RunInfo, RunSummary};
 pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};

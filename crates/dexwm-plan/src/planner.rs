@@ -8,6 +8,7 @@ use crate::cost::{chamfer, emd};
 use crate::error::{PlanError, Result};
 use crate::optimizer::{Optimizer, SkillDistribution, refit};
 use crate::predictor::{Predictor, Timing};
+use crate::reshaping::ClayPose;
 use crate::space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace};
 use dexwm_data::Task;
 use dexwm_sim::SkillPlacement;
@@ -192,6 +193,8 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
     rng.set_stream(update);
     let mut timing = Timing::default();
     let (current_cost, _) = cost(predictor.object(), target, None)?;
+    // Where the observed object is, once per update: skills are decoded against it.
+    let observed = ClayPose::of(predictor.object())?;
     let mut best: Option<(f64, Vec<SkillChoice>)> = None;
     let mut iterations = Vec::with_capacity(config.iterations);
     let mut assignments: Vec<Option<Assignment>> = vec![None; config.samples];
@@ -212,8 +215,7 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
             .zip(assignments.par_iter())
             .map_init(P::Scratch::default, |scratch, (choices, warm_assignment)| {
                 let mut t = Timing::default();
-                let placements: Vec<S::Placement> =
-                    choices.iter().map(|c| space.decode(c, predictor.object())).collect();
+                let placements: Vec<S::Placement> = choices.iter().map(|c| space.decode(c, &observed)).collect();
                 let Some(prediction) = predictor.predict(&placements, space.steps(), scratch, &mut t)? else {
                     return Ok((f64::INFINITY, None, t));
                 };
@@ -272,7 +274,7 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
             .collect(),
         best: choices[e..].to_vec(),
     };
-    let placements = choices.iter().map(|c| space.decode(c, predictor.object())).collect();
+    let placements = choices.iter().map(|c| space.decode(c, &observed)).collect();
     let result = PlanUpdate {
         choices,
         placements,

@@ -30,13 +30,15 @@ impl Placer for ReshapingSetup {
     }
 }
 
-/// Where the clay is: the centroid and the extent (bounding-box edges) of its
-/// particles (m).
+/// Where the clay is: the centroid, the bounding-box centre and the extent
+/// (bounding-box edges) of its particles (m).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ClayPose {
     /// Mean particle position.
     pub centroid: [f64; 3],
-    /// Edge lengths of the particles' axis-aligned bounding box.
+    /// Centre of the particles' axis-aligned bounding box.
+    pub centre: [f64; 3],
+    /// Edge lengths of that box.
     pub extent: [f64; 3],
 }
 
@@ -59,7 +61,18 @@ impl ClayPose {
             }
         }
         let n = particles.len() as f64;
-        Ok(Self { centroid: sum.map(|s| s / n), extent: [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]] })
+        Ok(Self {
+            centroid: sum.map(|s| s / n),
+            centre: [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0),
+            extent: [0, 1, 2].map(|k| hi[k] - lo[k]),
+        })
+    }
+
+    /// The offset from the centroid (where skills are placed from) of the point
+    /// `v` ∈ [-1, 1]² over the footprint (the bounding box in the table plane)
+    /// grown by `margin`: -1 and 1 are `margin` beyond the edges.
+    pub fn footprint_offset(&self, margin: f64, v: [f64; 2]) -> [f64; 2] {
+        [0, 1].map(|k| self.centre[k] + v[k].clamp(-1.0, 1.0) * (self.extent[k] / 2.0 + margin) - self.centroid[k])
     }
 }
 

@@ -4,6 +4,7 @@
 //! straight-line [`PushPlacement`] against the box ([`PushSpace`]).
 
 use crate::error::PlanError;
+use crate::reshaping::ClayPose;
 use dexwm_kin::Skill;
 use dexwm_sim::{PushPlacement, SkillPlacement};
 use serde::{Deserialize, Serialize};
@@ -89,8 +90,8 @@ impl SkillSpace {
         Ok(())
     }
 
-    /// The placement a choice stands for, next to `object` (the observed particles).
-    pub fn decode(&self, choice: &SkillChoice, object: &[[f32; 3]]) -> SkillPlacement {
+    /// The placement a choice stands for, next to `object` (where the observed particles are).
+    pub fn decode(&self, choice: &SkillChoice, object: &ClayPose) -> SkillPlacement {
         let skill = self.skills[choice.skill.min(self.skills.len() - 1)];
         let v = choice.params.map(|x| x.clamp(-1.0, 1.0));
         let lerp = |r: [f64; 2], x: f64| r[0] + (r[1] - r[0]) * (x + 1.0) / 2.0;
@@ -106,7 +107,7 @@ impl SkillSpace {
             depth,
             offset: match self.footprint_margin {
                 None => [self.offset * v[0], self.offset * v[1]],
-                Some(margin) => footprint_offset(object, margin, [v[0], v[1]]),
+                Some(margin) => object.footprint_offset(margin, [v[0], v[1]]),
             },
             clearance: self.clearance,
         }
@@ -125,8 +126,8 @@ pub trait ActionSpace: Sync + Serialize {
     /// Model steps per skill.
     fn steps(&self) -> usize;
 
-    /// The placement a choice stands for, next to `object` (the observed particles).
-    fn decode(&self, choice: &SkillChoice, object: &[[f32; 3]]) -> Self::Placement;
+    /// The placement a choice stands for, next to `object` (where the observed particles are).
+    fn decode(&self, choice: &SkillChoice, object: &ClayPose) -> Self::Placement;
 
     /// Refuses empty or reversed ranges.
     fn validate(&self) -> Result<(), PlanError>;
@@ -143,7 +144,7 @@ impl ActionSpace for SkillSpace {
         self.steps
     }
 
-    fn decode(&self, choice: &SkillChoice, object: &[[f32; 3]]) -> SkillPlacement {
+    fn decode(&self, choice: &SkillChoice, object: &ClayPose) -> SkillPlacement {
         SkillSpace::decode(self, choice, object)
     }
 
@@ -189,7 +190,7 @@ impl ActionSpace for PushSpace {
         self.steps
     }
 
-    fn decode(&self, choice: &SkillChoice, _: &[[f32; 3]]) -> PushPlacement {
+    fn decode(&self, choice: &SkillChoice, _: &ClayPose) -> PushPlacement {
         let v = choice.params.map(|x| x.clamp(-1.0, 1.0));
         let lerp = |r: [f64; 2], x: f64| r[0] + (r[1] - r[0]) * (x + 1.0) / 2.0;
         PushPlacement {
@@ -211,26 +212,6 @@ impl ActionSpace for PushSpace {
         }
         Ok(())
     }
-}
-
-/// The offset from the particles' mean (where skills are placed from) of the
-/// point `v` ∈ [-1, 1]² over their bounding box in the table plane grown by
-/// `margin`: -1 and 1 are `margin` beyond the edges.
-pub fn footprint_offset(object: &[[f32; 3]], margin: f64, v: [f64; 2]) -> [f64; 2] {
-    if object.is_empty() {
-        return [0.0, 0.0];
-    }
-    let n = object.len() as f64;
-    let mut out = [0.0; 2];
-    for (k, o) in out.iter_mut().enumerate() {
-        let (lo, hi, sum) = object.iter().fold((f64::INFINITY, f64::NEG_INFINITY, 0.0), |(lo, hi, s), p| {
-            let x = p[k] as f64;
-            (lo.min(x), hi.max(x), s + x)
-        });
-        let (mid, half) = ((lo + hi) / 2.0, (hi - lo) / 2.0 + margin);
-        *o = mid + v[k].clamp(-1.0, 1.0) * half - sum / n;
-    }
-    out
 }
 
 /// Wraps a normalised angle into [-1, 1).

@@ -294,7 +294,8 @@ def train(config: TrainConfig) -> TrainResult:
 
 
 def parser() -> argparse.ArgumentParser:
-    """The command line of `python -m dexwm_py.train` (the fields of TrainConfig)."""
+    """The command line of `python -m dexwm_py.train`: the fields of TrainConfig, with its defaults."""
+    d = TrainConfig
     p = argparse.ArgumentParser(prog="python -m dexwm_py.train", description=(__doc__ or "").split("\n\n")[0])
     p.add_argument(
         "--data",
@@ -307,39 +308,41 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--arch",
         choices=["dpi", "pt"],
-        default="dpi",
+        default=d.arch,
         help="model architecture: DPI-Net or the Point Transformer baseline (PyTorch only)",
     )
-    p.add_argument("--k", type=int, default=16, help="pt: neighbours per particle")
-    p.add_argument("--epochs", type=int, default=200)
-    p.add_argument("--batch", type=int, default=16, help="windows per optimiser step")
-    p.add_argument("--seq", type=int, default=5, help="rollout steps per training window")
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--hidden", type=int, default=150)
+    p.add_argument("--k", type=int, default=d.k, help="pt: neighbours per particle")
+    p.add_argument("--epochs", type=int, default=d.epochs)
+    p.add_argument("--batch", type=int, default=d.batch, help="windows per optimiser step")
+    p.add_argument("--seq", type=int, default=d.seq, help="rollout steps per training window")
+    p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--hidden", type=int, default=d.hidden)
     p.add_argument(
         "--length-scale",
         type=float,
-        default=1.0,
+        default=d.length_scale,
         help="network length units per metre (1: the authors' metres; 100: cm)",
     )
-    p.add_argument("--val-fraction", type=float, default=0.1)
-    p.add_argument("--max-windows", type=int, default=None, help="use at most this many training windows per epoch")
+    p.add_argument("--val-fraction", type=float, default=d.val_fraction)
+    p.add_argument(
+        "--max-windows", type=int, default=d.max_windows, help="use at most this many training windows per epoch"
+    )
     p.add_argument(
         "--checkpoint-every",
         type=int,
-        default=0,
+        default=d.checkpoint_every,
         help="also keep OUT.epochNNN.safetensors every N epochs (0: only the best and OUT.last)",
     )
     p.add_argument(
         "--init",
         type=Path,
-        default=None,
+        default=d.init,
         help="start from these weights (a .safetensors of this trainer; its architecture is kept)",
     )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--threads", type=int, default=d.threads, help="torch threads (default: all cores)")
     p.add_argument(
-        "--log", type=Path, default=None, help="loss log, one JSON object per epoch (default: OUT.log.jsonl)"
+        "--log", type=Path, default=d.log, help="loss log, one JSON object per epoch (default: OUT.log.jsonl)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
