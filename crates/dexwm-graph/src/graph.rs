@@ -157,7 +157,7 @@ fn all_pairs(
     }
     group.clear();
     group.extend(is_hand.iter().map(|&h| if h { 1.0 } else { 0.0 }));
-    pulp::Arch::new().dispatch(AllPairs { positions, lanes: &scratch.lanes, radius_inner, radius_outer, out });
+    crate::simd::dispatch(AllPairs { positions, lanes: &scratch.lanes, radius_inner, radius_outer, out });
 }
 
 /// [`radius_graph`] through a cell grid with cells of the larger radius.

@@ -5,6 +5,7 @@ mod error;
 mod graph;
 mod model;
 pub mod nn;
+pub mod simd;
 
 pub use config::DpiConfig;
 pub use error::{GraphError, Result};

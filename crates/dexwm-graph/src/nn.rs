@@ -140,9 +140,9 @@ impl Mlp {
     }
 }
 
-/// Runs `op` compiled for the best instruction set the CPU has (AVX2 + FMA or
-/// baseline, detected at run time), so that its plain loops are vectorised that
-/// wide; `op` and what it calls must be `#[inline(always)]` to be compiled so.
+/// Runs `op` compiled for the thread's instruction-set level ([`crate::simd`]:
+/// the widest the CPU has, detected at run time), so that its plain loops are
+/// vectorised that wide; `op` and what it calls must be `#[inline(always)]` to be compiled so.
 #[inline(always)]
 fn vectorised<R>(op: impl FnOnce() -> R) -> R {
     struct Op<F>(F);
@@ -153,7 +153,7 @@ fn vectorised<R>(op: impl FnOnce() -> R) -> R {
             (self.0)()
         }
     }
-    pulp::Arch::new().dispatch(Op(op))
+    crate::simd::dispatch(Op(op))
 }
 
 /// `rows[k] = rows[k] + a[source[k]] + b[target[k]]` for every edge `k`, then

@@ -174,3 +174,38 @@ fn save_and_load_round_trip() {
     net.save(&path).unwrap();
     assert_eq!(DpiNet::load(&path).unwrap(), net);
 }
+
+/// Every instruction-set level the host supports gives the scalar path's
+/// edges and its step (the kernels vectorise across features, not across
+/// the sums, so the results are the same to the bit up to faer's matmul).
+#[test]
+fn every_supported_simd_level_agrees_with_the_scalar_path() {
+    use dexwm_graph::simd::{Level, with_level};
+    let levels = Level::supported();
+    eprintln!("levels on this host: {levels:?}");
+    assert_eq!(levels[0], Level::Scalar);
+    let (o, h) = scene(4, 300, 200);
+    let pts: Vec<[f32; 3]> = o.iter().chain(&h).copied().collect();
+    let is_hand: Vec<bool> = (0..pts.len()).map(|i| i >= o.len()).collect();
+    let edges_at = |level: Level| {
+        with_level(level, || {
+            let mut edges = Edges::default();
+            radius_graph(&pts, &is_hand, 0.025, 0.04, None, &mut GraphScratch::default(), &mut edges);
+            (edges.source, edges.target, edges.radius)
+        })
+    };
+    let net = DpiNet::random(DpiConfig::reshaping(), 5);
+    let a: Vec<[f32; 3]> = (0..h.len()).map(|i| [0.002 * (i % 5) as f32 - 0.004, 0.001, -0.003]).collect();
+    let step_at = |level: Level| with_level(level, || net.step(&o, &h, &a).unwrap());
+    let (edges, step) = (edges_at(Level::Scalar), step_at(Level::Scalar));
+    assert!(edges.0.len() > 10_000, "a dense graph: {} edges", edges.0.len());
+    for &level in &levels[1..] {
+        assert_eq!(edges_at(level), edges, "{level:?}: edges differ from the scalar path's");
+        let worst = step_at(level)
+            .iter()
+            .zip(&step)
+            .flat_map(|(p, q)| (0..3).map(move |k| (p[k] - q[k]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(worst <= 1e-6, "{level:?}: the step differs from the scalar path's by {worst} m");
+    }
+}

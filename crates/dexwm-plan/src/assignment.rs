@@ -36,7 +36,7 @@ pub fn solve(cost: &[f64], n: usize, warm: Option<&Assignment>) -> Result<Assign
     if let Some(i) = cost.iter().position(|c| !c.is_finite()) {
         return Err(PlanError::Input(format!("cost[{}][{}] is not finite", i / n, i % n)));
     }
-    pulp::Arch::new().dispatch(Solve { cost, n, warm })
+    dexwm_graph::simd::dispatch(Solve { cost, n, warm })
 }
 
 struct Solve<'a> {
@@ -429,10 +429,15 @@ mod tests {
                     .map(move |q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
             })
             .collect();
+        use dexwm_graph::simd::{Level, with_level};
         let scalar = solve_in(pulp::Scalar::new(), &cost, n, None).expect("finite costs");
-        let vectorised = solve(&cost, n, None).expect("finite costs");
-        assert_eq!(scalar, vectorised);
         let warm_scalar = solve_in(pulp::Scalar::new(), &cost, n, Some(&scalar)).expect("finite costs");
-        assert_eq!(warm_scalar, solve(&cost, n, Some(&scalar)).expect("finite costs"));
+        // Every level the host supports, and the widest through the default dispatch.
+        for level in Level::supported() {
+            let at = |warm| with_level(level, || solve(&cost, n, warm).expect("finite costs"));
+            assert_eq!(at(None), scalar, "{level:?}");
+            assert_eq!(at(Some(&scalar)), warm_scalar, "{level:?}");
+        }
+        assert_eq!(solve(&cost, n, None).expect("finite costs"), scalar);
     }
 }

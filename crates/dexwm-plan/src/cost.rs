@@ -172,7 +172,7 @@ pub fn chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<f32> {
 /// The Euclidean cost matrix, row-major `a.len() × b.len()`, in f64 (each
 /// entry is the distance of the f32 points, widened).
 pub fn cost_matrix(a: &[[f32; 3]], b: &[[f32; 3]], out: &mut Vec<f64>) {
-    pulp::Arch::new().dispatch(CostMatrix { a, b, out });
+    dexwm_graph::simd::dispatch(CostMatrix { a, b, out });
 }
 
 /// [`cost_matrix`] compiled for the CPU's widest vectors: `b` as

@@ -9,7 +9,7 @@ use crate::predictor::{JointMotion, Placer, Predictor, Timing};
 use crate::space::SkillSpace;
 use dexwm_data::Task;
 use dexwm_kin::{Hand, ParticleSet, SkillParams};
-use dexwm_sim::{EpisodeData, Obstacle, ReshapingScene, ReshapingSetup, SkillPlacement, fastest_step, place_skill};
+use dexwm_sim::{EpisodeData, Obstacle, ReshapingScene, ReshapingSetup, SkillPlacement, peak_speed, place_skill};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -179,8 +179,10 @@ impl<'a> Plant for ReshapingScene<'a> {
     fn execute(&mut self, placement: &SkillPlacement, context: &ExecutionContext) -> Result<Execution<ExecutedSkill>> {
         let setup = self.setup();
         let observed = self.object_particles();
+        let substeps0 = self.substeps();
         let placed = place_skill(setup, &Obstacle::Cloud(&observed), placement, context.steps)?;
         let (hand, set, c) = (setup.hand(), &setup.hand_particles, setup.config());
+        // The nominal step; a step with a fast hand lasts longer (`max_hand_speed`).
         let step_dt = c.solver.dt * c.substeps_per_step as f64;
         let mut episode =
             EpisodeData::new(hand, set, Task::Reshaping, c.n_object, step_dt, context.seed, placed.targets.len() + 1);
@@ -199,7 +201,7 @@ impl<'a> Plant for ReshapingScene<'a> {
             params: placed.params,
             lift: lift.unwrap_or(0.0),
             done: lift.is_some(),
-            peak_speed: fastest_step(setup, &placed.q0, &placed.targets)? / step_dt,
+            peak_speed: peak_speed(setup, &placed.q0, &placed.targets)?,
             clay_moved,
         };
         let Some(lift) = lift else {
@@ -207,7 +209,7 @@ impl<'a> Plant for ReshapingScene<'a> {
         };
         let q = self.q().to_vec();
         episode.record(hand, set, &q, &q, self.object_particles())?;
-        episode.frames = (placed.targets.len() * c.substeps_per_step) as u64;
+        episode.frames = self.substeps() - substeps0;
         episode.info.params = serde_json::json!({
             "source": "dexwm plan (closed loop)",
             "update": context.update,

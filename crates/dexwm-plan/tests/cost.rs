@@ -84,3 +84,27 @@ fn chamfer_matches_brute_force_and_inputs_are_checked() {
     assert!(emd(&[[0.0; 3]], &[[0.0; 3], [1.0; 3]], None).unwrap_err().to_string().contains("equal size"));
     assert!(emd(&[[f32::NAN, 0.0, 0.0]], &[[0.0; 3]], None).unwrap_err().to_string().contains("not finite"));
 }
+
+/// The cost matrix and the EMD of two 300-point clouds at every instruction-set
+/// level the host supports equal the scalar path's.
+#[test]
+fn every_supported_simd_level_gives_the_scalar_emd() {
+    use dexwm_graph::simd::{Level, with_level};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let (a, b) = (cloud(&mut rng, 300), cloud(&mut rng, 300));
+    let at = |level: Level| {
+        with_level(level, || {
+            let mut m = Vec::new();
+            cost_matrix(&a, &b, &mut m);
+            let (e, assignment) = emd(&a, &b, None).unwrap();
+            (m, e, assignment)
+        })
+    };
+    let scalar = at(Level::Scalar);
+    for level in Level::supported() {
+        let (m, e, assignment) = at(level);
+        let worst = m.iter().zip(&scalar.0).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(worst <= 1e-9, "{level:?}: cost matrix differs by {worst}");
+        assert_eq!((e, assignment), (scalar.1, scalar.2.clone()), "{level:?}");
+    }
+}

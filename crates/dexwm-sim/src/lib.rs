@@ -26,9 +26,11 @@ pub use push_sampler::{PushEpisodePlan, PushSampler};
 pub use pushing::{PushingConfig, PushingScene, PushingSetup};
 pub use reshape_sampler::ReshapeSampler;
 pub use reshaping::{
-    MAX_CELLS_PER_SUBSTEP, PLACE_LIFT_STEP, ReshapingConfig, ReshapingScene, ReshapingSetup, UnitCube,
+    DEFAULT_MAX_HAND_SPEED, MAX_CELLS_PER_SUBSTEP, PLACE_LIFT_STEP, ReshapingConfig, ReshapingScene, ReshapingSetup,
+    UnitCube,
 };
 pub use skill_placement::{
-    CLOUD_CONTACT_MARGIN, MAX_PLACEMENT_LIFT, Obstacle, OnStep, ReshapePlan, SkillPlacement, fastest_step, place_skill,
+    CLOUD_CONTACT_MARGIN, MAX_PLACEMENT_LIFT, Obstacle, OnStep, ReshapePlan, SkillPlacement, fastest_step, peak_speed,
+    place_skill,
 };
 pub use start::{START_HEIGHT, start_q};

@@ -20,8 +20,14 @@ pub struct ReshapingConfig {
     pub block_size: [f64; 3],
     /// Particles per grid cell along each axis (2: 8 per cell).
     pub particles_per_axis: usize,
-    /// MPM substeps per model step.
+    /// MPM substeps per model step (at least; see `max_hand_speed`).
     pub substeps_per_step: usize,
+    /// Fastest a hand surface moves (m/s of simulated time): a model step whose
+    /// hand would move faster runs more substeps, so it lasts longer. Fast
+    /// fingers throw clay; at about a real hand's speed the clay deforms
+    /// quasi-statically and the result no longer depends on the speed
+    /// (docs/simulation.md). `None`: every step runs `substeps_per_step`.
+    pub max_hand_speed: Option<f64>,
     /// Recorded object particles (chosen by FPS at the first frame, then tracked).
     pub n_object: usize,
     /// Hand particles (`None`: the spec's reshaping count).
@@ -43,6 +49,7 @@ impl Default for ReshapingConfig {
             block_size: [0.055, 0.055, 0.04],
             particles_per_axis: 2,
             substeps_per_step: 50,
+            max_hand_speed: Some(DEFAULT_MAX_HAND_SPEED),
             n_object: 300,
             n_hand: None,
             hand_friction: 0.8,
@@ -52,6 +59,10 @@ impl Default for ReshapingConfig {
         }
     }
 }
+
+/// The default [`ReshapingConfig::max_hand_speed`] (m/s): at half of it skills shape the clay within
+/// 3 mm CD + EMD of the same (examples/skill_speed.rs), a quarter of the same-shape floor.
+pub const DEFAULT_MAX_HAND_SPEED: f64 = 1.0;
 
 /// The fastest a hand surface may move, in grid cells per substep.
 pub const MAX_CELLS_PER_SUBSTEP: f64 = 0.5;
@@ -188,6 +199,11 @@ impl ReshapingSetup {
                 "substeps_per_step, n_object and particles_per_axis must be at least 1",
             ));
         }
+        if let Some(v) = config.max_hand_speed
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(config_err("reshaping.max_hand_speed", format!("must be a positive speed in m/s, got {v}")));
+        }
         if !(config.hand_friction.is_finite() && config.hand_friction >= 0.0) {
             return Err(config_err("reshaping.hand_friction", "must be a non-negative number"));
         }
@@ -228,6 +244,23 @@ impl ReshapingSetup {
     /// The farthest a hand surface point may move in one model step (m).
     pub fn max_travel_per_step(&self) -> f64 {
         MAX_CELLS_PER_SUBSTEP * self.cube.size / self.config.solver.grid as f64 * self.config.substeps_per_step as f64
+    }
+
+    /// Substeps of a model step whose fastest hand point travels `travel` (m):
+    /// `substeps_per_step`, or more where the hand would be faster than `max_hand_speed`.
+    pub fn substeps_for(&self, travel: f64) -> usize {
+        let c = &self.config;
+        let base = c.substeps_per_step;
+        match c.max_hand_speed {
+            // Rounding may not add a substep to a step exactly at the cap.
+            Some(v) if travel.is_finite() => base.max((travel / (v * c.solver.dt) - 1e-9).ceil() as usize),
+            _ => base,
+        }
+    }
+
+    /// Simulated duration of a model step whose fastest hand point travels `travel` (s).
+    pub fn step_duration(&self, travel: f64) -> f64 {
+        self.substeps_for(travel) as f64 * self.config.solver.dt
     }
 
     /// World ↔ unit cube.
@@ -320,11 +353,11 @@ impl<'a> ReshapingScene<'a> {
     }
 
     /// Moves the hand linearly from its configuration to `target` over one
-    /// model step, evaluating the link poses at every substep. Refuses a
-    /// target that would move any hand particle more than half a grid cell
-    /// per substep (the hand would tunnel through the clay).
+    /// model step, evaluating the link poses at every substep; the step runs
+    /// [`ReshapingSetup::substeps_for`] its fastest hand point's travel. Refuses
+    /// a target that would move any hand particle more than half a grid cell
+    /// per substep at `substeps_per_step` (the hand would tunnel through the clay).
     pub fn step_to(&mut self, target: &[f64]) -> Result<()> {
-        let n = self.setup.config.substeps_per_step;
         let hand = &self.setup.hand;
         hand.check_q(target, "target")?;
         let u: Vec<f64> = target.iter().zip(&self.q).map(|(b, a)| b - a).collect();
@@ -343,6 +376,7 @@ impl<'a> ReshapingScene<'a> {
                 ),
             ));
         }
+        let n = self.setup.substeps_for(travel);
         // Buffers reused across the substeps: the interpolated q, link poses before and
         // after the substep, and the colliders between them.
         let mut scratch = hand.scratch();

@@ -215,20 +215,30 @@ pub fn place_skill(
     Ok(ReshapePlan { params, q0, targets, table_clamps })
 }
 
-/// The largest displacement of any hand particle in one step of `targets` from `q0` (m):
-/// divided by the step's duration, the skill's peak surface speed.
-pub fn fastest_step(setup: &ReshapingSetup, q0: &[f64], targets: &[Vec<f64>]) -> Result<f64> {
+/// The largest displacement of any hand particle in each step of `targets` from `q0` (m).
+fn step_travels(setup: &ReshapingSetup, q0: &[f64], targets: &[Vec<f64>]) -> Result<Vec<f64>> {
     let hand = setup.hand();
     let mut prev = q0.to_vec();
-    let mut fastest = 0.0f64;
+    let mut travels = Vec::with_capacity(targets.len());
     for t in targets {
         let u: Vec<f64> = t.iter().zip(&prev).map(|(a, b)| a - b).collect();
         let a = hand.particle_action(&setup.hand_particles, &prev, &u)?;
-        fastest =
-            fastest.max(a.iter().map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() as f64).fold(0.0, f64::max));
+        travels.push(a.iter().map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() as f64).fold(0.0, f64::max));
         prev = t.clone();
     }
-    Ok(fastest)
+    Ok(travels)
+}
+
+/// The largest displacement of any hand particle in one step of `targets` from `q0` (m).
+pub fn fastest_step(setup: &ReshapingSetup, q0: &[f64], targets: &[Vec<f64>]) -> Result<f64> {
+    Ok(step_travels(setup, q0, targets)?.into_iter().fold(0.0, f64::max))
+}
+
+/// The skill's peak surface speed as simulated (m/s): the fastest hand
+/// particle's travel in a step over the step's duration, which
+/// `max_hand_speed` stretches ([`ReshapingSetup::step_duration`]).
+pub fn peak_speed(setup: &ReshapingSetup, q0: &[f64], targets: &[Vec<f64>]) -> Result<f64> {
+    Ok(step_travels(setup, q0, targets)?.into_iter().map(|t| t / setup.step_duration(t)).fold(0.0, f64::max))
 }
 
 /// What [`ReshapingScene::execute_skill`] calls before each step: the scene and the step's joint target.

@@ -265,25 +265,60 @@ fn pseudo_real_episodes_are_perceived_clay_without_correspondence() {
 /// simulator's own limit (half a grid cell per substep) bounds them.
 /// `cargo test --release -p dexwm-sim --test reshaping skill_speeds -- --nocapture`
 #[test]
-fn skill_speeds_of_the_random_data_stay_under_the_simulators_limit() {
+fn skill_speeds_of_the_random_data_stay_under_the_hand_speed_cap() {
     use rand::SeedableRng;
     let sampler = ReshapeSampler::default();
     for name in ["ability", "xhand", "leap"] {
         let hand = builtin_hand(name).unwrap();
         let setup = ReshapingSetup::new(&hand, ReshapingConfig::default()).unwrap();
-        let c = setup.config();
-        let step_dt = c.solver.dt * c.substeps_per_step as f64;
-        let limit = setup.max_travel_per_step() / step_dt;
+        let uncapped =
+            ReshapingSetup::new(&hand, ReshapingConfig { max_hand_speed: None, ..Default::default() }).unwrap();
+        let cap = setup.config().max_hand_speed.unwrap();
+        let c = uncapped.config();
+        let limit = uncapped.max_travel_per_step() / (c.solver.dt * c.substeps_per_step as f64);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let mut speeds: Vec<f64> = (0..64)
+        let (mut capped, mut own): (Vec<f64>, Vec<f64>) = (0..64)
             .map(|_| {
                 let plan = sampler.plan(&setup, &mut rng).unwrap();
-                dexwm_sim::fastest_step(&setup, &plan.q0, &plan.targets).unwrap() / step_dt
+                let speed = |s: &ReshapingSetup| dexwm_sim::peak_speed(s, &plan.q0, &plan.targets).unwrap();
+                (speed(&setup), speed(&uncapped))
             })
-            .collect();
-        speeds.sort_by(f64::total_cmp);
-        let (median, max) = (speeds[speeds.len() / 2], speeds[speeds.len() - 1]);
-        println!("{name}: peak skill speed median {median:.2} m/s, max {max:.2} m/s (simulator limit {limit:.1} m/s)");
-        assert!(speeds[0] > 0.0 && max <= limit, "{speeds:?} against {limit}");
+            .unzip();
+        capped.sort_by(f64::total_cmp);
+        own.sort_by(f64::total_cmp);
+        let median = |v: &[f64]| v[v.len() / 2];
+        println!(
+            "{name}: peak skill speed at 50 substeps per step: median {:.2} m/s, max {:.2} (tunnelling limit {limit:.1}); \
+             capped at {cap} m/s: median {:.2}, max {:.2}",
+            median(&own),
+            own[63],
+            median(&capped),
+            capped[63]
+        );
+        assert!(own[0] > 0.0 && own[63] <= limit, "{own:?} against {limit}");
+        // The cap stretches the steps, not the motion: the same targets at most `cap` fast.
+        assert!(capped[0] > 0.0 && capped[63] <= cap * (1.0 + 1e-9), "{capped:?} against {cap}");
+        assert!(median(&own) > 2.0 * cap, "the sampler's skills are no longer faster than the cap: {own:?}");
+    }
+}
+
+#[test]
+fn a_fast_step_runs_more_substeps_under_the_speed_cap() {
+    let hand = builtin_hand("ability").unwrap();
+    let config = ReshapingConfig { max_hand_speed: Some(0.5), ..small() };
+    let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
+    let step = config.solver.dt * config.substeps_per_step as f64;
+    // Slow enough: the nominal substeps; 4 times the cap: 4 times as many.
+    assert_eq!(setup.substeps_for(0.25 * step), config.substeps_per_step);
+    assert_eq!(setup.substeps_for(2.0 * step), 4 * config.substeps_per_step);
+    assert!((setup.step_duration(2.0 * step) - 4.0 * step).abs() < 1e-12);
+    let uncapped = ReshapingSetup::new(&hand, ReshapingConfig { max_hand_speed: None, ..config.clone() }).unwrap();
+    assert_eq!(uncapped.substeps_for(2.0 * step), config.substeps_per_step);
+    for bad in [0.0, -1.0, f64::NAN] {
+        let Err(err) = ReshapingSetup::new(&hand, ReshapingConfig { max_hand_speed: Some(bad), ..config.clone() })
+        else {
+            panic!("max_hand_speed {bad} was accepted");
+        };
+        assert!(err.to_string().contains("max_hand_speed"), "{err}");
     }
 }

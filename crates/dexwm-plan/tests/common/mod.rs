@@ -4,13 +4,16 @@ use dexwm_kin::builtin_hand;
 use dexwm_sim::mpm::Solver;
 use dexwm_sim::{ReshapingConfig, ReshapingSetup};
 
-/// The Ability Hand over a small block, 100 tracked particles, 30 substeps per step.
+/// The Ability Hand over a small block, 100 tracked particles, 30 substeps per
+/// step, skills at their own speed: these tests are about the planner, and
+/// the hand-speed cap would more than double their simulation.
 pub fn small_setup() -> ReshapingSetup {
     let hand = builtin_hand("ability").expect("built-in hand");
     let config = ReshapingConfig {
         domain_size: 0.2,
         block_size: [0.04, 0.04, 0.03],
         substeps_per_step: 30,
+        max_hand_speed: None,
         n_object: 100,
         solver: Solver { grid: 32, ..Solver::default() },
         ..ReshapingConfig::default()
