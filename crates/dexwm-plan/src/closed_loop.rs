@@ -18,6 +18,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// The paper's success threshold on CD + EMD (m).
 pub const SUCCESS_THRESHOLD: f64 = 0.0125;
 
+/// The default least predicted improvement (m): the spread of the same-shape
+/// floor between samplings of one block (0.0111 to 0.0117, `crates/dexwm-plan/tests/targets.rs`),
+/// so that the loop does not act on a predicted change the metric cannot resolve.
+pub const MIN_IMPROVEMENT: f64 = 0.0005;
+
 /// Parameters of a closed-loop run. Recorded with its results.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -29,14 +34,71 @@ pub struct ClosedLoopConfig {
     /// Stop when CD + EMD against the target falls below this (m).
     pub success_threshold: f64,
     /// A plan is carried out only if its predicted cost is below the predicted
-    /// cost of doing nothing; after this many updates in a row without such a
-    /// plan (each with fresh samples) the loop ends.
+    /// cost of doing nothing by the margin of [`Acceptance`]; after this many
+    /// updates in a row without such a plan (each with fresh samples) the loop ends.
     pub patience: usize,
+    /// Least predicted improvement (m of CD + EMD) for a plan to be carried out:
+    /// by default [`MIN_IMPROVEMENT`].
+    pub min_improvement: f64,
+    /// Whether the margin grows to the largest error of the model's predictions
+    /// seen so far in the run: a plan predicted to improve by less than the
+    /// model has been wrong by is not trusted.
+    pub margin_from_model_error: bool,
 }
 
 impl Default for ClosedLoopConfig {
     fn default() -> Self {
-        Self { planner: PlannerConfig::default(), max_skills: 4, success_threshold: SUCCESS_THRESHOLD, patience: 2 }
+        Self {
+            planner: PlannerConfig::default(),
+            max_skills: 4,
+            success_threshold: SUCCESS_THRESHOLD,
+            patience: 2,
+            min_improvement: MIN_IMPROVEMENT,
+            margin_from_model_error: true,
+        }
+    }
+}
+
+/// Which plans the loop carries out: those predicted to beat doing nothing by
+/// a margin, the configured least improvement or, where enabled, the largest
+/// error of the run's predictions so far (predicted against observed cost of
+/// the plans carried out in full). With known dynamics the error is zero.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Acceptance {
+    /// The configured least improvement (m).
+    pub min_improvement: f64,
+    /// Whether the margin follows the model's error.
+    pub from_model_error: bool,
+    /// Largest |predicted − observed| cost of a plan carried out in full (m).
+    pub model_error: f64,
+}
+
+impl Acceptance {
+    /// The rule of `config`, no error seen yet.
+    pub fn of(config: &ClosedLoopConfig) -> Self {
+        Self {
+            min_improvement: config.min_improvement.max(0.0),
+            from_model_error: config.margin_from_model_error,
+            model_error: 0.0,
+        }
+    }
+
+    /// The predicted improvement a plan needs (m).
+    pub fn margin(&self) -> f64 {
+        if self.from_model_error { self.min_improvement.max(self.model_error) } else { self.min_improvement }
+    }
+
+    /// Whether a plan predicted to cost `predicted` from `current` is carried out.
+    pub fn accepts(&self, predicted: f64, current: f64) -> bool {
+        predicted < current - self.margin()
+    }
+
+    /// Records a plan carried out in full: its predicted and the observed cost.
+    pub fn observe(&mut self, predicted: f64, observed: f64) {
+        let error = (predicted - observed).abs();
+        if error.is_finite() {
+            self.model_error = self.model_error.max(error);
+        }
     }
 }
 
@@ -210,6 +272,8 @@ pub struct UpdateRecord<Pl, Ex, Po> {
     pub after: Distances,
     /// Where the object is after them.
     pub pose: Po,
+    /// The predicted improvement the next plan needs ([`Acceptance::margin`], m).
+    pub margin: f64,
 }
 
 /// What a closed-loop run did.
@@ -298,6 +362,7 @@ pub fn closed_loop<P: Plant>(
         episodes: Vec::new(),
     };
     let mut warm: Option<WarmStart> = None;
+    let mut acceptance = Acceptance::of(config);
     let (mut skills, mut idle) = (0, 0);
     while !report.success && skills < config.max_skills && idle < config.patience.max(1) {
         if stop.load(Ordering::Relaxed) {
@@ -306,8 +371,9 @@ pub fn closed_loop<P: Plant>(
         }
         let update = report.updates.len();
         let (plan, carry) = plan_on(plant, dynamics, &config.planner, target, warm.as_ref(), update as u64)?;
-        // Doing nothing is a candidate too: carry out only plans predicted to beat it.
-        let improves = plan.cost < plan.current_cost;
+        // Doing nothing is a candidate too: carry out only plans predicted to beat it
+        // by more than the model has been wrong by.
+        let improves = acceptance.accepts(plan.cost, plan.current_cost);
         idle = if improves { 0 } else { idle + 1 };
         let budget = if improves { config.planner.execute.min(config.max_skills - skills) } else { 0 };
         let context = ExecutionContext { steps: space.steps(), update, seed: config.planner.seed };
@@ -325,11 +391,44 @@ pub fn closed_loop<P: Plant>(
         report.end = after;
         report.poses[1] = pose;
         report.success = after.total < config.success_threshold;
-        let record = UpdateRecord { update, plan, executed, after, pose };
+        if executed.len() == plan.placements.len() && executed.iter().all(|e| e.carried_out()) {
+            acceptance.observe(plan.cost, after.total);
+        }
+        let margin = acceptance.margin();
+        let record = UpdateRecord { update, plan, executed, after, pose, margin };
         on_update(&record);
         report.updates.push(record);
         warm = Some(carry);
     }
     report.ending = Ending::of(report.stopped, report.success, idle >= config.patience.max(1));
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_margin_grows_to_the_largest_model_error_seen() {
+        let mut rule = Acceptance::of(&ClosedLoopConfig::default());
+        // No error seen: a predicted improvement of at least MIN_IMPROVEMENT will do.
+        assert!(rule.accepts(0.0214, 0.0220));
+        assert!(!rule.accepts(0.0218, 0.0220), "0.0002 is below the metric's resolution");
+        assert!(!rule.accepts(0.0220, 0.0220));
+        // A plan predicted at 0.0216 ended at 0.0223: the model was 0.0007 wrong.
+        rule.observe(0.0216, 0.0223);
+        assert!((rule.margin() - 0.0007).abs() < 1e-12);
+        assert!(!rule.accepts(0.0219, 0.0223), "0.0004 predicted is within the model's error");
+        assert!(rule.accepts(0.0213, 0.0223));
+        // A smaller error later does not shrink the margin; NaN is ignored.
+        rule.observe(0.0200, 0.0201);
+        rule.observe(f64::NAN, 0.02);
+        assert!((rule.margin() - 0.0007).abs() < 1e-12);
+        // The configured floor holds; without the model-error rule only it counts.
+        let config = ClosedLoopConfig { min_improvement: 0.001, margin_from_model_error: false, ..Default::default() };
+        let mut fixed = Acceptance::of(&config);
+        fixed.observe(0.0, 0.01);
+        assert_eq!(fixed.margin(), 0.001);
+        assert!(!fixed.accepts(0.0215, 0.0223) && fixed.accepts(0.0212, 0.0223));
+    }
 }

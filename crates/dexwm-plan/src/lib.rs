@@ -16,8 +16,8 @@ mod targets;
 
 pub use assignment::{Assignment, solve};
 pub use closed_loop::{
-    Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, Execution, ExecutionContext, PlacementOf,
-    Plant, ReportOf, SUCCESS_THRESHOLD, UpdateOf, UpdateRecord, closed_loop, plan_on,
+    Acceptance, Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, Execution, ExecutionContext,
+    MIN_IMPROVEMENT, PlacementOf, Plant, ReportOf, SUCCESS_THRESHOLD, UpdateOf, UpdateRecord, closed_loop, plan_on,
 };
 pub use cost::{cd_emd_batch, chamfer, cost_matrix, emd};
 pub use default_model::{

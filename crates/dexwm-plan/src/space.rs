@@ -45,13 +45,13 @@ pub struct SkillSpace {
 }
 
 impl Default for SkillSpace {
-    /// The ranges of the random data collection (`dexwm_sim::ReshapeSampler`), with
-    /// twice its contact offset so that the planner can work the clay's edges.
+    /// The ranges of the random data collection (`dexwm_sim::ReshapeSampler`):
+    /// contact points over the observed clay's footprint and 1 cm beyond.
     fn default() -> Self {
         Self {
             skills: Skill::ALL.to_vec(),
             offset: 0.01,
-            footprint_margin: None,
+            footprint_margin: Some(dexwm_sim::FOOTPRINT_MARGIN),
             yaw: 0.6,
             close: [0.3, 0.9],
             depth: [0.005, 0.02],

@@ -133,7 +133,11 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
             Ending::Success => "success".to_string(),
             Ending::Budget => format!("not reached within the budget of {what}"),
             Ending::NoImprovement => {
-                format!("not reached: none of the {what} was predicted to improve on doing nothing")
+                let margin = self.updates.last().map_or(0.0, |u| u.margin);
+                format!(
+                    "not reached: none of the {what} was predicted to improve on doing nothing by more than {margin:.4} \
+                     (the model's largest error so far, at least min_improvement)"
+                )
             }
             Ending::Stopped => "stopped".to_string(),
         };

@@ -34,7 +34,9 @@ fn config(optimizer: Optimizer) -> PlannerConfig {
         iterations: 4,
         execute: 1,
         optimizer,
-        space: SkillSpace { steps: STEPS, ..SkillSpace::default() },
+        // The target is a press at the centre: contact points within ±1 cm of it
+        // (not the whole footprint) keep this 16-sample search small.
+        space: SkillSpace { steps: STEPS, footprint_margin: None, ..SkillSpace::default() },
         seed: 7,
         ..PlannerConfig::default()
     }

@@ -35,6 +35,11 @@ pub struct ReshapeSampler {
     pub settle_steps: usize,
 }
 
+/// The default `footprint_margin` of the sampler and the planner's skill
+/// space (m): contact points over the whole clay and 1 cm beyond its edges, so
+/// that pinches work across edges and corners and presses one part only.
+pub const FOOTPRINT_MARGIN: f64 = 0.01;
+
 impl Default for ReshapeSampler {
     fn default() -> Self {
         Self {
@@ -44,7 +49,7 @@ impl Default for ReshapeSampler {
             close: [0.3, 0.9],
             depth: [0.005, 0.02],
             offset: 0.01,
-            footprint_margin: None,
+            footprint_margin: Some(FOOTPRINT_MARGIN),
             clearance: [0.0, 0.005],
             settle_steps: 1,
         }
