@@ -102,6 +102,14 @@ pub enum DataError {
         /// What was wrong with the call.
         reason: String,
     },
+    /// Perception could not make particles of the frames it was given.
+    #[error("{path}: perception: {reason}")]
+    Perception {
+        /// The frames (folder or recording) perceived.
+        path: PathBuf,
+        /// What is wrong, in the frames' terms.
+        reason: String,
+    },
     /// A PLY file is malformed.
     #[error("{path}: PLY {place}: {reason}")]
     Ply {

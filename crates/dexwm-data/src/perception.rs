@@ -303,12 +303,12 @@ pub fn perceive(
         }
     };
     let as_f32 = |pts: &[[f64; 3]]| pts.iter().map(|p| p.map(|v| v as f32)).collect::<Vec<_>>();
-    let bad = |reason: String| DataError::Format { path: source.to_path_buf(), reason };
+    let bad = |reason: String| DataError::Perception { path: source.to_path_buf(), reason };
     if cameras.len() != frames.len() {
         return Err(bad(format!("{} cameras but {} depth images", cameras.len(), frames.len())));
     }
     if n == 0 || !config.voxel.is_finite() || config.voxel <= 0.0 || config.outlier_neighbours == 0 {
-        return Err(bad("perception: n, voxel and outlier_neighbours must be positive".into()));
+        return Err(bad("n, voxel and outlier_neighbours must be positive".into()));
     }
     let mut stages = Vec::new();
     // Back-project, crop, drop the table and the hand; remember which camera saw each point.

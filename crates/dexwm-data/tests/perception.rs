@@ -228,6 +228,11 @@ fn frames_round_trip_through_files_and_bad_inputs_are_named() {
     frames[2] = DepthImage { width: 160, height: 120, depth: vec![0; 160 * 120] };
     let e = err(perceive(&cameras, &frames, 300, &PerceptionConfig::default(), Path::new("frames/7"), None, &[]));
     assert!(e.contains("\"cam2\"") && e.contains("no readings"), "{e}");
+    // More particles than the voxels hold: said in the frames' terms, not as a dataset error.
+    let frames: Vec<DepthImage> = cameras.iter().map(|c| render_depth(c, &|o, d| Shape::Box.hit(o, d))).collect();
+    let e = err(perceive(&cameras, &frames, 100_000, &PerceptionConfig::default(), Path::new("frames/7"), None, &[]));
+    assert!(e.starts_with("frames/7: perception: ") && e.contains("100000 particles were asked for"), "{e}");
+    assert!(!e.contains("dataset"), "{e}");
     // A missing image names its file; a colour PNG is refused.
     std::fs::remove_file(dir.path().join("cam3.png")).unwrap();
     let e = err(perceive_files(dir.path().join("cams.json"), dir.path(), 300, &PerceptionConfig::default(), None));
