@@ -30,7 +30,8 @@ pub struct SkillSpace {
     /// Where set, the contact point ranges over the observed object's footprint
     /// (its bounding box in the table plane) and this far beyond its edges (m),
     /// so that pinches can work across an edge or a corner and presses one part
-    /// only; `offset` is then not used.
+    /// only; `offset` is then not used. `false` in a config file: offsets about the centre.
+    #[serde(with = "dexwm_sim::number_or_false")]
     pub footprint_margin: Option<f64>,
     /// Largest rotation about z during a skill (rad).
     pub yaw: f64,

@@ -5,6 +5,7 @@ mod collect_file;
 mod colliders;
 mod error;
 pub mod mpm;
+pub mod number_or_false;
 mod pseudo_real;
 mod push_placement;
 mod push_sampler;

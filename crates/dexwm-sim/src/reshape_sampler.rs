@@ -27,7 +27,8 @@ pub struct ReshapeSampler {
     pub offset: f64,
     /// Where set, the contact point is drawn over the whole block and this far
     /// beyond its edges (m), as the planner's `SkillSpace::footprint_margin`;
-    /// `offset` is then not used.
+    /// `offset` is then not used. `false` in a config file: offsets about the centre.
+    #[serde(with = "crate::number_or_false")]
     pub footprint_margin: Option<f64>,
     /// Range of the start height of the hand's lowest point above the clay top (m).
     pub clearance: [f64; 2],

@@ -26,7 +26,9 @@ pub struct ReshapingConfig {
     /// hand would move faster runs more substeps, so it lasts longer. Fast
     /// fingers throw clay; at about a real hand's speed the clay deforms
     /// quasi-statically and the result no longer depends on the speed
-    /// (docs/simulation.md). `None`: every step runs `substeps_per_step`.
+    /// (docs/simulation.md). `None` (`false` in a config file): every step
+    /// runs `substeps_per_step`.
+    #[serde(with = "crate::number_or_false")]
     pub max_hand_speed: Option<f64>,
     /// Recorded object particles (chosen by FPS at the first frame, then tracked).
     pub n_object: usize,

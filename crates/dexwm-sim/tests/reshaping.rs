@@ -303,6 +303,24 @@ fn skill_speeds_of_the_random_data_stay_under_the_hand_speed_cap() {
 }
 
 #[test]
+fn optional_numbers_are_false_or_a_number_in_config_files() {
+    let c: ReshapingConfig = toml::from_str("max_hand_speed = false").unwrap();
+    assert_eq!(c.max_hand_speed, None);
+    let c: ReshapingConfig = toml::from_str("max_hand_speed = 0.5").unwrap();
+    assert_eq!(c.max_hand_speed, Some(0.5));
+    assert_eq!(toml::from_str::<ReshapingConfig>("").unwrap().max_hand_speed, Some(1.0));
+    let e = toml::from_str::<ReshapingConfig>("max_hand_speed = true").unwrap_err().to_string();
+    assert!(e.contains("max_hand_speed"), "{e}");
+    let s: ReshapeSampler = toml::from_str("footprint_margin = false").unwrap();
+    assert_eq!(s.footprint_margin, None);
+    // Recorded with the data as JSON, read back the same.
+    for c in [ReshapingConfig::default(), ReshapingConfig { max_hand_speed: None, ..Default::default() }] {
+        let back: ReshapingConfig = serde_json::from_value(serde_json::to_value(&c).unwrap()).unwrap();
+        assert_eq!(back, c);
+    }
+}
+
+#[test]
 fn a_fast_step_runs_more_substeps_under_the_speed_cap() {
     let hand = builtin_hand("ability").unwrap();
     let config = ReshapingConfig { max_hand_speed: Some(0.5), ..small() };
