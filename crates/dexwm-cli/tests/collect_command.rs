@@ -336,3 +336,22 @@ fn eval_on_a_dataset_without_episodes_fails() {
     assert!(!o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("empty.mcap") && text(&o).contains("no episodes"), "{}", text(&o));
 }
+
+#[test]
+fn the_example_collection_configs_parse() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/collect");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let config: dexwm_sim::CollectConfig =
+            toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        if path.file_stem().is_some_and(|s| s == "embedded_reshaping_v1") {
+            // The embedded model's data: uncapped, centred skills.
+            assert_eq!(config.reshaping.max_hand_speed, None);
+            assert_eq!(config.reshape_sampler.footprint_margin, None);
+        }
+        n += 1;
+    }
+    assert!(n >= 1, "{n} example collection configs");
+}

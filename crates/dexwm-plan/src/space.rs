@@ -46,13 +46,16 @@ pub struct SkillSpace {
 }
 
 impl Default for SkillSpace {
-    /// The ranges of the random data collection (`dexwm_sim::ReshapeSampler`):
-    /// contact points over the observed clay's footprint and 1 cm beyond.
+    /// The ranges of the random data the embedded model was trained on: contact
+    /// points within ±1 cm of the clay's centre. For a model trained on the
+    /// sampler's current default, set `footprint_margin` to
+    /// [`dexwm_sim::FOOTPRINT_MARGIN`] (with the embedded model the footprint
+    /// space ended T farther from its target, docs/planning.md).
     fn default() -> Self {
         Self {
             skills: Skill::ALL.to_vec(),
             offset: 0.01,
-            footprint_margin: Some(dexwm_sim::FOOTPRINT_MARGIN),
+            footprint_margin: None,
             yaw: 0.6,
             close: [0.3, 0.9],
             depth: [0.005, 0.02],
