@@ -102,7 +102,7 @@ fn closed_loop_config(args: &PlanArgs) -> Result<ClosedLoopConfig, CliError> {
     config.planner.iterations = args.iterations.unwrap_or(config.planner.iterations);
     config.max_skills = args.max_skills.unwrap_or(config.max_skills);
     config.planner.seed = args.seed;
-    config.planner.validate()?;
+    config.validate()?;
     Ok(config)
 }
 

@@ -4,7 +4,7 @@
 //! plants (the simulator of either task; hardware) is behind [`Plant`].
 
 use crate::cost::{chamfer, emd};
-use crate::error::Result;
+use crate::error::{PlanError, Result};
 use crate::planner::{PlanUpdate, PlannerConfig, WarmStart, plan_update_in};
 use crate::predictor::{ModelPredictor, Placer, Predictor};
 use crate::space::ActionSpace;
@@ -77,7 +77,7 @@ impl Acceptance {
     /// The rule of `config`, no error seen yet.
     pub fn of(config: &ClosedLoopConfig) -> Self {
         Self {
-            min_improvement: config.min_improvement.max(0.0),
+            min_improvement: config.min_improvement,
             from_model_error: config.margin_from_model_error,
             model_error: 0.0,
         }
@@ -103,6 +103,18 @@ impl Acceptance {
 }
 
 impl ClosedLoopConfig {
+    /// Refuses a planner that cannot run and a margin that is not a length.
+    pub fn validate(&self) -> Result<()> {
+        self.planner.validate()?;
+        if !(self.min_improvement.is_finite() && self.min_improvement >= 0.0) {
+            return Err(PlanError::Config(format!(
+                "min_improvement must be a non-negative CD + EMD (m), got {}",
+                self.min_improvement
+            )));
+        }
+        Ok(())
+    }
+
     /// A preset by name for `task` (see [`PlannerConfig::preset_for`]) with its
     /// budget: quick, 4 reshaping skills or 6 pushes; paper, 8.
     pub fn preset(name: &str, task: Task) -> Option<Self> {
@@ -345,7 +357,7 @@ pub fn closed_loop<P: Plant>(
     stop: &AtomicBool,
     on_update: &mut dyn FnMut(&UpdateOf<P>),
 ) -> Result<ReportOf<P>> {
-    config.planner.validate()?;
+    config.validate()?;
     let space = P::space(&config.planner);
     let observed = plant.observe();
     let start = Distances::between(&observed, target)?;
@@ -430,5 +442,11 @@ mod tests {
         fixed.observe(0.0, 0.01);
         assert_eq!(fixed.margin(), 0.001);
         assert!(!fixed.accepts(0.0215, 0.0223) && fixed.accepts(0.0212, 0.0223));
+        // A margin that is not a length is refused.
+        for bad in [-0.001, f64::NAN] {
+            let config = ClosedLoopConfig { min_improvement: bad, ..Default::default() };
+            assert!(config.validate().unwrap_err().to_string().contains("min_improvement"));
+        }
+        ClosedLoopConfig::default().validate().unwrap();
     }
 }

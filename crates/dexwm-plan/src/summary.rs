@@ -136,7 +136,7 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
                 let margin = self.updates.last().map_or(0.0, |u| u.margin);
                 format!(
                     "not reached: none of the {what} was predicted to improve on doing nothing by more than {margin:.4} \
-                     (the model's largest error so far, at least min_improvement)"
+                     (the acceptance margin: min_improvement or the model's largest error so far)"
                 )
             }
             Ending::Stopped => "stopped".to_string(),

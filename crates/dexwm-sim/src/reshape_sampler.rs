@@ -36,9 +36,10 @@ pub struct ReshapeSampler {
     pub settle_steps: usize,
 }
 
-/// The default `footprint_margin` of the sampler and the planner's skill
-/// space (m): contact points over the whole clay and 1 cm beyond its edges, so
-/// that pinches work across edges and corners and presses one part only.
+/// The sampler's default `footprint_margin` (m), for the planner's skill space
+/// too with a model trained on such data: contact points over the whole clay
+/// and 1 cm beyond its edges, so that pinches work across edges and corners
+/// and presses one part only.
 pub const FOOTPRINT_MARGIN: f64 = 0.01;
 
 impl Default for ReshapeSampler {

@@ -248,6 +248,13 @@ impl ReshapingSetup {
         MAX_CELLS_PER_SUBSTEP * self.cube.size / self.config.solver.grid as f64 * self.config.substeps_per_step as f64
     }
 
+    /// The largest displacement of a recorded hand particle in a step from `from` to `to` (m).
+    pub fn step_travel(&self, from: &[f64], to: &[f64]) -> Result<f64> {
+        let u: Vec<f64> = to.iter().zip(from).map(|(b, a)| b - a).collect();
+        let action = self.hand.particle_action(&self.hand_particles, from, &u)?;
+        Ok(action.iter().map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() as f64).fold(0.0, f64::max))
+    }
+
     /// Substeps of a model step whose fastest hand point travels `travel` (m):
     /// `substeps_per_step`, or more where the hand would be faster than `max_hand_speed`.
     pub fn substeps_for(&self, travel: f64) -> usize {
@@ -362,11 +369,7 @@ impl<'a> ReshapingScene<'a> {
     pub fn step_to(&mut self, target: &[f64]) -> Result<()> {
         let hand = &self.setup.hand;
         hand.check_q(target, "target")?;
-        let u: Vec<f64> = target.iter().zip(&self.q).map(|(b, a)| b - a).collect();
-        let travel = hand
-            .particle_action(&self.setup.hand_particles, &self.q, &u)
-            .map(|a| a.iter().map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()).fold(0.0f32, f32::max))?
-            as f64;
+        let travel = self.setup.step_travel(&self.q, target)?;
         let limit = self.setup.max_travel_per_step();
         if travel > limit {
             return Err(config_err(

@@ -217,16 +217,8 @@ pub fn place_skill(
 
 /// The largest displacement of any hand particle in each step of `targets` from `q0` (m).
 fn step_travels(setup: &ReshapingSetup, q0: &[f64], targets: &[Vec<f64>]) -> Result<Vec<f64>> {
-    let hand = setup.hand();
-    let mut prev = q0.to_vec();
-    let mut travels = Vec::with_capacity(targets.len());
-    for t in targets {
-        let u: Vec<f64> = t.iter().zip(&prev).map(|(a, b)| a - b).collect();
-        let a = hand.particle_action(&setup.hand_particles, &prev, &u)?;
-        travels.push(a.iter().map(|d| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() as f64).fold(0.0, f64::max));
-        prev = t.clone();
-    }
-    Ok(travels)
+    let starts = std::iter::once(q0).chain(targets.iter().map(Vec::as_slice));
+    starts.zip(targets).map(|(from, to)| setup.step_travel(from, to)).collect()
 }
 
 /// The largest displacement of any hand particle in one step of `targets` from `q0` (m).
