@@ -28,5 +28,34 @@ fn mpm(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, mpm);
+/// The plasticity's 3 × 3 SVD against nalgebra's general one (what the MPM used before), on
+/// deformation gradients like the clay's: rotations times stretches within ±30 %.
+fn svd(c: &mut Criterion) {
+    use nalgebra::{Matrix3, Rotation3, Vector3};
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let matrices: Vec<Matrix3<f32>> = (0..1024)
+        .map(|_| {
+            let axis = |rng: &mut rand_chacha::ChaCha8Rng| Vector3::from_fn(|_, _| rng.random_range(-2.0..2.0f32));
+            let stretch = Matrix3::from_diagonal(&Vector3::from_fn(|_, _| rng.random_range(0.7..1.3f32)));
+            Rotation3::new(axis(&mut rng)).matrix() * stretch * Rotation3::new(axis(&mut rng)).matrix()
+        })
+        .collect();
+    let mut group = c.benchmark_group("svd3");
+    group.throughput(Throughput::Elements(matrices.len() as u64));
+    group.bench_function("dexwm", |b| {
+        b.iter(|| {
+            matrices
+                .chunks_exact(dexwm_sim::svd3::LANES)
+                .map(|m| dexwm_sim::svd3::svd3_lanes(std::hint::black_box(m.try_into().expect("lanes"))).sigma[0].x)
+                .sum::<f32>()
+        })
+    });
+    group.bench_function("nalgebra", |b| {
+        b.iter(|| matrices.iter().map(|m| std::hint::black_box(m).svd(true, true).singular_values.x).sum::<f32>())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, mpm, svd);
 criterion_main!(benches);

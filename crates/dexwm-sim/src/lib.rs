@@ -14,6 +14,7 @@ mod reshape_sampler;
 mod reshaping;
 mod skill_placement;
 mod start;
+pub mod svd3;
 
 pub use collect::{
     CollectReport, EpisodeData, collect_episodes, collect_pushing, collect_reshaping, pushing_episode,

@@ -10,6 +10,7 @@
 //! result does not depend on the thread count.
 
 use crate::error::{Result, check_positive, config_err};
+use crate::svd3::{LANES, svd3_lanes};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -220,11 +221,19 @@ impl Clay {
     }
 }
 
+/// `x.floor() as i32` without a call to libm's `floorf` (x86-64 has no rounding
+/// instruction before SSE4.1, and the stencil takes three per particle per transfer).
+#[inline(always)]
+fn floor_i32(x: f32) -> i32 {
+    let t = x as i32;
+    t - i32::from((t as f32) > x)
+}
+
 /// Quadratic B-spline weights and the base node of a particle.
 #[inline]
 fn stencil(x: &Vector3<f32>, inv_dx: f32) -> ([i32; 3], [[f32; 3]; 3], Vector3<f32>) {
     let g = x * inv_dx;
-    let base = [(g.x - 0.5).floor() as i32, (g.y - 0.5).floor() as i32, (g.z - 0.5).floor() as i32];
+    let base = [floor_i32(g.x - 0.5), floor_i32(g.y - 0.5), floor_i32(g.z - 0.5)];
     let fx = Vector3::new(g.x - base[0] as f32, g.y - base[1] as f32, g.z - base[2] as f32);
     let mut w = [[0.0f32; 3]; 3];
     for k in 0..3 {
@@ -286,50 +295,46 @@ impl Mpm {
         let p_vol = clay.volume;
         let p_mass = clay.mass;
 
-        // 1. Deformation update, plasticity and stress, per particle.
+        // 1. Deformation update, plasticity and stress, per particle, in groups of
+        //    `LANES` whose SVDs are taken together (the tail is padded with identities).
         self.affine.resize(clay.len(), Matrix3::zeros());
-        clay.f.par_iter_mut().zip(clay.c.par_iter()).zip(self.affine.par_iter_mut()).for_each(|((f, c), a)| {
-            let trial = (Matrix3::identity() + *c * dt) * *f;
-            let svd = trial.svd(true, true);
-            let (mut u, mut v_t) = (svd.u.unwrap_or_else(Matrix3::identity), svd.v_t.unwrap_or_else(Matrix3::identity));
-            let mut sig = svd.singular_values;
-            // nalgebra returns non-negative singular values; fold reflections into U so det(U) = det(V) = 1.
-            if u.determinant() < 0.0 {
-                u.column_mut(2).neg_mut();
-                sig[2] = -sig[2];
-            }
-            if v_t.determinant() < 0.0 {
-                v_t.row_mut(2).neg_mut();
-                sig[2] = -sig[2];
-            }
-            for s in sig.iter_mut() {
-                *s = s.max(0.05);
-            }
-            if yield_stress.is_finite() {
-                let eps = sig.map(f32::ln);
-                let hat = eps - Vector3::repeat(eps.sum() / 3.0);
-                let norm = hat.norm() + 1e-8;
-                let gamma = norm - yield_stress / (2.0 * mu);
-                if gamma > 0.0 {
-                    sig = (eps - hat * (gamma / norm)).map(f32::exp);
+        let scale = -dt * p_vol * 4.0 * inv_dx * inv_dx;
+        clay.f.par_chunks_mut(LANES).zip(clay.c.par_chunks(LANES)).zip(self.affine.par_chunks_mut(LANES)).for_each(
+            |((f, c), a)| {
+                let mut trial = [Matrix3::identity(); LANES];
+                for ((t, f), c) in trial.iter_mut().zip(f.iter()).zip(c) {
+                    *t = (Matrix3::identity() + *c * dt) * *f;
                 }
-            }
-            let new_f = u * Matrix3::from_diagonal(&sig) * v_t;
-            let r = u * v_t;
-            let j = sig.x * sig.y * sig.z;
-            let stress = (new_f - r) * new_f.transpose() * (2.0 * mu) + Matrix3::identity() * (lambda * j * (j - 1.0));
-            *f = new_f;
-            *a = stress * (-dt * p_vol * 4.0 * inv_dx * inv_dx);
-        });
-        for (a, c) in self.affine.iter_mut().zip(&clay.c) {
-            *a += c * p_mass;
-        }
+                // U and V are rotations; an inverted element carries a negative last singular value.
+                let svd = svd3_lanes(&trial);
+                for (l, ((f, c), a)) in f.iter_mut().zip(c).zip(a.iter_mut()).enumerate() {
+                    let (u, v_t) = (svd.u[l], svd.v[l].transpose());
+                    let mut sig = svd.sigma[l].map(|s| s.max(0.05));
+                    if yield_stress.is_finite() {
+                        let eps = sig.map(f32::ln);
+                        let hat = eps - Vector3::repeat(eps.sum() / 3.0);
+                        let norm = hat.norm() + 1e-8;
+                        let gamma = norm - yield_stress / (2.0 * mu);
+                        if gamma > 0.0 {
+                            sig = (eps - hat * (gamma / norm)).map(f32::exp);
+                        }
+                    }
+                    let new_f = u * Matrix3::from_diagonal(&sig) * v_t;
+                    let r = u * v_t;
+                    let j = sig.x * sig.y * sig.z;
+                    let stress =
+                        (new_f - r) * new_f.transpose() * (2.0 * mu) + Matrix3::identity() * (lambda * j * (j - 1.0));
+                    *f = new_f;
+                    *a = stress * scale + c * p_mass;
+                }
+            },
+        );
 
         // 2. Scatter to the grid over the particles' bounding box, in fixed blocks.
         let (mut lo, mut hi) = ([i32::MAX; 3], [i32::MIN; 3]);
         for x in &clay.x {
             for k in 0..3 {
-                let b = (x[k] * inv_dx - 0.5).floor() as i32;
+                let b = floor_i32(x[k] * inv_dx - 0.5);
                 lo[k] = lo[k].min(b);
                 hi[k] = hi[k].max(b + 2);
             }
@@ -351,16 +356,23 @@ impl Mpm {
             bp.resize(local, Vector3::zeros());
             for p in b * per..((b + 1) * per).min(x.len()) {
                 let (base, w, fx) = stencil(&x[p], inv_dx);
+                // APIC momentum at node (i, j, k): m v + A (x_node − x_p), with x_node − x_p =
+                // ((i, j, k) − fx) dx; it is affine in (i, j, k), so it is built by adding A's columns.
+                let col = |a: usize| affine[p].column(a) * dx;
+                let (a0, a1, a2) = (col(0), col(1), col(2));
+                let q0 = v[p] * p_mass - (a0 * fx.x + a1 * fx.y + a2 * fx.z);
                 for i in 0..3 {
+                    let qi = q0 + a0 * i as f32;
                     for j in 0..3 {
+                        let qij = qi + a1 * j as f32;
+                        let wij = w[i][0] * w[j][1];
+                        let row = (((base[0] + i as i32 - lo[0]) * ext[1] + base[1] + j as i32 - lo[1]) * ext[2]
+                            + base[2]
+                            - lo[2]) as usize;
                         for k in 0..3 {
-                            let weight = w[i][0] * w[j][1] * w[k][2];
-                            let dpos = (Vector3::new(i as f32, j as f32, k as f32) - fx) * dx;
-                            let (gi, gj, gk) =
-                                (base[0] + i as i32 - lo[0], base[1] + j as i32 - lo[1], base[2] + k as i32 - lo[2]);
-                            let idx = ((gi * ext[1] + gj) * ext[2] + gk) as usize;
-                            bm[idx] += weight * p_mass;
-                            bp[idx] += (v[p] * p_mass + affine[p] * dpos) * weight;
+                            let weight = wij * w[k][2];
+                            bm[row + k] += weight * p_mass;
+                            bp[row + k] += (qij + a2 * k as f32) * weight;
                         }
                     }
                 }
@@ -431,24 +443,31 @@ impl Mpm {
 
         // 3. Gather back to the particles (velocity, affine matrix, position).
         let grid = &self.grid;
-        let at = |gi: i32, gj: i32, gk: i32| grid[((gi * ext[1] + gj) * ext[2] + gk) as usize].1;
         let hi_clamp = 1.0 - bound as f32 * dx;
         let lo_clamp = bound as f32 * dx;
         clay.x.par_iter_mut().zip(clay.v.par_iter_mut()).zip(clay.c.par_iter_mut()).for_each(|((x, v), c)| {
             let (base, w, fx) = stencil(x, inv_dx);
+            // v = Σ w g and C = 4/dx Σ w g ((i, j, k) − fx)ᵀ = 4/dx (Σ w g (i, j, k)ᵀ − v fxᵀ): the
+            // sums over k, then j, then i, each weighted by its own index.
             let mut nv = Vector3::zeros();
-            let mut nc = Matrix3::zeros();
+            let mut moment = [Vector3::zeros(); 3];
             for i in 0..3 {
+                let (mut si, mut sj, mut sk) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
                 for j in 0..3 {
-                    for k in 0..3 {
-                        let weight = w[i][0] * w[j][1] * w[k][2];
-                        let g = at(base[0] + i as i32 - lo[0], base[1] + j as i32 - lo[1], base[2] + k as i32 - lo[2]);
-                        let dpos = Vector3::new(i as f32, j as f32, k as f32) - fx;
-                        nv += g * weight;
-                        nc += g * dpos.transpose() * (4.0 * inv_dx * weight);
-                    }
+                    let row = (((base[0] + i as i32 - lo[0]) * ext[1] + base[1] + j as i32 - lo[1]) * ext[2] + base[2]
+                        - lo[2]) as usize;
+                    let (g0, g1, g2) = (grid[row].1 * w[0][2], grid[row + 1].1 * w[1][2], grid[row + 2].1 * w[2][2]);
+                    let sum = g0 + g1 + g2;
+                    si += sum * w[j][1];
+                    sj += sum * (w[j][1] * j as f32);
+                    sk += (g1 + g2 * 2.0) * w[j][1];
                 }
+                nv += si * w[i][0];
+                moment[0] += si * (w[i][0] * i as f32);
+                moment[1] += sj * w[i][0];
+                moment[2] += sk * w[i][0];
             }
+            let nc = (Matrix3::from_columns(&moment) - nv * fx.transpose()) * (4.0 * inv_dx);
             *v = nv;
             *c = nc;
             *x += nv * dt;
