@@ -6,6 +6,7 @@ pub mod format;
 pub mod perception;
 mod ply;
 mod reader;
+mod records;
 mod scene;
 mod writer;
 

@@ -4,7 +4,8 @@
 use crate::episode::{Episode, EpisodeInfo, StepArray};
 use crate::error::{DataError, Result};
 use crate::format::{self, EpisodeSpan, proto};
-use mcap::records::{self, Record, op};
+use crate::records;
+use mcap::records::{Record, op};
 use memmap2::Mmap;
 use std::collections::HashMap;
 use std::fs::File;
@@ -118,6 +119,21 @@ impl DatasetReader {
             attachments: Vec::new(),
             recovery: None,
         };
+        // The summary is read by the `mcap` crate, which trusts the lengths inside records:
+        // only a file whose every record is sound goes to it; any other is scanned record
+        // by record, each checked first, up to the first that is not.
+        let why = match records::check_file(&reader.mmap) {
+            Ok(()) => None,
+            Err(records::FileProblem::Unfinished(_)) => {
+                Some("the file has no summary (its writer did not finish)".into())
+            }
+            Err(records::FileProblem::Unsound(e)) => Some(format!("the file's records are not all readable ({e})")),
+        };
+        if let Some(why) = why {
+            reader.scan(why)?;
+            reader.check_episodes()?;
+            return Ok(reader);
+        }
         match mcap::Summary::read(&reader.mmap) {
             Ok(Some(summary)) => reader.load_summary(&summary)?,
             Ok(None) => reader.scan("the file has no summary (its writer did not finish)".into())?,
@@ -198,8 +214,9 @@ impl DatasetReader {
                 Record::Chunk { header, data } => (header, data),
                 _ => return Err(DataError::format(&self.path, "chunk index points at a non-chunk record")),
             };
-            for record in mcap::read::ChunkReader::new(header, &data).map_err(|e| self.mcap_err(e))? {
-                let Record::Message { header, data } = record.map_err(|e| self.mcap_err(e))? else {
+            let payload = records::chunk_payload(&header, &data).map_err(|e| self.chunk_err(chunk.offset, e))?;
+            for record in records::chunk_records(&payload) {
+                let Record::Message { header, data } = record.map_err(|e| self.chunk_err(chunk.offset, e))? else {
                     continue;
                 };
                 if header.log_time < t0 || header.log_time > t1 {
@@ -317,6 +334,26 @@ impl DatasetReader {
         })
     }
 
+    /// The body of the record an index of the summary points at, once its place, opcode,
+    /// length and fields are checked (an index may point anywhere in a corrupt file).
+    fn indexed_record(&self, offset: u64, length: u64, opcode: u8, what: &str) -> Result<&[u8]> {
+        let bad = |reason: String| DataError::format(&self.path, format!("{what} index at byte {offset}: {reason}"));
+        let end = offset.checked_add(length).filter(|&e| e <= self.mmap.len() as u64 && length >= 9);
+        if end.is_none() {
+            return Err(bad(format!("{length} bytes there do not fit the file's {} bytes", self.mmap.len())));
+        }
+        let (found, body, record_end) = records::record_at(&self.mmap, offset as usize).map_err(bad)?;
+        if found != opcode || record_end as u64 != offset + length {
+            return Err(bad(format!("not a {what} record of {length} bytes (opcode {found:#04x})")));
+        }
+        records::check_record(opcode, body).map_err(bad)?;
+        Ok(body)
+    }
+
+    fn chunk_err(&self, offset: usize, reason: String) -> DataError {
+        DataError::format(&self.path, format!("the chunk at byte {offset}: {reason}"))
+    }
+
     fn mcap_err(&self, e: mcap::McapError) -> DataError {
         DataError::mcap(&self.path, e)
     }
@@ -327,7 +364,7 @@ impl DatasetReader {
         }
     }
 
-    fn add_metadata(&mut self, m: &records::Metadata) -> Result<()> {
+    fn add_metadata(&mut self, m: &mcap::records::Metadata) -> Result<()> {
         if m.name != format::META_EPISODE {
             return Ok(());
         }
@@ -351,16 +388,26 @@ impl DatasetReader {
                 end_ns: c.message_end_time,
             })
             .collect();
-        if let Some(c) = self.chunks.iter().find(|c| c.length < 9 || c.offset + c.length > self.mmap.len()) {
-            return Err(DataError::format(&self.path, format!("chunk index points past the end of the file ({c:?})")));
+        for c in &self.chunks {
+            self.indexed_record(c.offset as u64, c.length as u64, op::CHUNK, "chunk")?;
         }
         for index in &summary.metadata_indexes {
-            let m = mcap::read::metadata(&self.mmap, index).map_err(|e| self.mcap_err(e))?;
-            self.add_metadata(&m)?;
+            let body = self.indexed_record(index.offset, index.length, op::METADATA, "metadata")?;
+            match mcap::parse_record(op::METADATA, body).map_err(|e| self.mcap_err(e))? {
+                Record::Metadata(m) => self.add_metadata(&m)?,
+                _ => return Err(DataError::format(&self.path, "metadata index points at a non-metadata record")),
+            }
         }
         for index in &summary.attachment_indexes {
-            let a = mcap::read::attachment(&self.mmap, index).map_err(|e| self.mcap_err(e))?;
-            self.attachments.push(AttachmentData { name: a.name, media_type: a.media_type, data: a.data.into_owned() });
+            let body = self.indexed_record(index.offset, index.length, op::ATTACHMENT, "attachment")?;
+            match mcap::parse_record(op::ATTACHMENT, body).map_err(|e| self.mcap_err(e))? {
+                Record::Attachment { header, data, .. } => self.attachments.push(AttachmentData {
+                    name: header.name,
+                    media_type: header.media_type,
+                    data: data.into_owned(),
+                }),
+                _ => return Err(DataError::format(&self.path, "attachment index points at a non-attachment record")),
+            }
         }
         Ok(())
     }
@@ -371,22 +418,16 @@ impl DatasetReader {
         let mut pos = mcap::MAGIC.len();
         let mut stop = None;
         while pos < self.mmap.len() {
-            if self.mmap.len() - pos < 9 {
-                stop = Some(format!("a record header is cut off at byte {pos}"));
-                break;
-            }
-            let opcode = self.mmap[pos];
-            let mut len_bytes = [0u8; 8];
-            len_bytes.copy_from_slice(&self.mmap[pos + 1..pos + 9]);
-            let len = u64::from_le_bytes(len_bytes) as usize;
-            let Some(end) = (pos + 9).checked_add(len).filter(|&e| e <= self.mmap.len()) else {
-                let remain = self.mmap.len() - pos - 9;
-                stop =
-                    Some(format!("the record at byte {pos} is incomplete (it declares {len} bytes, {remain} remain)"));
-                break;
+            let (opcode, body, end) = match records::record_at(&self.mmap, pos) {
+                Ok(r) => r,
+                Err(e) => {
+                    stop = Some(e);
+                    break;
+                }
             };
-            let mmap = &self.mmap;
-            let record = match mcap::parse_record(opcode, &mmap[pos + 9..end]) {
+            let record = match records::check_record(opcode, body)
+                .and_then(|()| mcap::parse_record(opcode, body).map_err(|e| e.to_string()))
+            {
                 Ok(r) => r,
                 Err(e) => {
                     stop = Some(format!("the record at byte {pos} is corrupt ({e})"));
@@ -402,14 +443,18 @@ impl DatasetReader {
                         end_ns: header.message_end_time,
                     };
                     let mut channels = Vec::new();
-                    let inner = mcap::read::ChunkReader::new(header, &data).map_err(|e| DataError::mcap(&self.path, e));
-                    let mut corrupt = inner.is_err();
-                    for record in inner.into_iter().flatten() {
-                        match record {
-                            Ok(Record::Channel(c)) => channels.push((c.id, c.topic)),
-                            Ok(_) => {}
-                            Err(_) => corrupt = true,
+                    let mut corrupt = false;
+                    match records::chunk_payload(&header, &data) {
+                        Ok(payload) => {
+                            for record in records::chunk_records(&payload) {
+                                match record {
+                                    Ok(Record::Channel(c)) => channels.push((c.id, c.topic.clone())),
+                                    Ok(_) => {}
+                                    Err(_) => corrupt = true,
+                                }
+                            }
                         }
+                        Err(_) => corrupt = true,
                     }
                     if corrupt {
                         stop = Some(format!("the chunk at byte {pos} is corrupt"));
