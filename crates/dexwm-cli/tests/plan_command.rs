@@ -40,6 +40,44 @@ fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
     assert!(std::fs::metadata(out.join("final.png")).unwrap().len() > 1000);
 }
 
+/// A hand that is not built in, written from docs/hands.md (examples/hands/trident): the skills
+/// are placed from its finger groups, carried out, and touch the clay.
+#[test]
+fn plan_runs_end_to_end_with_a_hand_given_as_urdf_and_spec() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("trident");
+    let hand = repo().join("examples/hands/trident");
+    let o = dexwm(&[
+        "plan",
+        "--urdf",
+        hand.join("trident.urdf").to_str().unwrap(),
+        "--hand-spec",
+        hand.join("trident.toml").to_str().unwrap(),
+        "--target",
+        repo().join("examples/targets/press.ply").to_str().unwrap(),
+        "--max-skills",
+        "1",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["hand"], "trident");
+    let executed: Vec<&serde_json::Value> =
+        summary["updates"].as_array().unwrap().iter().flat_map(|u| u["executed"].as_array().unwrap()).collect();
+    assert_eq!(executed.len(), 1, "{}", text(&o));
+    // The skill was carried out and moved the clay by more than a millimetre, at a hand speed
+    // within the simulator's cap.
+    let skill = executed[0];
+    assert_eq!(skill["done"], true);
+    assert!(skill["clay_moved"].as_f64().unwrap() > 1e-3, "{skill}");
+    assert!(skill["peak_speed"].as_f64().unwrap() <= 1.0 + 1e-6, "{skill}");
+    let r = DatasetReader::open(out.join("trajectory.mcap")).unwrap();
+    assert_eq!(r.episodes().len(), 1);
+}
+
 #[test]
 fn pushing_toward_a_target_pose_on_the_default_pushing_model_lowers_the_cost() {
     let dir = tempfile::tempdir().unwrap();
