@@ -1,24 +1,12 @@
 //! The table under the clay: Coulomb's law on a slip table, and a glued table that holds the clay.
 #![allow(clippy::unwrap_used)]
 
-use dexwm_sim::mpm::{Clay, Collider, Floor, Material, Mpm, Solver};
+use dexwm_sim::mpm::{Clay, Floor, Material, Mpm, Solver};
 use nalgebra::Vector3;
 use rand::SeedableRng;
 
-/// No hand: only the table acts on the clay.
-struct Nothing;
-
-impl Collider for Nothing {
-    fn bounds(&self) -> Option<([f32; 3], [f32; 3])> {
-        None
-    }
-    fn query(&self, _: Vector3<f32>, _: f32) -> Option<(f32, Vector3<f32>, Vector3<f32>)> {
-        None
-    }
-    fn friction(&self) -> f32 {
-        0.0
-    }
-}
+mod common;
+use common::Nothing;
 
 fn mean_velocity(clay: &Clay) -> Vector3<f32> {
     clay.v.iter().fold(Vector3::zeros(), |a, v| a + v) / clay.len() as f32

@@ -4,23 +4,12 @@
 //! gradient as nalgebra's SVD does.
 #![allow(clippy::unwrap_used)]
 
-use dexwm_sim::mpm::{Clay, Collider, Material, Mpm, Solver};
+use dexwm_sim::mpm::{Clay, Material, Mpm, Solver};
 use nalgebra::{Matrix3, Vector3};
 use rand::{RngExt, SeedableRng};
 
-struct Nothing;
-
-impl Collider for Nothing {
-    fn bounds(&self) -> Option<([f32; 3], [f32; 3])> {
-        None
-    }
-    fn query(&self, _: Vector3<f32>, _: f32) -> Option<(f32, Vector3<f32>, Vector3<f32>)> {
-        None
-    }
-    fn friction(&self) -> f32 {
-        0.0
-    }
-}
+mod common;
+use common::Nothing;
 
 /// A block in mid-air, far from the walls, with no gravity.
 fn floating() -> (Mpm, Clay) {
