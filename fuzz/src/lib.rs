@@ -397,14 +397,32 @@ pub fn fuzz(
     Ok(report)
 }
 
-/// Silences the default panic message while `f` runs (a fuzzer expects
-/// panics and reports them itself), then restores the previous hook.
+thread_local! {
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Silences panic messages on this thread while `f` runs (a fuzzer expects
+/// panics and reports them itself). The hook is installed once and asks a
+/// per-thread flag, so threads fuzzing side by side (parallel tests) cannot
+/// leave each other's hook behind; other threads keep the usual message.
 pub fn quietly<R>(f: impl FnOnce() -> R) -> R {
-    let previous = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
-    let result = f();
-    std::panic::set_hook(previous);
-    result
+    static INSTALL: std::sync::Once = std::sync::Once::new();
+    INSTALL.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.get() {
+                default(info)
+            }
+        }));
+    });
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            QUIET.set(self.0);
+        }
+    }
+    let _restore = Restore(QUIET.replace(true));
+    f()
 }
 
 /// A short name for an input (FNV-1a of its bytes), for files of failures.

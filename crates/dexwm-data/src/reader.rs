@@ -338,8 +338,8 @@ impl DatasetReader {
     /// length and fields are checked (an index may point anywhere in a corrupt file).
     fn indexed_record(&self, offset: u64, length: u64, opcode: u8, what: &str) -> Result<&[u8]> {
         let bad = |reason: String| DataError::format(&self.path, format!("{what} index at byte {offset}: {reason}"));
-        let end = offset.checked_add(length).filter(|&e| e <= self.mmap.len() as u64 && length >= 9);
-        if end.is_none() {
+        let fits = length >= 9 && offset.checked_add(length).is_some_and(|end| end <= self.mmap.len() as u64);
+        if !fits {
             return Err(bad(format!("{length} bytes there do not fit the file's {} bytes", self.mmap.len())));
         }
         let (found, body, record_end) = records::record_at(&self.mmap, offset as usize).map_err(bad)?;
@@ -442,24 +442,19 @@ impl DatasetReader {
                         start_ns: header.message_start_time,
                         end_ns: header.message_end_time,
                     };
-                    let mut channels = Vec::new();
-                    let mut corrupt = false;
-                    match records::chunk_payload(&header, &data) {
-                        Ok(payload) => {
-                            for record in records::chunk_records(&payload) {
-                                match record {
-                                    Ok(Record::Channel(c)) => channels.push((c.id, c.topic.clone())),
-                                    Ok(_) => {}
-                                    Err(_) => corrupt = true,
-                                }
-                            }
-                        }
-                        Err(_) => corrupt = true,
-                    }
-                    if corrupt {
+                    let channels = records::chunk_payload(&header, &data).and_then(|payload| {
+                        records::chunk_records(&payload)
+                            .filter_map(|record| match record {
+                                Ok(Record::Channel(c)) => Some(Ok((c.id, c.topic))),
+                                Ok(_) => None,
+                                Err(e) => Some(Err(e)),
+                            })
+                            .collect::<std::result::Result<Vec<_>, String>>()
+                    });
+                    let Ok(channels) = channels else {
                         stop = Some(format!("the chunk at byte {pos} is corrupt"));
                         break;
-                    }
+                    };
                     for (id, topic) in channels {
                         self.add_channel(id, &topic);
                     }

@@ -18,7 +18,9 @@ const MAX_SWEEPS: usize = 8;
 pub const LANES: usize = 8;
 
 /// `(U, σ, V)` with `A = U diag(σ) Vᵀ`, `U` and `V` proper rotations,
-/// `σ₀ ≥ σ₁ ≥ |σ₂|` and `sign(σ₂) = sign(det A)`.
+/// `σ₀ ≥ σ₁ ≥ |σ₂|` and `sign(σ₂) = sign(det A)`. One matrix costs as much as
+/// [`LANES`] (it runs [`svd3_lanes`] with identities beside it): batch where
+/// there are many.
 pub fn svd3(a: &Matrix3<f32>) -> (Matrix3<f32>, Vector3<f32>, Matrix3<f32>) {
     let mut batch = [Matrix3::identity(); LANES];
     batch[0] = *a;

@@ -59,15 +59,18 @@ fn transfers_and_stress_conserve_linear_momentum() {
     let momentum =
         |clay: &Clay| clay.v.iter().fold(Vector3::<f64>::zeros(), |a, v| a + v.cast::<f64>()) * clay.mass as f64;
     let (start, scale) = (momentum(&clay), clay.len() as f64 * clay.mass as f64 * 0.5);
+    let v0 = clay.v.clone();
     for _ in 0..5 {
         mpm.substep(&mut clay, &[Nothing; 0]);
     }
     let end = momentum(&clay);
     // Internal forces sum to zero and the transfers conserve Σ m v: only rounding is left.
     assert!((end - start).norm() < 1e-5 * scale, "momentum {start} became {end}");
-    // The random velocities were not simply kept: the stress and the transfers did act.
-    let changed = clay.v.iter().map(|v| v.norm()).sum::<f32>() / clay.len() as f32;
-    assert!(changed.is_finite() && changed > 0.0);
+    // The random velocities were not simply kept: the transfers smooth a field that is not
+    // affine, so the conservation above is not that of an untouched clay.
+    let changed = clay.v.iter().zip(&v0).map(|(v, w)| (v - w).norm()).sum::<f32>() / clay.len() as f32;
+    eprintln!("mean velocity change {changed}");
+    assert!(changed > 0.05, "mean velocity change {changed} (random speeds up to 0.87)");
 }
 
 #[test]
