@@ -1,11 +1,8 @@
 #![no_main]
-//! PPP unstuffing and Ability reply decoding of arbitrary bytes.
-use dexwm_hw::codec::{ppp, psyonic};
+//! PPP unstuffing and Ability Hand reply decoding of arbitrary bytes, under libFuzzer: dexwm-fuzz's target of the same name.
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let mut u = ppp::Unstuffer::default();
-    for frame in u.push_all(data) {
-        let _ = psyonic::decode_reply(&frame);
-    }
+    let target = dexwm_fuzz::target("psyonic").expect("a target of dexwm-fuzz");
+    target.run(data, &std::env::temp_dir());
 });

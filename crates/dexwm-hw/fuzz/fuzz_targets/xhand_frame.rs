@@ -1,11 +1,8 @@
 #![no_main]
-//! XHand frame parsing and state decoding of arbitrary bytes.
-use dexwm_hw::codec::xhand as xh;
+//! XHand frame parsing and state decoding of arbitrary bytes, under libFuzzer: dexwm-fuzz's target of the same name.
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let mut parser = xh::Parser::default();
-    for f in parser.push(data) {
-        let _ = xh::decode_state(&f.data);
-    }
+    let target = dexwm_fuzz::target("xhand").expect("a target of dexwm-fuzz");
+    target.run(data, &std::env::temp_dir());
 });
