@@ -1,5 +1,5 @@
 #![no_main]
-//! PPP unstuffing and Ability Hand reply decoding of arbitrary bytes, under libFuzzer: dexwm-fuzz's target of the same name.
+//! PPP unstuffing and Ability Hand reply decoding of arbitrary bytes, under libFuzzer: dexwm-fuzz's target of the same decoder.
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

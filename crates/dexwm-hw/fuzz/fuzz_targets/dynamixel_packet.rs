@@ -1,5 +1,5 @@
 #![no_main]
-//! Dynamixel 2.0 packets in the chunks a serial port delivers of arbitrary bytes, under libFuzzer: dexwm-fuzz's target of the same name.
+//! Dynamixel 2.0 packets in the chunks a serial port delivers of arbitrary bytes, under libFuzzer: dexwm-fuzz's target of the same decoder.
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
