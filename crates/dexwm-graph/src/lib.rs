@@ -6,6 +6,7 @@ mod graph;
 mod model;
 pub mod nn;
 pub mod simd;
+pub mod train;
 
 pub use config::DpiConfig;
 pub use error::{GraphError, Result};

@@ -221,7 +221,7 @@ impl DpiNet {
     }
 
     /// The tensors by state_dict name, in [`Self::expected_tensors`] order.
-    fn named(&self) -> Vec<(String, &[f32])> {
+    pub fn named(&self) -> Vec<(String, &[f32])> {
         let mut out: Vec<(String, &[f32])> = Vec::new();
         for (prefix, mlp) in
             [("node_encoder", &self.node_encoder), ("edge_encoder", &self.edge_encoder), ("predictor", &self.predictor)]

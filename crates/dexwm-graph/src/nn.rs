@@ -144,7 +144,7 @@ impl Mlp {
 /// the widest the CPU has, detected at run time), so that its plain loops are
 /// vectorised that wide; `op` and what it calls must be `#[inline(always)]` to be compiled so.
 #[inline(always)]
-fn vectorised<R>(op: impl FnOnce() -> R) -> R {
+pub(crate) fn vectorised<R>(op: impl FnOnce() -> R) -> R {
     struct Op<F>(F);
     impl<R, F: FnOnce() -> R> pulp::WithSimd for Op<F> {
         type Output = R;

@@ -11,6 +11,7 @@ mod kin;
 mod plan;
 mod sim;
 mod threads;
+mod train;
 
 use pyo3::prelude::*;
 
@@ -26,5 +27,6 @@ fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     hw::register(m)?;
     plan::register(m)?;
     sim::register(m)?;
+    train::register(m)?;
     Ok(())
 }

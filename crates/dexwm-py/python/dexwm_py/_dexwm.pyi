@@ -366,3 +366,22 @@ class HandDriver:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None: ...
+
+# DPI-Net training passes (dexwm_py.model wraps them as a torch.autograd.Function).
+def dpi_tensor_names(config: str) -> list[tuple[str, list[int]]]: ...
+def dpi_forward(
+    config: str,
+    weights: Sequence[npt.NDArray[np.floating[Any]]],
+    node_in: npt.NDArray[np.floating[Any]],
+    positions: npt.NDArray[np.floating[Any]],
+    source: npt.NDArray[np.int64],
+    target: npt.NDArray[np.int64],
+    radius: npt.NDArray[np.floating[Any]],
+    object_rows: npt.NDArray[np.int64],
+) -> tuple[npt.NDArray[np.floating[Any]], DpiTape]: ...
+
+@final
+class DpiTape:
+    def backward(
+        self, grad_motion: npt.NDArray[np.floating[Any]]
+    ) -> tuple[npt.NDArray[np.floating[Any]], npt.NDArray[np.floating[Any]], list[npt.NDArray[np.floating[Any]]]]: ...

@@ -11,13 +11,13 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
 from torch import nn
 
-from dexwm_py._dexwm import radius_graph
+from dexwm_py._dexwm import DpiTape, dpi_forward, dpi_tensor_names, radius_graph
 
 
 @dataclass
@@ -76,12 +76,65 @@ def rollout(step: nn.Module, obj: torch.Tensor, hand: torch.Tensor, actions: tor
     return torch.stack(out)
 
 
-class DPINet(nn.Module):
-    """f(X_t, a_t) -> X_{t+1} for the object particles; hand particles move by the action."""
+class RustStep(torch.autograd.Function):
+    """One DPI-Net step in dexwm-graph's training kernels (forward with its
+    activations kept, and the backward pass), over a batch of graphs as one:
+    the motion of `object_rows` from node features and positions, with
+    gradients for both and for every weight. float32 or float64."""
 
-    def __init__(self, config: DpiConfig | None = None) -> None:
+    @staticmethod
+    def forward(
+        ctx: Any,
+        config_json: str,
+        node_in: torch.Tensor,
+        positions: torch.Tensor,
+        source: torch.Tensor,
+        target: torch.Tensor,
+        radius: torch.Tensor,
+        object_rows: torch.Tensor,
+        *weights: torch.Tensor,
+    ) -> torch.Tensor:
+        motion, tape = dpi_forward(
+            config_json,
+            [w.detach().contiguous().numpy() for w in weights],
+            node_in.detach().contiguous().numpy(),
+            positions.detach().contiguous().numpy(),
+            source.numpy(),
+            target.numpy(),
+            radius.to(node_in.dtype).numpy(),
+            object_rows.numpy(),
+        )
+        ctx.tape = tape
+        return torch.from_numpy(motion)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx: Any, *grads: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        tape: DpiTape = ctx.tape  # freed with the graph
+        g_node, g_pos, g_weights = tape.backward(grads[0].detach().contiguous().numpy())
+        return (
+            None,
+            torch.from_numpy(g_node),
+            torch.from_numpy(g_pos),
+            None,
+            None,
+            None,
+            None,
+            *(torch.from_numpy(g) for g in g_weights),
+        )
+
+
+class DPINet(nn.Module):
+    """f(X_t, a_t) -> X_{t+1} for the object particles; hand particles move by the action.
+
+    `forward` is the PyTorch twin of the Rust inference; `step_batch` steps many
+    scenes at once, with the Rust training kernels (`kernels = "rust"`, the
+    default) or with `forward` (`"torch"`)."""
+
+    def __init__(self, config: DpiConfig | None = None, kernels: Literal["rust", "torch"] = "rust") -> None:
         super().__init__()
         self.config = config or DpiConfig()
+        self.kernels: Literal["rust", "torch"] = kernels
         c = self.config
         h, mid = c.hidden, [c.hidden] * (c.mlp_layers - 1)
         self.node_encoder = Mlp([7, *mid, h], final_relu=True)
@@ -134,6 +187,40 @@ class DPINet(nn.Module):
     def rollout(self, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Object positions after each of `actions` `(H, Nh, 3)`: `(H, No, 3)`; edges rebuilt every step."""
         return rollout(self, obj, hand, actions)
+
+    def step_batch(
+        self, objs: list[torch.Tensor], hands: list[torch.Tensor], actions: list[torch.Tensor]
+    ) -> list[torch.Tensor]:
+        """Next object positions of each scene `(objs[i], hands[i], actions[i])`, as
+        `forward` gives them; with the Rust kernels all scenes run as one graph."""
+        if self.kernels == "torch":
+            return [self(o, h, a) for o, h, a in zip(objs, hands, actions, strict=True)]
+        s = self.config.length_scale
+        node_in, positions, source, target, radius, rows = [], [], [], [], [], []
+        first = 0
+        for o, h, a in zip(objs, hands, actions, strict=True):
+            node_in.append(node_inputs(o, h, a, s))
+            positions.append(torch.cat([o, h]))
+            src, tgt, r = self.edges(o, h)
+            source.append(src + first)
+            target.append(tgt + first)
+            radius.append(r)
+            rows.append(torch.arange(first, first + len(o)))
+            first += len(o) + len(h)
+        config = json.dumps(asdict(self.config))
+        weights = [self.get_parameter(name) for name, _ in dpi_tensor_names(config)]
+        motion = RustStep.apply(
+            config,
+            torch.cat(node_in),
+            torch.cat(positions),
+            torch.cat(source),
+            torch.cat(target),
+            torch.cat(radius),
+            torch.cat(rows),
+            *weights,
+        )
+        assert isinstance(motion, torch.Tensor)
+        return [o + m / s for o, m in zip(objs, torch.split(motion, [len(o) for o in objs]), strict=True)]
 
 
 def save(model: nn.Module, path: str | Path, extra: dict[str, Any] | None = None) -> None:

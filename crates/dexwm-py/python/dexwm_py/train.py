@@ -149,6 +149,29 @@ def window_loss(net: torch.nn.Module, w: Window) -> torch.Tensor:
     return total / seq
 
 
+def batch_loss(net: torch.nn.Module, windows: list[Window]) -> torch.Tensor:
+    """The mean of `window_loss` over `windows` (all of one length). A DPINet
+    steps every window at once (`DPINet.step_batch`: one graph for the batch,
+    in the Rust training kernels unless its `kernels` is "torch")."""
+    if not isinstance(net, dm.DPINet):
+        return torch.stack([window_loss(net, w) for w in windows]).mean()
+    objs = [torch.from_numpy(w.obj[0]) for w in windows]
+    hands = [torch.from_numpy(w.hand[0]) for w in windows]
+    totals = [objs[0].new_zeros(()) for _ in windows]
+    seq = len(windows[0].action)
+    for t in range(seq):
+        actions = [torch.from_numpy(w.action[t]) for w in windows]
+        objs = net.step_batch(objs, hands, actions)
+        hands = [h + a for h, a in zip(hands, actions, strict=True)]
+        for i, w in enumerate(windows):
+            target = torch.from_numpy(w.obj[t + 1])
+            if w.correspondence:
+                totals[i] = totals[i] + torch.mean((objs[i] - target) ** 2)
+            else:
+                totals[i] = totals[i] + 0.5 * chamfer(objs[i], target) + 0.5 * emd(objs[i], target)
+    return torch.stack(totals).mean() / seq
+
+
 def do_nothing_loss(w: Window) -> float:
     """The loss of predicting no object motion, with the window's own loss (MSE,
     or CD + EMD without correspondence): the baseline a model must beat."""
@@ -169,9 +192,16 @@ def do_nothing_loss(w: Window) -> float:
     )
 
 
-def evaluate(net: torch.nn.Module, windows: list[Window]) -> float:
+def evaluate(net: torch.nn.Module, windows: list[Window], batch: int = 16) -> float:
+    """The mean loss over `windows`, without gradients."""
+    if not windows:
+        return float("nan")
     with torch.no_grad():
-        return float(np.mean([window_loss(net, w).item() for w in windows])) if windows else float("nan")
+        losses = [
+            batch_loss(net, windows[i : i + batch]).item() * len(windows[i : i + batch])
+            for i in range(0, len(windows), batch)
+        ]
+    return float(sum(losses) / len(windows))
 
 
 @dataclass
@@ -197,6 +227,8 @@ class TrainConfig:
     init: Path | None = None
     seed: int = 0
     threads: int | None = None
+    kernels: Literal["rust", "torch"] = "rust"
+    """DPI-Net's forward and backward passes: dexwm's Rust training kernels, or PyTorch's."""
     log: Path | None = None
     quiet: bool = False
 
@@ -232,6 +264,7 @@ def train(config: TrainConfig) -> TrainResult:
     c = config
     if c.threads:
         torch.set_num_threads(c.threads)
+        dexwm_py.set_num_threads(c.threads)
     torch.manual_seed(c.seed)
     paths, weights = parse_data(c.data)
     train_w, val, hands = load_windows(paths, c.task, c.seq, c.val_fraction, c.seed)
@@ -244,6 +277,8 @@ def train(config: TrainConfig) -> TrainResult:
         base = dm.DpiConfig.pushing() if c.task == "pushing" else dm.DpiConfig()
         net = dm.DPINet(dm.DpiConfig(**{**asdict(base), "hidden": c.hidden, "length_scale": c.length_scale}))
     arch = "pt" if isinstance(net, PointTransformer) else "dpi"  # init keeps the file's
+    if isinstance(net, dm.DPINet):
+        net.kernels = c.kernels
     opt = torch.optim.Adam(net.parameters(), lr=c.lr)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.8, patience=3)
     baseline = float(np.nanmean([do_nothing_loss(w) for w in val])) if val else float("nan")
@@ -263,7 +298,7 @@ def train(config: TrainConfig) -> TrainResult:
             for start in range(0, len(order), c.batch):
                 opt.zero_grad()
                 batch = [train_w[i] for i in order[start : start + c.batch]]
-                loss = torch.stack([window_loss(net, w) for w in batch]).mean()
+                loss = batch_loss(net, batch)
                 loss.backward()  # type: ignore[no-untyped-call]
                 opt.step()
                 losses.append(loss.item())
@@ -340,7 +375,13 @@ def parser() -> argparse.ArgumentParser:
         help="start from these weights (a .safetensors of this trainer; its architecture is kept)",
     )
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--threads", type=int, default=d.threads, help="torch threads (default: all cores)")
+    p.add_argument("--threads", type=int, default=d.threads, help="torch and dexwm threads (default: all cores)")
+    p.add_argument(
+        "--kernels",
+        choices=["rust", "torch"],
+        default=d.kernels,
+        help="DPI-Net's forward and backward: dexwm's Rust training kernels (default) or PyTorch's",
+    )
     p.add_argument(
         "--log", type=Path, default=d.log, help="loss log, one JSON object per epoch (default: OUT.log.jsonl)"
     )
