@@ -66,8 +66,27 @@ class Run:
         self.seconds += time.perf_counter() - t
 
 
+def drift(a: np.ndarray, b: np.ndarray) -> str:
+    rel = np.abs(a - b) / np.abs(a)
+    return f"largest relative difference {rel.max():.2e} (step {int(rel.argmax())})"
+
+
+def floor(hidden: int, steps: int, windows: list[tr.Window], order: list[int], threads: int) -> None:
+    """How far PyTorch's own per-step losses drift between two thread counts (summation orders)."""
+    runs = []
+    for n in (threads, 1):
+        torch.set_num_threads(n)
+        run = Run("torch", hidden, windows, order, 8)
+        run.steps(steps)
+        runs.append(np.array(run.losses))
+    torch.set_num_threads(threads)
+    print(f"width {hidden:3}, float32: PyTorch on {threads} threads vs 1 thread, {steps} steps: {drift(*runs)}")
+
+
 def compare(hidden: int, steps: int, windows: list[tr.Window], order: list[int], block: int) -> None:
     """Times `steps` optimiser steps of both paths and compares their losses."""
+    if steps <= 0:
+        return
     torch_run = Run("torch", hidden, windows, order, 8)
     rust_run = Run("rust", hidden, windows, order, 8)
     rust_run.steps(1)  # warm the kernels' buffers
@@ -79,7 +98,6 @@ def compare(hidden: int, steps: int, windows: list[tr.Window], order: list[int],
         rust_run.steps(n)
         done += n
     a, b = np.array(torch_run.losses), np.array(rust_run.losses)
-    rel = np.abs(a - b) / np.abs(a)
     rate_t, rate_r = steps / torch_run.seconds, steps / rust_run.seconds
     precision = "float64" if windows[0].obj.dtype == np.float64 else "float32"
     print(
@@ -87,8 +105,7 @@ def compare(hidden: int, steps: int, windows: list[tr.Window], order: list[int],
         f"Rust kernels {rate_r:6.3f} steps/s ({1 / rate_r:6.3f} s/step): {rate_r / rate_t:4.2f}x"
     )
     print(
-        f"           per-step loss, Rust vs PyTorch: largest relative difference {rel.max():.2e} "
-        f"(step {int(rel.argmax())}); first loss {a[0]:.6e} vs {b[0]:.6e}, last {a[-1]:.6e} vs {b[-1]:.6e}"
+        f"           per-step loss, Rust vs PyTorch: {drift(a, b)}; first loss {a[0]:.6e} vs {b[0]:.6e}, last {a[-1]:.6e} vs {b[-1]:.6e}"
     )
 
 
@@ -99,6 +116,9 @@ def main() -> None:
     p.add_argument("--wide-steps", type=int, default=10, help="optimiser steps at width 150")
     p.add_argument("--f64-steps", type=int, default=10, help="optimiser steps at width 64 in float64")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument(
+        "--floor", action="store_true", help="also run PyTorch on one thread: its own drift between summation orders"
+    )
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     dexwm_py.set_num_threads(args.threads)
@@ -113,6 +133,8 @@ def main() -> None:
     order = [int(i) for i in rng.permutation(len(windows))]
     print(f"{cpu()}; {args.threads} threads; {len(windows)} windows of 3 steps, batch 8")
     compare(64, args.steps, windows, order, block=10)
+    if args.floor:
+        floor(64, args.steps, windows, order, args.threads)
     compare(150, args.wide_steps, windows, order, block=2)
     # In float64 the two paths compute the same function to rounding: their curves coincide.
     wide = [

@@ -11,4 +11,4 @@ pub mod train;
 pub use config::DpiConfig;
 pub use error::{GraphError, Result};
 pub use graph::{Edges, GraphScratch, radius_graph};
-pub use model::{DpiNet, EDGE_BLOCK, EDGE_INPUTS, NODE_INPUTS, ObjectCache, Workspace};
+pub use model::{DpiNet, EDGE_BLOCK, EDGE_INPUTS, NODE_INPUTS, ObjectCache, Workspace, node_inputs};

@@ -20,6 +20,45 @@ pub const EDGE_INPUTS: usize = 18;
 /// intermediate layers stay in a core's L2 cache.
 pub const EDGE_BLOCK: usize = 512;
 
+/// The node features of one scene into `out` (`(object + hand) × 7`, object
+/// rows first): type (0 object, 1 hand), the hand particle's displacement (0
+/// for the object), the offset from its group's centroid; lengths times
+/// `length_scale`, as the network takes them (`dexwm_py.model.node_inputs`).
+pub fn node_inputs(
+    object: &[[f32; 3]],
+    hand: &[[f32; 3]],
+    hand_action: &[[f32; 3]],
+    length_scale: f32,
+    out: &mut [f32],
+) {
+    let centroid = |pts: &[[f32; 3]]| {
+        let mut c = [0.0f32; 3];
+        for p in pts {
+            for k in 0..3 {
+                c[k] += p[k];
+            }
+        }
+        c.map(|v| if pts.is_empty() { 0.0 } else { v / pts.len() as f32 })
+    };
+    let (co, ch) = (centroid(object), centroid(hand));
+    let s = length_scale;
+    let rows = object
+        .iter()
+        .map(|p| (0.0, [0.0; 3], p, co))
+        .chain(hand.iter().zip(hand_action).map(|(p, a)| (1.0, *a, p, ch)));
+    for (row, (kind, a, p, c)) in out.chunks_exact_mut(NODE_INPUTS).zip(rows) {
+        row.copy_from_slice(&[
+            kind,
+            a[0] * s,
+            a[1] * s,
+            a[2] * s,
+            (p[0] - c[0]) * s,
+            (p[1] - c[1]) * s,
+            (p[2] - c[2]) * s,
+        ]);
+    }
+}
+
 /// The weights, named as the PyTorch module's `state_dict`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DpiNet {
@@ -376,34 +415,8 @@ impl DpiNet {
         ws.positions.extend_from_slice(hand);
         ws.is_hand.clear();
         ws.is_hand.extend((0..n).map(|i| i >= no));
-        // Node inputs: type, action, offset from the own group's centroid.
-        let centroid = |pts: &[[f32; 3]]| {
-            let mut c = [0.0f32; 3];
-            for p in pts {
-                for k in 0..3 {
-                    c[k] += p[k];
-                }
-            }
-            c.map(|v| if pts.is_empty() { 0.0 } else { v / pts.len() as f32 })
-        };
-        let (co, ch) = (centroid(object), centroid(hand));
-        // Lengths enter the network in its own units (length_scale per metre), as in training.
-        let s = self.config.length_scale;
         let node_in = grow(&mut ws.node_in, n * NODE_INPUTS);
-        for i in 0..n {
-            let row = &mut node_in[i * NODE_INPUTS..(i + 1) * NODE_INPUTS];
-            let (p, c) = (ws.positions[i], if i < no { co } else { ch });
-            let a = if i < no { [0.0; 3] } else { hand_action[i - no] };
-            row.copy_from_slice(&[
-                if i < no { 0.0 } else { 1.0 },
-                a[0] * s,
-                a[1] * s,
-                a[2] * s,
-                (p[0] - c[0]) * s,
-                (p[1] - c[1]) * s,
-                (p[2] - c[2]) * s,
-            ]);
-        }
+        node_inputs(object, hand, hand_action, self.config.length_scale, node_in);
         radius_graph(
             &ws.positions,
             &ws.is_hand,

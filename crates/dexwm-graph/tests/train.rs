@@ -3,8 +3,8 @@
 //! the thread count, and inputs refused with a message.
 #![allow(clippy::unwrap_used)]
 
-use dexwm_graph::train::{self, StepInputs, TrainGraph, Weights};
-use dexwm_graph::{DpiConfig, DpiNet, Edges, GraphError, GraphScratch, radius_graph};
+use dexwm_graph::train::{self, Batch, StepInputs, TrainGraph, Weights};
+use dexwm_graph::{DpiConfig, DpiNet, Edges, GraphError};
 use rand::{RngExt, SeedableRng};
 
 /// Object particles in a block on the table and hand particles just above it.
@@ -16,45 +16,13 @@ fn scene(seed: u64, no: usize, nh: usize) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
     (pick(no, [-0.025, -0.025, 0.0], [0.05, 0.05, 0.04]), pick(nh, [-0.03, -0.03, 0.035], [0.06, 0.06, 0.02]))
 }
 
-/// What `DpiNet::step` builds from a scene: node features, positions, the graph.
-struct Step {
-    node_in: Vec<f32>,
-    positions: Vec<f32>,
-    edges: Edges,
-    object_rows: Vec<u32>,
+fn step_inputs(config: &DpiConfig, object: &[[f32; 3]], hand: &[[f32; 3]], action: &[[f32; 3]]) -> Batch {
+    let mut batch = Batch::new();
+    batch.push(config, object, hand, action);
+    batch
 }
 
-fn step_inputs(config: &DpiConfig, object: &[[f32; 3]], hand: &[[f32; 3]], action: &[[f32; 3]]) -> Step {
-    let s = config.length_scale;
-    let centroid =
-        |p: &[[f32; 3]]| -> [f32; 3] { std::array::from_fn(|c| p.iter().map(|q| q[c]).sum::<f32>() / p.len() as f32) };
-    let (co, ch) = (centroid(object), centroid(hand));
-    let mut node_in = Vec::new();
-    for p in object {
-        node_in.extend([0.0, 0.0, 0.0, 0.0]);
-        node_in.extend((0..3).map(|c| (p[c] - co[c]) * s));
-    }
-    for (p, a) in hand.iter().zip(action) {
-        node_in.push(1.0);
-        node_in.extend(a.iter().map(|v| v * s));
-        node_in.extend((0..3).map(|c| (p[c] - ch[c]) * s));
-    }
-    let all: Vec<[f32; 3]> = object.iter().chain(hand).copied().collect();
-    let is_hand: Vec<bool> = (0..all.len()).map(|i| i >= object.len()).collect();
-    let mut edges = Edges::default();
-    radius_graph(
-        &all,
-        &is_hand,
-        config.radius_inner,
-        config.radius_outer,
-        None,
-        &mut GraphScratch::default(),
-        &mut edges,
-    );
-    Step { node_in, positions: all.into_flattened(), edges, object_rows: (0..object.len() as u32).collect() }
-}
-
-fn inputs<'a, T>(step: &'a Step, node_in: &'a [T], positions: &'a [T], radius: &'a [T]) -> StepInputs<'a, T> {
+fn inputs<'a, T>(step: &'a Batch, node_in: &'a [T], positions: &'a [T], radius: &'a [T]) -> StepInputs<'a, T> {
     StepInputs {
         node_in,
         positions,
@@ -95,7 +63,7 @@ fn forward_matches_the_inference_model() {
 /// `Σ weights · motion` for one step in f64, and the gradients the tape gives for it.
 struct Probe {
     config: DpiConfig,
-    step: Step,
+    step: Batch,
     tensors: Vec<Vec<f64>>,
     node_in: Vec<f64>,
     positions: Vec<f64>,
@@ -253,8 +221,8 @@ fn bad_inputs_are_refused_with_a_message() {
     nan[7 * 4 + 2] = f32::NAN;
     let m = message(train::forward(Weights::of(&net), inputs(&step, &nan, &step.positions, &step.edges.radius)));
     assert!(m.contains("node inputs: non-finite value in row 4"), "{m}");
-    let mut far =
-        Step { edges: step.edges.clone(), object_rows: vec![0, 99], ..step_inputs(&config, &o, &h, &action(6)) };
+    let mut far = step.clone();
+    far.object_rows = vec![0, 99];
     let m = message(train::forward(Weights::of(&net), inputs(&far, &far.node_in, &far.positions, &far.edges.radius)));
     assert!(m.contains("row 99 is beyond the 16 particles"), "{m}");
     far.object_rows = vec![0];

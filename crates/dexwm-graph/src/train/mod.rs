@@ -12,10 +12,12 @@
 //! results do not depend on the number of threads. Generic over f32 (training)
 //! and f64 (gradient checks).
 
+mod batch;
 mod buffers;
 mod chain;
 mod dense;
 
+pub use batch::Batch;
 pub use buffers::Pool;
 
 use crate::config::DpiConfig;
