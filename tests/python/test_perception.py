@@ -27,16 +27,18 @@ def camera(name: str, eye: np.ndarray, w: int = 128, h: int = 96, f: float = 120
         "height": h,
         "fx": f,
         "fy": f,
-        "cx": w / 2,
-        "cy": h / 2,
+        "cx": (w - 1) / 2,
+        "cy": (h - 1) / 2,
         "depth_scale": 0.0001,
         "world_from_camera": m.tolist(),
     }
 
 
 def render(cam: dict) -> np.ndarray:
+    """Depth along the optical axis per pixel, each pixel's ray as librealsense's
+    `rs2_deproject_pixel_to_point` gives it (pixel centres at whole numbers)."""
     m = np.array(cam["world_from_camera"])
-    u, v = np.meshgrid(np.arange(cam["width"]) + 0.5, np.arange(cam["height"]) + 0.5)
+    u, v = np.meshgrid(np.arange(cam["width"], dtype=float), np.arange(cam["height"], dtype=float))
     d_cam = np.stack([(u - cam["cx"]) / cam["fx"], (v - cam["cy"]) / cam["fy"], np.ones_like(u)], -1)
     d = d_cam @ m[:3, :3].T
     d /= np.linalg.norm(d, axis=-1, keepdims=True)
@@ -76,6 +78,9 @@ def test_perceived_particles_lie_on_the_sphere_and_the_report_names_each_camera(
     assert particles.shape == (200, 3) and particles.dtype == np.float32
     r = np.linalg.norm(particles - [0.0, 0.0, R], axis=1)
     assert np.abs(r - R).max() < 1e-3
+    # Read in another pixel convention (centres at u + 0.5) the same frames land about
+    # 0.3 mm off the sphere; in the vendors' convention they lie on it.
+    assert np.abs(r - R).mean() < 5e-5, f"mean distance from the sphere {np.abs(r - R).mean() * 1e3:.3f} mm"
     assert [c["camera"] for c in report["coverage"]] == ["c0", "c1", "c2"]
     assert report["stages"][0][0] == "back-projected"
     assert (dump / "4_particles.ply").exists()

@@ -16,7 +16,14 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::Path;
 
-/// One calibrated depth camera.
+/// One calibrated depth camera, in the conventions of OpenCV and librealsense
+/// (`rs2_intrinsics` without distortion): the centre of pixel (u, v) is at
+/// whole-number coordinates (u, v), so pixel (0, 0)'s centre is (0, 0) and a
+/// centred principal point of a `w`-pixel image is `(w - 1) / 2`; x right, y
+/// down, z along the optical axis; depth is the distance along the optical
+/// axis (not along the ray), in units of `depth_scale` metres. A point at
+/// pixel (u, v) and depth z is `z · ((u - cx) / fx, (v - cy) / fy, 1)` in the
+/// camera frame, as `rs2_deproject_pixel_to_point` gives it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Camera {
@@ -30,9 +37,9 @@ pub struct Camera {
     pub fx: f64,
     /// Focal length along y (pixels).
     pub fy: f64,
-    /// Principal point x (pixels).
+    /// Principal point x (pixels; RealSense `ppx`, OpenCV `cx`).
     pub cx: f64,
-    /// Principal point y (pixels).
+    /// Principal point y (pixels; RealSense `ppy`, OpenCV `cy`).
     pub cy: f64,
     /// Metres per depth unit (RealSense: 0.001, or 0.0001 in high-accuracy mode).
     pub depth_scale: f64,
@@ -69,7 +76,8 @@ impl Camera {
         Ok(())
     }
 
-    /// The world point of pixel (u, v) at `depth` metres along the optical axis.
+    /// The world point of pixel (u, v) (its centre at whole-number u, v) at
+    /// `depth` metres along the optical axis.
     pub fn pixel_to_world(&self, u: f64, v: f64, depth: f64) -> [f64; 3] {
         let p = [(u - self.cx) / self.fx * depth, (v - self.cy) / self.fy * depth, depth];
         let m = &self.world_from_camera;
@@ -160,7 +168,7 @@ pub fn render_depth(camera: &Camera, hit: &dyn Fn([f64; 3], [f64; 3]) -> Option<
     let axis = [camera.world_from_camera[0][2], camera.world_from_camera[1][2], camera.world_from_camera[2][2]];
     for v in 0..camera.height {
         for u in 0..camera.width {
-            let (o, d) = camera.ray(u as f64 + 0.5, v as f64 + 0.5);
+            let (o, d) = camera.ray(u as f64, v as f64);
             if let Some(t) = hit(o, d) {
                 let z = t * (d[0] * axis[0] + d[1] * axis[1] + d[2] * axis[2]);
                 let units = (z / camera.depth_scale).round();
@@ -339,7 +347,7 @@ pub fn perceive(
                     continue;
                 }
                 raw += 1;
-                let p = cam.pixel_to_world(u as f64 + 0.5, v as f64 + 0.5, z);
+                let p = cam.pixel_to_world(u as f64, v as f64, z);
                 let inside = (0..3).all(|k| p[k] >= config.workspace_min[k] && p[k] <= config.workspace_max[k]);
                 if inside && p[2] > config.table_z + config.table_margin && !near_hand(&p) {
                     points.push(p);
@@ -490,8 +498,8 @@ pub fn look_at(
         height,
         fx: f,
         fy: f,
-        cx: width as f64 / 2.0,
-        cy: height as f64 / 2.0,
+        cx: (width as f64 - 1.0) / 2.0,
+        cy: (height as f64 - 1.0) / 2.0,
         depth_scale,
         world_from_camera: m,
     }

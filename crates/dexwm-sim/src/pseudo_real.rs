@@ -194,7 +194,7 @@ pub fn render_frames(
         let mut depth = vec![0u16; (cam.width * cam.height) as usize];
         for v in 0..cam.height {
             for u in 0..cam.width {
-                let (o, d) = cam.ray(u as f64 + 0.5, v as f64 + 0.5);
+                let (o, d) = cam.ray(u as f64, v as f64);
                 let table = (d[2] < 0.0).then(|| -o[2] / d[2]);
                 let (t, normal) = match (spheres.cast(o, d), table) {
                     (Some((t, i)), tab) if tab.is_none_or(|tt| t < tt) => {
