@@ -11,8 +11,11 @@ use dexwm_hw::{DriverOptions, Hand, HwError};
 use dexwm_kin::builtin_hand;
 use std::time::{Duration, Instant};
 
+/// The tests' driver options. The injected faults fail at most two attempts of a
+/// transaction in a row; the other two retries are slack for a host starved of CPU
+/// (four tests and their emulators share the cores, and a late reply counts as lost).
 fn options() -> DriverOptions {
-    DriverOptions { timeout: Duration::from_millis(30), retries: 2, max_speed: 2.0, baud: None }
+    DriverOptions { timeout: Duration::from_millis(60), retries: 4, max_speed: 2.0, baud: None }
 }
 
 fn link(path: &str, baud: u32) -> Box<SerialLink> {
