@@ -12,6 +12,11 @@ fn repo() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
 }
 
+/// The `summary.json` of a run written to `out`.
+fn read_summary(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
     let dir = tempfile::tempdir().unwrap();
@@ -28,8 +33,7 @@ fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = read_summary(&out);
     let (start, end) = (summary["start"]["total"].as_f64().unwrap(), summary["end"]["total"].as_f64().unwrap());
     assert!(end < start, "CD+EMD {start} -> {end}: {}", text(&o));
     assert_eq!(summary["model"], "embedded default");
@@ -62,8 +66,7 @@ fn plan_runs_end_to_end_with_a_hand_given_as_urdf_and_spec() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = read_summary(&out);
     assert_eq!(summary["hand"], "trident");
     let executed: Vec<&serde_json::Value> =
         summary["updates"].as_array().unwrap().iter().flat_map(|u| u["executed"].as_array().unwrap()).collect();
@@ -97,8 +100,7 @@ fn pushing_toward_a_target_pose_on_the_default_pushing_model_lowers_the_cost() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = read_summary(&out);
     let (start, end) = (summary["start"]["total"].as_f64().unwrap(), summary["end"]["total"].as_f64().unwrap());
     assert!(end < 0.8 * start, "CD+EMD {start} -> {end}: {}", text(&o));
     assert_eq!(summary["task"], "pushing");

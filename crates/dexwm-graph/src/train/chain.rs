@@ -6,7 +6,7 @@
 
 use super::Real;
 use super::buffers::Buf;
-use super::dense::{Block, GRAD_ROWS, relu_grad};
+use super::dense::{Block, GRAD_ROWS, add, add_block, relu_grad};
 use crate::nn::vectorised;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -167,15 +167,8 @@ pub(crate) fn chain_backward<T: Real>(
         .collect();
     for group in &partials {
         for (((pw, pb), into), link) in group.iter().zip(grads.iter_mut()).zip(links) {
-            let (col0, k, inputs) = (link.block.col0(), link.block.width(), link.block.inputs());
-            for (row, p) in into.weight.chunks_exact_mut(inputs).zip(pw.chunks_exact(k)) {
-                for (v, &p) in row[col0..col0 + k].iter_mut().zip(p) {
-                    *v += p;
-                }
-            }
-            for (v, &p) in into.bias.iter_mut().zip(pb) {
-                *v += p;
-            }
+            add_block(into.weight, link.block, pw);
+            add(into.bias, pb);
         }
     }
 }

@@ -55,14 +55,6 @@ impl<'a, T: Real> Block<'a, T> {
         self.width
     }
 
-    pub(crate) fn inputs(&self) -> usize {
-        self.inputs
-    }
-
-    pub(crate) fn col0(&self) -> usize {
-        self.col0
-    }
-
     pub(crate) fn matrix(&self) -> MatRef<'a, T> {
         MatRef::from_row_major_slice(self.weight, self.outputs, self.inputs).subcols(self.col0, self.width)
     }
@@ -199,20 +191,28 @@ pub(crate) fn dense_backward<T: Real>(
             (pw, pb)
         })
         .collect();
-    let (col0, inputs) = (block.col0, block.inputs);
     for (pw, _) in &partials {
-        for (row, p) in gw.chunks_exact_mut(inputs).zip(pw.chunks_exact(k)) {
-            for (v, &p) in row[col0..col0 + k].iter_mut().zip(p) {
-                *v += p;
-            }
-        }
+        add_block(gw, block, pw);
     }
     if let Some(gb) = gb {
         for (_, pb) in &partials {
-            for (v, &p) in gb.iter_mut().zip(pb) {
-                *v += p;
-            }
+            add(gb, pb);
         }
+    }
+}
+
+/// `gw[:, block's columns] += partial` (`outputs × width`), `gw` the whole layer's weight gradient.
+pub(crate) fn add_block<T: Real>(gw: &mut [T], block: Block<'_, T>, partial: &[T]) {
+    let (col0, k) = (block.col0, block.width);
+    for (row, p) in gw.chunks_exact_mut(block.inputs).zip(partial.chunks_exact(k)) {
+        add(&mut row[col0..col0 + k], p);
+    }
+}
+
+/// `into += values`, elementwise.
+pub(crate) fn add<T: Real>(into: &mut [T], values: &[T]) {
+    for (v, &p) in into.iter_mut().zip(values) {
+        *v += p;
     }
 }
 

@@ -60,33 +60,25 @@ pub trait Real:
 static F32_POOL: Pool<f32> = Pool::new();
 static F64_POOL: Pool<f64> = Pool::new();
 
-impl Real for f32 {
-    const ZERO: Self = 0.0;
-    const ONE: Self = 1.0;
-    fn sqrt(self) -> Self {
-        f32::sqrt(self)
-    }
-    fn finite(self) -> bool {
-        self.is_finite()
-    }
-    fn pool() -> &'static Pool<Self> {
-        &F32_POOL
-    }
+macro_rules! real {
+    ($t:ty, $pool:ident) => {
+        impl Real for $t {
+            const ZERO: Self = 0.0;
+            const ONE: Self = 1.0;
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            fn finite(self) -> bool {
+                self.is_finite()
+            }
+            fn pool() -> &'static Pool<Self> {
+                &$pool
+            }
+        }
+    };
 }
-
-impl Real for f64 {
-    const ZERO: Self = 0.0;
-    const ONE: Self = 1.0;
-    fn sqrt(self) -> Self {
-        f64::sqrt(self)
-    }
-    fn finite(self) -> bool {
-        self.is_finite()
-    }
-    fn pool() -> &'static Pool<Self> {
-        &F64_POOL
-    }
-}
+real!(f32, F32_POOL);
+real!(f64, F64_POOL);
 
 /// Frees the buffers kept between calls (both scalar types).
 pub fn release_buffers() {
@@ -471,15 +463,13 @@ pub fn forward<T: Real>(weights: Weights<T>, inputs: StepInputs<'_, T>) -> Resul
             dense(&mut recv, effect, Block::cols(ep, h, h), false, None, false);
             dense(&mut send, effect, Block::cols(ep, 2 * h, h), false, None, false);
         }
-        // Messages and their sums per target, one pass over each target's incoming edges.
         // Messages and their sums per target, one pass over each target's incoming edges; the
         // backward pass needs only where they are positive, and how often per target.
         let mut message = vec![0u8; e * h];
         let mut sum = Buf::any(n * h);
         let mut count = Buf::any(n * h);
         let (recv, send, part) = (&recv[..], &send[..], &edge_part[..]);
-        let node_rows: Vec<(&mut [T], &mut [T])> = sum.chunks_mut(h).zip(count.chunks_mut(h)).collect();
-        let mut node_rows = node_rows;
+        let mut node_rows: Vec<(&mut [T], &mut [T])> = sum.chunks_mut(h).zip(count.chunks_mut(h)).collect();
         topo.target_tiles(&mut node_rows, 1, &mut message, h).into_par_iter().for_each(|(first, rows, message)| {
             vectorised(
                 #[inline(always)]
@@ -623,10 +613,10 @@ impl<T: Real> Tape<T> {
             // target's effect product (g_sum times the count of positive incoming messages)
             // and to the source's (per source, over the edges it sends).
             let message = &self.messages[p];
-            let with_effect = p > 0;
             let g_sum_ref = &g_sum[..];
             let mut g_prev = if w.config.residual { Buf::copy_of(&g_update) } else { Buf::zeroed(n * h) };
-            if with_effect {
+            // The effects before the first step are zero: nothing flows back from it.
+            if p > 0 {
                 let mut g_recv = Buf::copy_of(g_sum_ref);
                 for (g, &c) in g_recv.iter_mut().zip(&self.counts[p][..]) {
                     *g *= c;

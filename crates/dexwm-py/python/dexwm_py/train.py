@@ -132,6 +132,14 @@ def emd(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return d[torch.as_tensor(rows), torch.as_tensor(cols)].mean()
 
 
+def step_loss(pred: torch.Tensor, target: torch.Tensor, correspondence: bool) -> torch.Tensor:
+    """One predicted step against the recorded one: MSE where particles keep
+    correspondence, 0.5 CD + 0.5 EMD where they do not."""
+    if correspondence:
+        return torch.mean((pred - target) ** 2)
+    return 0.5 * chamfer(pred, target) + 0.5 * emd(pred, target)
+
+
 def window_loss(net: torch.nn.Module, w: Window) -> torch.Tensor:
     obj = torch.from_numpy(w.obj[0])
     hand = torch.from_numpy(w.hand[0])
@@ -141,11 +149,7 @@ def window_loss(net: torch.nn.Module, w: Window) -> torch.Tensor:
         a = torch.from_numpy(w.action[t])
         obj = net(obj, hand, a)
         hand = hand + a
-        target = torch.from_numpy(w.obj[t + 1])
-        if w.correspondence:
-            total = total + torch.mean((obj - target) ** 2)
-        else:
-            total = total + 0.5 * chamfer(obj, target) + 0.5 * emd(obj, target)
+        total = total + step_loss(obj, torch.from_numpy(w.obj[t + 1]), w.correspondence)
     return total / seq
 
 
@@ -164,11 +168,7 @@ def batch_loss(net: torch.nn.Module, windows: list[Window]) -> torch.Tensor:
         objs = net.step_batch(objs, hands, actions)
         hands = [h + a for h, a in zip(hands, actions, strict=True)]
         for i, w in enumerate(windows):
-            target = torch.from_numpy(w.obj[t + 1])
-            if w.correspondence:
-                totals[i] = totals[i] + torch.mean((objs[i] - target) ** 2)
-            else:
-                totals[i] = totals[i] + 0.5 * chamfer(objs[i], target) + 0.5 * emd(objs[i], target)
+            totals[i] = totals[i] + step_loss(objs[i], torch.from_numpy(w.obj[t + 1]), w.correspondence)
     return torch.stack(totals).mean() / seq
 
 
