@@ -39,7 +39,6 @@ def rig() -> Rig:
 
 
 def test_a_captured_frame_is_perceived_as_the_scene(tmp_path: Path) -> None:
-    pytest.importorskip("PIL")
     r = rig()
     cams = r.write_cameras(tmp_path / "cams.json")
     frames = r.capture(tmp_path / "frame_0000")

@@ -4,15 +4,16 @@
 
 use crate::error::CliError;
 use crate::hands::HandArgs;
-use crate::render::{Layer, draw_height_maps, draw_views};
-use dexwm_data::{Cloud, DatasetWriter, PlyEncoding, StepArray, Task, read_ply, write_ply};
+use dexwm_data::{Task, read_ply};
 use dexwm_graph::DpiNet;
 use dexwm_kin::Hand;
 use dexwm_kin::farthest_point_sampling;
-use dexwm_plan::{ClosedLoopConfig, Dynamics, Optimizer, Plant, RunInfo, RunSummary, UpdateOf, closed_loop};
+use dexwm_plan::{
+    ClosedLoopConfig, Dynamics, Optimizer, Plant, RUN_FILES, RunFiles, RunInfo, RunSummary, UpdateOf, closed_loop,
+    write_run,
+};
 use dexwm_sim::{PushingConfig, PushingSetup, ReshapingConfig, ReshapingSetup};
 use indicatif::{ProgressBar, ProgressStyle};
-use plotters::style::RGBColor;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -273,37 +274,9 @@ fn run<P: Plant + Send>(
     };
     let summary = RunSummary::of(plant, &report, target, config, &info)?;
     let end = plant.observe();
-
-    let mcap = out.join("trajectory.mcap");
-    let mut writer = DatasetWriter::create(&mcap)?;
-    writer.attach_hand(hand.name(), hand.urdf_text(), &hand.spec().to_toml())?;
-    let target_ply = out.join("target.ply");
-    write_ply(&target_ply, &Cloud::from_points(target.to_vec()), PlyEncoding::BinaryLittleEndian)?;
-    let target_bytes = std::fs::read(&target_ply).map_err(|e| output(&target_ply)(&e))?;
-    writer.attach("target.ply", "application/x-ply", &target_bytes)?;
-    for e in &report.episodes {
-        e.write(&mut writer)?;
-    }
-    writer.finish()?;
-    write_ply(out.join("final.ply"), &Cloud::from_points(end.clone()), PlyEncoding::BinaryLittleEndian)?;
-    // Height maps of the start, the end and the target; the particles themselves in a second figure.
-    draw_height_maps(&out.join("final.png"), 1500, &[&start, &end, target])?;
-    let one = |p: &[[f32; 3]]| StepArray::from_vec(1, p.len(), 3, p.iter().flatten().copied().collect());
-    if let (Some(tgt), Some(st), Some(en)) = (one(target), one(&start), one(&end)) {
-        let layers = [
-            Layer { points: &tgt, early: RGBColor(120, 200, 120), late: RGBColor(120, 200, 120), radius: 4 },
-            Layer { points: &st, early: RGBColor(200, 210, 230), late: RGBColor(200, 210, 230), radius: 2 },
-            Layer { points: &en, early: RGBColor(10, 50, 140), late: RGBColor(10, 50, 140), radius: 2 },
-        ];
-        draw_views(&out.join("final_particles.png"), 1200, &layers)?;
-    }
-    let summary_path = out.join("summary.json");
-    let json = serde_json::to_string_pretty(&summary).map_err(|e| output(&summary_path)(&e))?;
-    std::fs::write(&summary_path, json).map_err(|e| output(&summary_path)(&e))?;
+    let files = RunFiles { hand, target, start: &start, end: &end, episodes: &report.episodes };
+    write_run(&out, &files, &summary)?;
     println!("{}: {}", out.display(), summary.line());
-    println!(
-        "  trajectory.mcap (Foxglove), final.ply, final.png (height maps and side views: start, end, target), \
-         final_particles.png (green target, light start, dark end), summary.json"
-    );
+    println!("  {RUN_FILES}");
     Ok(())
 }

@@ -26,6 +26,17 @@ pub enum PlanError {
     /// Reading a target or writing results.
     #[error(transparent)]
     Data(#[from] dexwm_data::DataError),
+    /// The devices of a hardware plant (a driver, the arm, the cameras).
+    #[error("hardware: {0}")]
+    Hardware(String),
+    /// A result file that could not be written.
+    #[error("{path}: {reason}")]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        reason: String,
+    },
     /// A file that could not be read or written.
     #[error("{path}: {source}")]
     Io {

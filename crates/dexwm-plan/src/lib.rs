@@ -5,11 +5,14 @@ mod closed_loop;
 mod cost;
 mod default_model;
 mod error;
+mod figures;
+mod hardware;
 mod optimizer;
 mod planner;
 mod predictor;
 mod pushing;
 mod reshaping;
+mod run_files;
 mod space;
 mod summary;
 mod targets;
@@ -24,11 +27,13 @@ pub use default_model::{
     DEFAULT_PUSHING_MODEL, DEFAULT_RESHAPING_MODEL, default_pushing_model, default_reshaping_model,
 };
 pub use error::{PlanError, Result};
+pub use figures::{Layer, draw_height_maps, draw_views};
+pub use hardware::{Hardware, HardwareConfig, HardwarePlant, NoSimulator, hausdorff};
 pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution, refit};
 pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update, plan_update_in};
 pub use predictor::{JointMotion, ModelPredictor, ModelScratch, Placer, Predictor, Timing};
 pub use pushing::{BoxPose, PushingSimPredictor, fit_box_pose};
-pub use reshaping::{ClayPose, ExecutedSkill, ReshapingSimPredictor};
+pub use reshaping::{ClayPose, ExecutedSkill, ReshapingSimPredictor, closest_distance};
 
 /// The report of a reshaping run.
 pub type ReshapingReport = ClosedLoopReport<dexwm_sim::SkillPlacement, ExecutedSkill, ClayPose>;
@@ -38,6 +43,7 @@ pub type PushingReport = ClosedLoopReport<dexwm_sim::PushPlacement, dexwm_sim::P
 pub type ReshapingUpdate = UpdateRecord<dexwm_sim::SkillPlacement, ExecutedSkill, ClayPose>;
 /// One update of a pushing run.
 pub type PushingUpdate = UpdateRecord<dexwm_sim::PushPlacement, dexwm_sim::PushPlacement, BoxPose>;
+pub use run_files::{RUN_FILES, RunFiles, write_run};
 pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, wrap_unit};
 pub use summary::{RunInfo, RunSummary};
 pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};

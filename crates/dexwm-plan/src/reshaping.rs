@@ -89,9 +89,26 @@ pub struct ExecutedSkill {
     pub done: bool,
     /// The fastest any hand particle moved in one model step, over the step's duration (m/s).
     pub peak_speed: f64,
-    /// The largest displacement of a tracked clay particle over the skill (m): near 0
-    /// where the hand did not touch the clay.
+    /// How far the clay moved over the skill (m): the largest displacement of a
+    /// tracked particle in the simulator; on hardware, where observed particles do
+    /// not correspond, the Hausdorff distance between the observations before and
+    /// after (perception noise included). Near 0 where the hand did not touch the clay.
     pub clay_moved: f64,
+    /// The closest any hand particle came to an object particle at a model step of
+    /// the skill (m; on hardware, to the clay as observed before the skill): within
+    /// about the particles' spacing where the hand touched the clay.
+    pub closest_approach: f64,
+}
+
+/// The smallest distance between a point of `a` and a point of `b` (m; infinite if either is empty).
+pub fn closest_distance(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
+    let mut best = f32::INFINITY;
+    for p in a {
+        for q in b {
+            best = best.min((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2));
+        }
+    }
+    (best as f64).sqrt()
 }
 
 impl Carried for ExecutedSkill {
@@ -186,8 +203,11 @@ impl<'a> Plant for ReshapingScene<'a> {
         let step_dt = c.solver.dt * c.substeps_per_step as f64;
         let mut episode =
             EpisodeData::new(hand, set, Task::Reshaping, c.n_object, step_dt, context.seed, placed.targets.len() + 1);
+        let mut closest_approach = f64::INFINITY;
         let lift = self.execute_skill::<PlanError>(&placed, &mut |s, target| {
             episode.record(hand, set, s.q(), target, s.object_particles())?;
+            let t = episode.hand.len() - 1;
+            closest_approach = closest_approach.min(closest_distance(&episode.hand[t], &episode.object[t]));
             Ok(())
         })?;
         let after = self.object_particles();
@@ -203,6 +223,7 @@ impl<'a> Plant for ReshapingScene<'a> {
             done: lift.is_some(),
             peak_speed: peak_speed(setup, &placed.q0, &placed.targets)?,
             clay_moved,
+            closest_approach,
         };
         let Some(lift) = lift else {
             return Ok(Execution { record, episode: None, steps: 0 });

@@ -4,6 +4,7 @@
 
 mod convert;
 mod data;
+mod deploy;
 mod errors;
 mod graph;
 mod hw;
@@ -22,6 +23,7 @@ fn _dexwm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     threads::register(m)?;
     data::register(m)?;
+    deploy::register(m)?;
     kin::register(m)?;
     graph::register(m)?;
     hw::register(m)?;

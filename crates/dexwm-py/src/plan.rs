@@ -104,14 +104,14 @@ fn dynamics_of(model: Option<&DpiNet>) -> plan::Dynamics<'_> {
 }
 
 /// The closed-loop preset `name` of `task` (its planner and its budget of skills).
-fn preset(name: &str, task: dexwm_data::Task) -> PyResult<plan::ClosedLoopConfig> {
+pub fn preset(name: &str, task: dexwm_data::Task) -> PyResult<plan::ClosedLoopConfig> {
     plan::ClosedLoopConfig::preset(name, task)
         .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {name:?}; use quick or paper")))
 }
 
 /// A planner config: a preset's planner, then the entries of `config` (a dict with the
 /// fields of the `[planner]` table of `dexwm plan --config`), then the keyword overrides.
-fn planner_config(
+pub fn planner_config(
     py: Python<'_>,
     mut planner: plan::PlannerConfig,
     config: Option<&Bound<'_, PyAny>>,
@@ -143,7 +143,7 @@ fn planner_config(
 
 /// The planner's dynamics: `model` (a path, a `WorldModel`, or None for the
 /// embedded default) for `dynamics="model"`, nothing for `"simulator"`.
-fn dynamics_model(
+pub fn dynamics_model(
     model: Option<&Bound<'_, PyAny>>,
     dynamics: &str,
     task: dexwm_data::Task,

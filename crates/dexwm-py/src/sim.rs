@@ -179,6 +179,15 @@ impl ReshapingScene {
         Ok(target.into_pyarray(py).into_any().unbind())
     }
 
+    /// Moves the hand to `q` as a hand on an arm gets there: simulated over one
+    /// model step where the move fits one, through the air otherwise (raised by up
+    /// to `max_lift` m where the hand would enclose clay). Returns the lift.
+    #[pyo3(signature = (q, max_lift = 0.03))]
+    fn move_hand(&mut self, py: Python<'_>, q: &Bound<'_, PyAny>, max_lift: f64) -> PyResult<f64> {
+        let q = joint_target(self.scene().setup().hand(), q)?;
+        py.detach(|| self.with_scene_mut(|s| s.move_hand(&q, max_lift))).map_err(sim_err)
+    }
+
     /// Runs `steps` model steps with the hand still.
     #[pyo3(signature = (steps = 1))]
     fn settle(&mut self, py: Python<'_>, steps: usize) -> PyResult<()> {

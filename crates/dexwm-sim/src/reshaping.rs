@@ -468,6 +468,19 @@ impl<'a> ReshapingScene<'a> {
         }
     }
 
+    /// Moves the hand to `q` the way a hand on an arm gets there: simulated
+    /// over one model step where the move fits one ([`ReshapingSetup::max_travel_per_step`]),
+    /// through the air otherwise ([`Self::place_hand_above`], raised by up to
+    /// `max_lift` where the hand would enclose clay). Returns the lift (m).
+    /// The world of dry-run deployments and of hardware doubles.
+    pub fn move_hand(&mut self, q: &[f64], max_lift: f64) -> Result<f64> {
+        if self.setup.step_travel(&self.q, q)? <= self.setup.max_travel_per_step() {
+            self.step_to(q)?;
+            return Ok(0.0);
+        }
+        self.place_hand_above(q, max_lift)
+    }
+
     /// Runs `steps` model steps with the hand still.
     pub fn settle(&mut self, steps: usize) -> Result<()> {
         let q = self.q.clone();

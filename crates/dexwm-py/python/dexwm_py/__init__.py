@@ -26,6 +26,8 @@ from dexwm_py._dexwm import (
     builtin_hands,
     chamfer,
     collect,
+    default_cameras,
+    deploy_reshaping,
     emd,
     farthest_point_sampling,
     get_num_threads,
@@ -35,7 +37,9 @@ from dexwm_py._dexwm import (
     plan_reshaping,
     radius_graph,
     read_ply,
+    render_depth,
     set_num_threads,
+    write_depth_png,
     write_ply,
 )
 
@@ -61,6 +65,8 @@ __all__ = [
     "builtin_hands",
     "chamfer",
     "collect",
+    "default_cameras",
+    "deploy_reshaping",
     "emd",
     "farthest_point_sampling",
     "get_num_threads",
@@ -70,6 +76,8 @@ __all__ = [
     "plan_reshaping",
     "radius_graph",
     "read_ply",
+    "render_depth",
     "set_num_threads",
+    "write_depth_png",
     "write_ply",
 ]

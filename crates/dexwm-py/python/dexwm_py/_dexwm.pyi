@@ -3,7 +3,7 @@
 from collections.abc import Mapping, Sequence
 from os import PathLike
 from types import TracebackType
-from typing import Any, Literal, TypedDict, final
+from typing import Any, Literal, Protocol, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
@@ -231,6 +231,41 @@ def plan_reshaping(
     dynamics: Literal["model", "simulator"] = "model",
 ) -> dict[str, Any]: ...
 
+class _Devices(Protocol):
+    def q(self) -> Sequence[float]: ...
+    def move_to(self, q: list[float]) -> Sequence[float]: ...
+    def observe(self, hand: npt.NDArray[np.float32], n: int) -> FloatArray: ...
+    def stop(self) -> None: ...
+
+def deploy_reshaping(
+    devices: _Devices,
+    target: FloatArray,
+    out: StrPath,
+    *,
+    hand: str | Hand | None = None,
+    model: StrPath | WorldModel | None = None,
+    preset: Literal["quick", "paper"] = "quick",
+    config: Mapping[str, Any] | None = None,
+    max_skills: int | None = None,
+    samples: int | None = None,
+    iterations: int | None = None,
+    seed: int = 0,
+    travel_height: float | None = None,
+    sim_config: Mapping[str, Any] | None = None,
+    target_file: StrPath | None = None,
+) -> dict[str, Any]: ...
+def render_depth(
+    camera: Mapping[str, Any],
+    clay: FloatArray,
+    hand: FloatArray | None = None,
+    *,
+    seed: int = 0,
+    noise: bool = True,
+    surface_radius: float = 0.003,
+) -> npt.NDArray[np.uint16]: ...
+def write_depth_png(path: StrPath, depth: npt.NDArray[np.uint16]) -> None: ...
+def default_cameras() -> list[dict[str, Any]]: ...
+
 @final
 class ReshapingScene:
     def __new__(
@@ -245,6 +280,7 @@ class ReshapingScene:
     def step(self, q: JointArray) -> npt.NDArray[np.float64]: ...
     def settle(self, steps: int = 1) -> None: ...
     def place_hand(self, q: JointArray) -> None: ...
+    def move_hand(self, q: JointArray, max_lift: float = 0.03) -> float: ...
     def execute_skill(self, placement: Mapping[str, Any], steps: int = 8) -> float | None: ...
     def place_skill(
         self, placement: Mapping[str, Any], steps: int = 8, object: npt.ArrayLike | None = None

@@ -192,8 +192,13 @@ class SafeArm:
         if angle > 0:
             fraction = min(fraction, self.limits.max_angular_speed * dt / angle)
         step = interpolate(last, target, fraction)
+        # A step between two poses in the box is in the box; one from an arm
+        # left outside it is not, and is refused too.
+        self.limits.check(step)
         self.arm.servo(step)
-        self._last = (step, now)
+        # The next step is credited from when this one was sent in full, so that
+        # the arm never sees two commands closer in time than their credit.
+        self._last = (step, self.clock())
         return step
 
     def move_to(self, target: Pose, rate_hz: float = 100.0, sleep: Callable[[float], None] = time.sleep) -> int:

@@ -14,11 +14,14 @@ own (docs/perception.md), so nothing is converted. Tests use any other
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+
+from dexwm_py._dexwm import write_depth_png
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,7 @@ class RealSenseCamera:
 class Rig:
     """Calibrated depth cameras: each with its `world_from_camera` pose (4 × 4, the table frame)."""
 
-    def __init__(self, cameras: list[tuple[DepthCamera, np.ndarray]]) -> None:
+    def __init__(self, cameras: Sequence[tuple[DepthCamera, np.ndarray]]) -> None:
         names = [c.name for c, _ in cameras]
         if len(set(names)) != len(names):
             raise ValueError(f"Rig: camera names must differ, got {names}")
@@ -126,8 +129,6 @@ class Rig:
 
     def capture(self, folder: str | Path) -> Path:
         """Captures one frame of every camera into `folder` (`<name>.png`, 16-bit); returns the folder."""
-        from PIL import Image
-
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         for camera, _ in self.cameras:
@@ -138,5 +139,5 @@ class Rig:
                     f"camera {camera.name!r}: a frame must be ({k.height}, {k.width}) uint16, "
                     f"got {depth.shape} {depth.dtype}"
                 )
-            Image.fromarray(depth).save(folder / f"{camera.name}.png")
+            write_depth_png(folder / f"{camera.name}.png", depth)
         return folder
