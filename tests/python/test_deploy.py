@@ -75,7 +75,7 @@ def test_a_dry_run_writes_what_dexwm_plan_writes_and_records_real_episodes(tmp_p
     assert summary["skills"] == 1 and summary["dynamics"] == "model"
     skill = summary["updates"][0]["executed"][0]
     # The hand touched the clay and moved it farther than two observations of a still clay differ.
-    assert skill["closest_approach"] < 0.004, skill
+    assert skill["closest_approach"] < 0.004 and skill["touched"], skill
     floor = still_clay_difference(tmp_path)
     assert 0.002 < floor < 0.008
     assert skill["clay_moved"] > floor + 0.003, (skill, floor)

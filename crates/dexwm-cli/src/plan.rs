@@ -9,8 +9,8 @@ use dexwm_graph::DpiNet;
 use dexwm_kin::Hand;
 use dexwm_kin::farthest_point_sampling;
 use dexwm_plan::{
-    ClosedLoopConfig, Dynamics, Optimizer, Plant, RUN_FILES, RunFiles, RunInfo, RunSummary, UpdateOf, closed_loop,
-    write_run,
+    Carried, ClosedLoopConfig, Dynamics, Optimizer, Plant, RUN_FILES, RunFiles, RunInfo, RunSummary, UpdateOf,
+    closed_loop, write_run,
 };
 use dexwm_sim::{PushingConfig, PushingSetup, ReshapingConfig, ReshapingSetup};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -277,6 +277,9 @@ fn run<P: Plant + Send>(
     let files = RunFiles { hand, target, start: &start, end: &end, episodes: &report.episodes };
     write_run(&out, &files, &summary)?;
     println!("{}: {}", out.display(), summary.line());
+    for skill in report.updates.iter().flat_map(|u| &u.executed) {
+        println!("  {}", skill.describe());
+    }
     println!("  {RUN_FILES}");
     Ok(())
 }

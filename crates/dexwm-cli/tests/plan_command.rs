@@ -76,7 +76,7 @@ fn plan_runs_end_to_end_with_a_hand_given_as_urdf_and_spec() {
     let skill = executed[0];
     assert_eq!(skill["done"], true);
     assert!(skill["clay_moved"].as_f64().unwrap() > 1e-3, "{skill}");
-    assert!(skill["closest_approach"].as_f64().unwrap() < 3e-3, "{skill}");
+    assert!(skill["closest_approach"].as_f64().unwrap() < 3e-3 && skill["touched"] == true, "{skill}");
     assert!(skill["peak_speed"].as_f64().unwrap() <= 1.0 + 1e-6, "{skill}");
     let r = DatasetReader::open(out.join("trajectory.mcap")).unwrap();
     assert_eq!(r.episodes().len(), 1);

@@ -269,6 +269,9 @@ pub struct Execution<E> {
 pub trait Carried {
     /// False where the plant skipped the skill.
     fn carried_out(&self) -> bool;
+
+    /// One line for a terminal: what the skill did.
+    fn describe(&self) -> String;
 }
 
 /// One planning update and what it led to.

@@ -11,7 +11,7 @@ use crate::closed_loop::{Execution, ExecutionContext, Plant};
 use crate::error::{PlanError, Result};
 use crate::planner::PlannerConfig;
 use crate::predictor::{Predictor, Timing};
-use crate::reshaping::{ClayPose, ExecutedSkill, closest_distance};
+use crate::reshaping::{ClayPose, ExecutedSkill, TOUCH_DISTANCE, closest_distance};
 use crate::space::SkillSpace;
 use dexwm_data::{Domain, Task};
 use dexwm_sim::{EpisodeData, Obstacle, ReshapingSetup, SkillPlacement, peak_speed, place_skill};
@@ -186,6 +186,9 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
             "seconds": seconds,
             "final_step_has_no_action": true,
         });
+        // Against the clay as seen before the skill: later observations mask the
+        // hand's surroundings out, so they cannot show a touch.
+        let closest_approach = episode.hand.iter().map(|h| closest_distance(h, &before)).fold(f64::INFINITY, f64::min);
         let record = ExecutedSkill {
             placement: *placement,
             params: placed.params,
@@ -193,9 +196,8 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
             done: true,
             peak_speed: peak_speed(self.setup, &placed.q0, &placed.targets)?,
             clay_moved: hausdorff(&before, &self.observed),
-            // Against the clay as seen before the skill: later observations mask the
-            // hand's surroundings out, so they cannot show a touch.
-            closest_approach: episode.hand.iter().map(|h| closest_distance(h, &before)).fold(f64::INFINITY, f64::min),
+            closest_approach,
+            touched: closest_approach < TOUCH_DISTANCE,
         };
         Ok(Execution { record, episode: Some(episode), steps: placed.targets.len() })
     }

@@ -33,7 +33,7 @@ pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution
 pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update, plan_update_in};
 pub use predictor::{JointMotion, ModelPredictor, ModelScratch, Placer, Predictor, Timing};
 pub use pushing::{BoxPose, PushingSimPredictor, fit_box_pose};
-pub use reshaping::{ClayPose, ExecutedSkill, ReshapingSimPredictor, closest_distance};
+pub use reshaping::{ClayPose, ExecutedSkill, ReshapingSimPredictor, TOUCH_DISTANCE, closest_distance};
 
 /// The report of a reshaping run.
 pub type ReshapingReport = ClosedLoopReport<dexwm_sim::SkillPlacement, ExecutedSkill, ClayPose>;

@@ -86,6 +86,10 @@ impl Carried for PushPlacement {
     fn carried_out(&self) -> bool {
         true
     }
+
+    fn describe(&self) -> String {
+        format!("push {:.3} m toward {:.2} rad, {:.3} m off the centre", self.distance, self.direction, self.offset)
+    }
 }
 
 /// The pushing simulator itself as a predictor: each push runs in a fresh

@@ -98,6 +98,8 @@ pub struct ExecutedSkill {
     /// the skill (m; on hardware, to the clay as observed before the skill): within
     /// about the particles' spacing where the hand touched the clay.
     pub closest_approach: f64,
+    /// Whether the hand touched the clay: `closest_approach` below [`TOUCH_DISTANCE`].
+    pub touched: bool,
 }
 
 /// The smallest distance between a point of `a` and a point of `b` (m; infinite if either is empty).
@@ -115,7 +117,26 @@ impl Carried for ExecutedSkill {
     fn carried_out(&self) -> bool {
         self.done
     }
+
+    fn describe(&self) -> String {
+        let skill = serde_json::to_value(self.placement.skill).ok();
+        let name = skill.as_ref().and_then(|v| v.as_str()).unwrap_or("skill");
+        if !self.done {
+            return format!("{name}: skipped (the hand could not be placed over the clay)");
+        }
+        let touch = if self.touched { "touched the clay" } else { "missed the clay" };
+        format!(
+            "{name}: {touch} (hand within {:.1} mm of it), clay moved {:.1} mm",
+            self.closest_approach * 1e3,
+            self.clay_moved * 1e3
+        )
+    }
 }
+
+/// A hand closer than this to the clay (m) touched it: about the spacing of the
+/// object's particles (300 in a 5.5 cm block are 6 mm apart, half of that to the
+/// nearest one from a surface).
+pub const TOUCH_DISTANCE: f64 = 0.004;
 
 /// The reshaping simulator itself as a predictor: each query branches the scene.
 pub struct ReshapingSimPredictor<'s, 'a> {
@@ -224,6 +245,7 @@ impl<'a> Plant for ReshapingScene<'a> {
             peak_speed: peak_speed(setup, &placed.q0, &placed.targets)?,
             clay_moved,
             closest_approach,
+            touched: closest_approach < TOUCH_DISTANCE,
         };
         let Some(lift) = lift else {
             return Ok(Execution { record, episode: None, steps: 0 });

@@ -460,8 +460,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     for update in summary["updates"]:
         for skill in update["executed"]:
+            touch = "touched the clay" if skill["touched"] else "missed the clay"
             print(
-                f"  {skill['placement']['skill']}: hand within {skill['closest_approach'] * 1e3:.1f} mm of the clay, "
+                f"  {skill['placement']['skill']}: {touch} (hand within {skill['closest_approach'] * 1e3:.1f} mm of it), "
                 f"clay moved {skill['clay_moved'] * 1e3:.1f} mm"
             )
     print("  trajectory.mcap (real-domain episodes), final.ply, final.png, final_particles.png, summary.json, frames/")
