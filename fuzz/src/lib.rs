@@ -177,6 +177,14 @@ pub const TARGETS: &[Target] = &[
         },
     },
     Target {
+        name: "dae",
+        about: "COLLADA meshes of URDF links (dexwm_kin::load_mesh)",
+        repo_seeds: &[],
+        run: |input, scratch| {
+            let _ = dexwm_kin::load_mesh(&as_file(input, scratch, "dae"), [1.0; 3]);
+        },
+    },
+    Target {
         name: "psyonic",
         about: "Ability Hand replies (PPP unstuffing, then psyonic::decode_reply)",
         repo_seeds: &[],

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 #[command(about = "Fuzz dexwm's parsers (stable Rust, seeded mutations of fuzz/corpus)")]
 struct Args {
     /// Only this target (default: all of them): ply, safetensors, mcap, urdf, hand_spec, cameras,
-    /// depth_png, stl, obj, psyonic, dynamixel, xhand.
+    /// depth_png, stl, obj, dae, psyonic, dynamixel, xhand.
     #[arg(long)]
     target: Option<String>,
     /// Seconds per target.

@@ -30,7 +30,11 @@ impl HandArgs {
         match (&self.hand, &self.urdf) {
             (_, Some(urdf)) => {
                 let resolver = MeshResolver { package_paths: self.package_path.clone(), ..Default::default() };
-                Ok(Hand::from_files(urdf, self.hand_spec.as_deref(), &resolver)?)
+                let hand = Hand::from_files(urdf, self.hand_spec.as_deref(), &resolver)?;
+                for warning in hand.warnings() {
+                    eprintln!("dexwm: warning: {}: {warning}", urdf.display());
+                }
+                Ok(hand)
             }
             (Some(name), None) => Ok(builtin_hand(name)?),
             (None, None) => Ok(builtin_hand(default)?),

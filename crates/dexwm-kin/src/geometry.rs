@@ -245,41 +245,106 @@ pub(crate) fn shape_from_urdf(
     Ok(Shape { pose: pose_from_urdf(origin), kind })
 }
 
-/// Loads an STL (binary or ASCII) or OBJ mesh, scaled per axis.
+/// Loads an STL (binary or ASCII), OBJ or COLLADA (`.dae`) mesh, scaled per axis.
 pub fn load_mesh(file: &Path, scale: [f64; 3]) -> Result<TriMesh> {
     read_mesh(file, scale).map_err(|reason| KinError::MeshFile { mesh: file.to_path_buf(), reason })
 }
 
+/// OBJ text with texture and normal indices dropped from the faces (`f 1/2/3`
+/// becomes `f 1`): only positions are used, and mesh-loader refuses files whose
+/// objects mix face formats (`1//1` in one, `1/1/1` in the next), as vendor
+/// meshes do.
+fn obj_positions_only(bytes: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(bytes.len());
+    for line in bytes.split_inclusive(|&b| b == b'\n') {
+        let body = line.trim_ascii_start();
+        if !body.starts_with(b"f ") && !body.starts_with(b"f\t") {
+            out.extend_from_slice(line);
+            continue;
+        }
+        out.push(b'f');
+        for token in body[1..].split(|b| b.is_ascii_whitespace()).filter(|t| !t.is_empty()) {
+            out.push(b' ');
+            out.extend_from_slice(token.split(|&b| b == b'/').next().unwrap_or(token));
+        }
+        out.push(b'\n');
+    }
+    out
+}
+
+/// Runs `f`, turning a panic into `None` without printing it. mesh-loader's
+/// COLLADA reader panics on some malformed documents (dangling references,
+/// out-of-range indices, found by `dexwm-fuzz`); a hostile file must give an
+/// error, not a crash. The panic hook is process-wide, so calls are serialised.
+fn without_panicking<T>(f: impl FnOnce() -> T) -> Option<T> {
+    static QUIET: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = QUIET.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    std::panic::set_hook(hook);
+    result.ok()
+}
+
+/// Refuses COLLADA whose `count` attributes promise more items than the file
+/// has bytes (every counted number takes at least one): mesh-loader sizes its
+/// buffers from them before reading.
+fn collada_counts_fit(bytes: &[u8]) -> std::result::Result<(), String> {
+    let text = std::str::from_utf8(bytes).map_err(|e| format!("unreadable COLLADA: not UTF-8 text: {e}"))?;
+    let doc = roxmltree::Document::parse(text).map_err(|e| format!("unreadable COLLADA: {e}"))?;
+    for node in doc.descendants().filter(|n| n.is_element()) {
+        let Some(count) = node.attribute("count") else { continue };
+        let count: u64 = count
+            .trim()
+            .parse()
+            .map_err(|_| format!("unreadable COLLADA: <{}> count {count:?} is not a count", node.tag_name().name()))?;
+        let stride: u64 = node.attribute("stride").and_then(|s| s.trim().parse().ok()).unwrap_or(1).max(1);
+        if count.saturating_mul(stride) > bytes.len() as u64 {
+            return Err(format!(
+                "unreadable COLLADA: <{}> promises {count} items of {stride}; the file has {} bytes",
+                node.tag_name().name(),
+                bytes.len()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Reads a mesh through mesh-loader (the reader of openrr's URDF tools):
+/// STL, OBJ and COLLADA, the formats URDFs name. COLLADA's `<unit meter>` is
+/// applied; its `<up_axis>` is not (mesh-loader reads meshes as Z-up).
 fn read_mesh(file: &Path, scale: [f64; 3]) -> std::result::Result<TriMesh, String> {
     if !file.is_file() {
         return Err("file not found".into());
     }
     let ext = file.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
-    let s = |p: [f64; 3]| Point3::new(p[0] * scale[0], p[1] * scale[1], p[2] * scale[2]);
-    let mesh = match ext.as_str() {
-        "stl" => {
-            let mut f = std::fs::File::open(file).map_err(|e| e.to_string())?;
-            let m = stl_io::read_stl(&mut f).map_err(|e| format!("unreadable STL: {e}"))?;
-            TriMesh {
-                vertices: m.vertices.iter().map(|v| s([v[0] as f64, v[1] as f64, v[2] as f64])).collect(),
-                triangles: m.faces.iter().map(|f| f.vertices.map(|i| i as u32)).collect(),
-            }
+    let bytes = std::fs::read(file).map_err(|e| e.to_string())?;
+    // Materials of OBJ files are not needed: never open the files they name.
+    let no_files = |p: &Path| Err(std::io::Error::other(format!("{} not read", p.display())));
+    let loader = mesh_loader::Loader::default();
+    let scene = match ext.as_str() {
+        "stl" => loader.load_stl_from_slice(&bytes, file).map_err(|e| format!("unreadable STL: {e}"))?,
+        "obj" => loader
+            .load_obj_from_slice_with_reader(&obj_positions_only(&bytes), file, no_files)
+            .map_err(|e| format!("unreadable OBJ: {e}"))?,
+        "dae" => {
+            collada_counts_fit(&bytes)?;
+            without_panicking(|| loader.load_collada_from_slice(&bytes, file))
+                .ok_or("unreadable COLLADA: the reader failed on a malformed document")?
+                .map_err(|e| format!("unreadable COLLADA: {e}"))?
         }
-        "obj" => {
-            let opts =
-                tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
-            let (models, _materials) = tobj::load_obj(file, &opts).map_err(|e| format!("unreadable OBJ: {e}"))?;
-            let mut mesh = TriMesh { vertices: Vec::new(), triangles: Vec::new() };
-            for m in models {
-                let base = mesh.vertices.len() as u32;
-                mesh.vertices
-                    .extend(m.mesh.positions.chunks_exact(3).map(|p| s([p[0] as f64, p[1] as f64, p[2] as f64])));
-                mesh.triangles.extend(m.mesh.indices.chunks_exact(3).map(|t| [base + t[0], base + t[1], base + t[2]]));
-            }
-            mesh
-        }
-        other => return Err(format!("unsupported mesh format {other:?} (STL and OBJ are read)")),
+        other => return Err(format!("unsupported mesh format {other:?} (STL, OBJ and COLLADA .dae are read)")),
     };
+    let s = |p: &[f32; 3]| Point3::new(p[0] as f64 * scale[0], p[1] as f64 * scale[1], p[2] as f64 * scale[2]);
+    let mut mesh = TriMesh { vertices: Vec::new(), triangles: Vec::new() };
+    for m in &scene.meshes {
+        let base = mesh.vertices.len() as u32;
+        if let Some(f) = m.faces.iter().find(|f| f.iter().any(|&i| i as usize >= m.vertices.len())) {
+            return Err(format!("mesh {:?}: face {f:?} indexes past its {} vertices", m.name, m.vertices.len()));
+        }
+        mesh.vertices.extend(m.vertices.iter().map(s));
+        mesh.triangles.extend(m.faces.iter().map(|f| f.map(|i| base + i)));
+    }
     if mesh.triangles.is_empty() {
         return Err("mesh has no triangles".into());
     }

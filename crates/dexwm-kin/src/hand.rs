@@ -156,6 +156,11 @@ impl Hand {
         &self.spec_source
     }
 
+    /// What was repaired in the URDF text to read it ([`KinematicModel::warnings`]).
+    pub fn warnings(&self) -> &[String] {
+        self.model.warnings()
+    }
+
     /// The kinematic model.
     pub fn model(&self) -> &KinematicModel {
         &self.model

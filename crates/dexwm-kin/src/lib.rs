@@ -10,6 +10,7 @@ mod model;
 mod particles;
 mod skills;
 mod spec;
+mod urdf_text;
 
 pub use builtin::{BUILTIN_HANDS, builtin_hand, builtin_sources};
 /// Farthest-point sampling lives with the other point-cloud functions in dexwm-data.

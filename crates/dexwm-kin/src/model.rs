@@ -102,6 +102,8 @@ pub struct KinematicModel {
     joints: Vec<Joint>,
     root: usize,
     independent: Vec<usize>,
+    /// What was repaired in the URDF text to read it ([`crate::urdf_text`]).
+    warnings: Vec<String>,
 }
 
 /// Which URDF geometry becomes a link's shapes.
@@ -162,6 +164,12 @@ pub fn pose_from_urdf(p: &urdf_rs::Pose) -> Isometry3<f64> {
 }
 
 impl KinematicModel {
+    /// What was repaired in the URDF text to read it (a `<limit>` without
+    /// `velocity`, a second `<material>`, an undefined `world` link…), one line each.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
     /// Reads a URDF file; meshes are resolved relative to its folder and `resolver`.
     pub fn from_urdf_file(path: impl AsRef<Path>, resolver: &MeshResolver) -> Result<Self> {
         let path = path.as_ref();
@@ -172,9 +180,12 @@ impl KinematicModel {
 
     /// Parses URDF text; `path` names it in errors, `mesh_dir` anchors relative mesh paths.
     pub fn from_urdf_str(text: &str, path: &Path, mesh_dir: &Path, resolver: &MeshResolver) -> Result<Self> {
-        let robot = urdf_rs::read_from_string(text)
+        let (text, warnings) = crate::urdf_text::normalise(text);
+        let robot = urdf_rs::read_from_string(&text)
             .map_err(|e| KinError::UrdfSyntax { path: path.to_path_buf(), reason: e.to_string() })?;
-        Self::from_robot(&robot, path, mesh_dir, resolver)
+        let mut model = Self::from_robot(&robot, path, mesh_dir, resolver)?;
+        model.warnings = warnings;
+        Ok(model)
     }
 
     fn from_robot(robot: &urdf_rs::Robot, path: &Path, mesh_dir: &Path, resolver: &MeshResolver) -> Result<Self> {
@@ -367,7 +378,15 @@ impl KinematicModel {
         // Independent joints in URDF file order (the default order of q).
         let mut independent: Vec<usize> = (0..joints.len()).filter(|&k| joints[k].is_independent()).collect();
         independent.sort_by_key(|&k| order[k]);
-        Ok(Self { name: robot.name.clone(), source: path.to_path_buf(), links, joints, root, independent })
+        Ok(Self {
+            name: robot.name.clone(),
+            source: path.to_path_buf(),
+            links,
+            joints,
+            root,
+            independent,
+            warnings: Vec::new(),
+        })
     }
 
     /// Links, in URDF order.

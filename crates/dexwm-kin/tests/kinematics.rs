@@ -259,7 +259,36 @@ fn write_meshes(dir: &Path) {
         "mtllib quad.mtl\nv 0 0 0\nv 0.1 0 0\nv 0.1 0.1 0\nv 0 0.1 0\nusemtl none\nf 1 2 3 4\n",
     )
     .unwrap();
+    // Two objects whose faces index differently (v//vn, then v/vt/vn), as vendor meshes do.
+    std::fs::write(
+        dir.join("mixed.obj"),
+        "o a\nv 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n\
+         o b\nv 0 0 0.1\nv 0.1 0 0.1\nv 0 0.1 0.1\nvt 0 0\nf 4/1/1 5/1/1 6/1/1\n",
+    )
+    .unwrap();
+    // COLLADA in millimetres: the same triangle as the STL, 1000 mm legs.
+    std::fs::write(dir.join("tri.dae"), COLLADA_TRIANGLE).unwrap();
 }
+
+const COLLADA_TRIANGLE: &str = r##"<?xml version="1.0" encoding="utf-8"?>
+<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
+  <asset><unit name="millimeter" meter="0.001"/><up_axis>Z_UP</up_axis></asset>
+  <library_geometries>
+    <geometry id="tri" name="tri"><mesh>
+      <source id="tri-pos">
+        <float_array id="tri-pos-array" count="9">0 0 0 1000 0 0 0 1000 0</float_array>
+        <technique_common><accessor source="#tri-pos-array" count="3" stride="3">
+          <param name="X" type="float"/><param name="Y" type="float"/><param name="Z" type="float"/>
+        </accessor></technique_common>
+      </source>
+      <vertices id="tri-vtx"><input semantic="POSITION" source="#tri-pos"/></vertices>
+      <triangles count="1"><input semantic="VERTEX" source="#tri-vtx" offset="0"/><p>0 1 2</p></triangles>
+    </mesh></geometry>
+  </library_geometries>
+  <library_visual_scenes><visual_scene id="s"><node id="n"><instance_geometry url="#tri"/></node></visual_scene></library_visual_scenes>
+  <scene><instance_visual_scene url="#s"/></scene>
+</COLLADA>
+"##;
 
 #[test]
 fn meshes_resolve_relative_and_package_paths_with_scale() {
@@ -268,18 +297,34 @@ fn meshes_resolve_relative_and_package_paths_with_scale() {
     let urdf = r#"<robot name="m"><link name="a">
         <collision><geometry><mesh filename="package://pkg/meshes/TRI.STL" scale="0.001 0.001 0.001"/></geometry></collision>
         <collision><origin xyz="0 0 1"/><geometry><mesh filename="quad.obj"/></geometry></collision>
+        <collision><geometry><mesh filename="mixed.obj"/></geometry></collision>
+        <collision><geometry><mesh filename="tri.dae"/></geometry></collision>
       </link></robot>"#;
     let path = dir.path().join("m.urdf");
     std::fs::write(&path, urdf).unwrap();
     let resolver = MeshResolver { package_paths: vec![dir.path().to_path_buf()], ..Default::default() };
     let m = KinematicModel::from_urdf_file(&path, &resolver).unwrap();
     let shapes = &m.links()[0].shapes;
-    assert_eq!(shapes.len(), 2);
+    assert_eq!(shapes.len(), 4);
     let tri = shapes[0].surface();
     assert!((tri.area() - 0.5).abs() < 1e-9, "1000 mm triangle scaled to 1 m legs: area {}", tri.area());
     let quad = shapes[1].surface();
     assert_eq!(quad.triangles.len(), 2);
     assert!((quad.area() - 0.01).abs() < 1e-9 && quad.vertices.iter().all(|v| (v.z - 1.0).abs() < 1e-12));
+    let mixed = shapes[2].surface();
+    assert_eq!(mixed.triangles.len(), 2);
+    assert!((mixed.area() - 0.01).abs() < 1e-9, "two 0.1 m right triangles: {}", mixed.area());
+    let dae = shapes[3].surface();
+    assert!((dae.area() - 0.5).abs() < 1e-6, "COLLADA's millimetres applied: area {}", dae.area());
+    // Hostile COLLADA is an error, not a crash: a count past the file's size, an index past the vertices.
+    for (edit, expected) in [
+        (("count=\"9\"", "count=\"4294967295\""), "promises 4294967295 items"),
+        (("<p>0 1 2</p>", "<p>0 1 7</p>"), "malformed"),
+    ] {
+        std::fs::write(dir.path().join("bad.dae"), COLLADA_TRIANGLE.replace(edit.0, edit.1)).unwrap();
+        let e = dexwm_kin::load_mesh(&dir.path().join("bad.dae"), [1.0; 3]).unwrap_err().to_string();
+        assert!(e.contains("bad.dae") && e.contains(expected), "{e}");
+    }
     // Without the search path the package resolves from the URDF's folder.
     assert!(KinematicModel::from_urdf_file(&path, &MeshResolver::default()).is_ok());
     let missing = urdf.replace("package://pkg", "package://other");

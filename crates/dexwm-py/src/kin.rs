@@ -223,6 +223,13 @@ impl Hand {
         self.inner.upper().to_vec().into_pyarray(py).into_any().unbind()
     }
 
+    /// What was repaired in the URDF text to read it (a `<limit>` without
+    /// `velocity`, a second `<material>`, an undefined `world` link…), one line each.
+    #[getter]
+    fn warnings(&self) -> Vec<String> {
+        self.inner.warnings().to_vec()
+    }
+
     /// The spec as TOML.
     #[getter]
     fn spec_toml(&self) -> String {
