@@ -3,6 +3,7 @@
 
 use crate::error::CliError;
 use dexwm_data::{Cloud, PlyEncoding, Transform, write_ply, write_scene};
+use dexwm_kin::Skill;
 use dexwm_kin::{BUILTIN_HANDS, Hand, MeshResolver, ParticleSet, builtin_hand};
 use rand::{RngExt, SeedableRng};
 use std::path::PathBuf;
@@ -184,5 +185,21 @@ pub fn show(args: &ShowArgs) -> Result<(), CliError> {
     }
     let names: Vec<String> = hand.joint_names().iter().zip(&q).map(|(n, v)| format!("{n}={v:.4}")).collect();
     println!("{}", names.join(" "));
+    println!("reshaping skills:");
+    for skill in Skill::ALL {
+        let missing = skill.missing(&hand);
+        if missing.is_empty() {
+            let groups: Vec<String> = skill
+                .fingers()
+                .iter()
+                .filter_map(|f| hand.spec().finger(*f))
+                .map(|g| format!("{} ({}; tip {})", format!("{:?}", g.name).to_lowercase(), g.joints.join(", "), g.tip))
+                .collect();
+            let uses = if groups.is_empty() { "the palm".to_string() } else { groups.join(", ") };
+            println!("  {:<14} ready: {uses}", skill.name());
+        } else {
+            println!("  {:<14} needs {}", skill.name(), missing.join("; "));
+        }
+    }
     Ok(())
 }

@@ -64,6 +64,39 @@ fn hand_show_writes_particles_and_a_scene() {
     assert_eq!(read_ply(&ply).unwrap().points.len(), 50);
 }
 
+/// `hand show` says what each skill needs of a hand, and what is missing; a URDF
+/// that ROS reads but urdf-rs would refuse loads with a warning.
+#[test]
+fn hand_show_lists_what_each_skill_needs_and_repairs_urdfs_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let ply = dir.path().join("x.ply");
+    let o = dexwm(&["hand", "show", "--hand", "ability", "--out", ply.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(out.contains("fingers_pinch  ready: index (index_q1; tip index_tip), thumb"), "{out}");
+    assert!(out.contains("palm_press     ready: the palm"), "{out}");
+    // One finger, no spec: no finger groups; a <limit> without velocity; the parent "world" undefined.
+    let urdf = dir.path().join("one.urdf");
+    std::fs::write(
+        &urdf,
+        r#"<robot name="one">
+  <link name="palm"><collision><geometry><box size="0.08 0.08 0.02"/></geometry></collision></link>
+  <link name="f"><collision><geometry><box size="0.02 0.02 0.05"/></geometry></collision></link>
+  <joint name="w" type="fixed"><parent link="world"/><child link="palm"/></joint>
+  <joint name="j" type="revolute"><parent link="palm"/><child link="f"/><axis xyz="1 0 0"/><limit lower="0" upper="1" effort="1"/></joint>
+</robot>"#,
+    )
+    .unwrap();
+    let o = dexwm(&["hand", "show", "--urdf", urdf.to_str().unwrap(), "--out", ply.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(err.contains("warning") && err.contains("joint \"j\": <limit> has no velocity"), "{err}");
+    assert!(err.contains("link \"world\" is a joint's parent but is not defined"), "{err}");
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(out.contains("thumb_pinch    needs the thumb finger group"), "{out}");
+    assert!(out.contains("palm_press     ready"), "{out}");
+}
+
 #[test]
 fn hand_show_refuses_bad_input_with_a_message() {
     let dir = tempfile::tempdir().unwrap();

@@ -23,6 +23,48 @@ pub enum Skill {
 impl Skill {
     /// All three.
     pub const ALL: [Skill; 3] = [Skill::FingersPinch, Skill::PalmPress, Skill::ThumbPinch];
+
+    /// The mount coordinates every skill moves or is placed by.
+    pub const MOUNT: [&str; 4] = ["mount_x", "mount_y", "mount_z", "mount_yaw"];
+
+    /// The name in configs and summaries (`fingers_pinch`, `palm_press`, `thumb_pinch`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::FingersPinch => "fingers_pinch",
+            Self::PalmPress => "palm_press",
+            Self::ThumbPinch => "thumb_pinch",
+        }
+    }
+
+    /// The finger groups of the hand spec the skill closes.
+    pub fn fingers(self) -> &'static [Finger] {
+        match self {
+            Self::FingersPinch => &[Finger::Index, Finger::Thumb],
+            Self::ThumbPinch => &[Finger::Thumb],
+            Self::PalmPress => &[],
+        }
+    }
+
+    /// What `hand` lacks to carry the skill out, one line each: mount
+    /// coordinates missing from q, finger groups missing from the spec. Empty
+    /// where the hand has all it needs.
+    pub fn missing(self, hand: &Hand) -> Vec<String> {
+        let mut missing: Vec<String> = Self::MOUNT
+            .iter()
+            .filter(|name| hand.q_index(name).is_none())
+            .map(|name| format!("the mount coordinate {name} in q (the spec's [mount] actuated)"))
+            .collect();
+        for f in self.fingers() {
+            if hand.spec().finger(*f).is_none() {
+                // The spec's spelling (serde's lowercase).
+                let name = format!("{f:?}").to_lowercase();
+                missing.push(format!(
+                    "the {name} finger group ([[fingers]] with name = \"{name}\", its joints and tip link)"
+                ));
+            }
+        }
+        missing
+    }
 }
 
 /// Parameters of one primitive execution.
@@ -66,11 +108,7 @@ pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize
         })
     };
     let (iyaw, iz) = (need("mount_yaw")?, need("mount_z")?);
-    let fingers: &[Finger] = match params.skill {
-        Skill::FingersPinch => &[Finger::Index, Finger::Thumb],
-        Skill::ThumbPinch => &[Finger::Thumb],
-        Skill::PalmPress => &[],
-    };
+    let fingers = params.skill.fingers();
     let mut moving = Vec::new();
     for f in fingers {
         let group = hand.spec().finger(*f).ok_or_else(|| KinError::Particles {
