@@ -4,7 +4,7 @@
 
 use crate::error::CliError;
 use dexwm_data::{Cloud, PlyEncoding, write_ply};
-use dexwm_kin::builtin_hand;
+use dexwm_kin::{Hand, MeshResolver, builtin_hand};
 use dexwm_plan::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};
 use dexwm_sim::{ReshapingConfig, ReshapingSetup};
 use serde::Deserialize;
@@ -43,7 +43,7 @@ pub enum TargetCommand {
         after_help = "Example:\n  dexwm target reachable --script examples/targets/reachable.toml --out-dir targets/"
     )]
     Reachable {
-        /// TOML with `[[target]]` tables: name, hand, steps, and `[[target.skills]]` placements.
+        /// TOML with `[[target]]` tables: name, hand (or urdf and hand_spec), steps, and `[[target.skills]]` placements.
         #[arg(long)]
         script: PathBuf,
         /// Output folder.
@@ -88,8 +88,15 @@ pub fn run(command: &TargetCommand) -> Result<(), CliError> {
                 .map_err(|e| CliError::Output { path: script.clone(), reason: e.to_string() })?;
             let script_data: Script =
                 toml::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", script.display())))?;
+            let folder = script.parent().unwrap_or(Path::new("."));
             for t in &script_data.target {
-                let hand = builtin_hand(&t.hand)?;
+                let hand = match &t.urdf {
+                    Some(urdf) => {
+                        let spec = t.hand_spec.as_ref().map(|s| folder.join(s));
+                        Hand::from_files(folder.join(urdf), spec.as_deref(), &MeshResolver::default())?
+                    }
+                    None => builtin_hand(&t.hand)?,
+                };
                 let setup = ReshapingSetup::new(&hand, ReshapingConfig::default())?;
                 let mut scene = setup.start_scene()?;
                 let points = reachable(&mut scene, t)?;

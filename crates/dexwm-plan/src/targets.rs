@@ -197,8 +197,14 @@ pub fn letter(c: char, config: &LetterConfig) -> Result<Vec<[f32; 3]>> {
 pub struct ReachableTarget {
     /// File stem of the target.
     pub name: String,
-    /// Built-in hand that carries out the skills.
+    /// Built-in hand that carries out the skills, or the name of the hand of `urdf`.
     pub hand: String,
+    /// A hand's URDF instead of a built-in one (relative paths from the script's folder).
+    #[serde(default)]
+    pub urdf: Option<std::path::PathBuf>,
+    /// The hand spec of `urdf`.
+    #[serde(default)]
+    pub hand_spec: Option<std::path::PathBuf>,
     /// The skills, placed relative to the observed clay as the planner places them.
     pub skills: Vec<SkillPlacement>,
     /// Model steps per skill.

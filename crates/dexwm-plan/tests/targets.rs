@@ -42,6 +42,8 @@ fn a_closed_loop_on_known_dynamics_approaches_a_reachable_target_and_records_it(
     let script = ReachableTarget {
         name: "pinch".into(),
         hand: "ability".into(),
+        urdf: None,
+        hand_spec: None,
         skills: vec![SkillPlacement {
             skill: Skill::FingersPinch,
             yaw0: 0.5,
@@ -153,7 +155,14 @@ fn a_target_made_at_the_clay_edge_is_reached_with_the_footprint_space() {
         offset: [0.018, 0.0],
         clearance: 0.002,
     };
-    let script = ReachableTarget { name: "edge".into(), hand: "ability".into(), skills: vec![pinch], steps: 4 };
+    let script = ReachableTarget {
+        name: "edge".into(),
+        hand: "ability".into(),
+        urdf: None,
+        hand_spec: None,
+        skills: vec![pinch],
+        steps: 4,
+    };
     let target = reachable(&mut fresh(), &script).unwrap();
     let space = SkillSpace {
         steps: 4,
