@@ -5,15 +5,14 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-use common::small_setup;
+use common::{press, small_setup};
 
 use dexwm_data::Domain;
-use dexwm_kin::Skill;
 use dexwm_plan::{
     ClosedLoopConfig, Dynamics, ExecutionContext, Hardware, HardwareConfig, HardwarePlant, PlanError, PlannerConfig,
     Plant, SkillSpace, closed_loop,
 };
-use dexwm_sim::{ReshapingScene, SkillPlacement};
+use dexwm_sim::ReshapingScene;
 use std::sync::atomic::AtomicBool;
 
 const STEPS: usize = 4;
@@ -60,18 +59,6 @@ impl Hardware for SimDevices<'_> {
     fn stop(&mut self) -> dexwm_plan::Result<()> {
         self.stops += 1;
         Ok(())
-    }
-}
-
-fn press() -> SkillPlacement {
-    SkillPlacement {
-        skill: Skill::PalmPress,
-        yaw0: 0.4,
-        yaw: 0.2,
-        close: 0.0,
-        depth: 0.014,
-        offset: [0.0, 0.0],
-        clearance: 0.002,
     }
 }
 

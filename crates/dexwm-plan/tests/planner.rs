@@ -3,28 +3,15 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-use common::small_setup;
+use common::{press, small_setup};
 
-use dexwm_kin::Skill;
 use dexwm_plan::{Optimizer, PlannerConfig, Predictor, ReshapingSimPredictor, SkillSpace, Timing, cost, plan_update};
-use dexwm_sim::{Obstacle, ReshapingSetup, SkillPlacement, place_skill};
+use dexwm_sim::{Obstacle, ReshapingSetup, place_skill};
 
 const STEPS: usize = 4;
 
 fn lifted_rest(setup: &ReshapingSetup) -> Vec<f64> {
     dexwm_sim::start_q(setup.hand())
-}
-
-fn press() -> SkillPlacement {
-    SkillPlacement {
-        skill: Skill::PalmPress,
-        yaw0: 0.4,
-        yaw: 0.2,
-        close: 0.0,
-        depth: 0.014,
-        offset: [0.0, 0.0],
-        clearance: 0.002,
-    }
 }
 
 fn config(optimizer: Optimizer) -> PlannerConfig {

@@ -1,8 +1,9 @@
 //! A small clay scene shared by the planner tests: a 4 × 4 × 3 cm block on a 32³ grid.
 
+use dexwm_kin::Skill;
 use dexwm_kin::builtin_hand;
 use dexwm_sim::mpm::Solver;
-use dexwm_sim::{ReshapingConfig, ReshapingSetup};
+use dexwm_sim::{ReshapingConfig, ReshapingSetup, SkillPlacement};
 
 /// The Ability Hand over a small block, 100 tracked particles, 30 substeps per
 /// step, skills at their own speed: these tests are about the planner, and
@@ -19,4 +20,18 @@ pub fn small_setup() -> ReshapingSetup {
         ..ReshapingConfig::default()
     };
     ReshapingSetup::new(&hand, config).expect("valid small setup")
+}
+
+/// A palm press at the clay's centre that changes it measurably.
+#[allow(dead_code)] // not every test crate that shares this module presses
+pub fn press() -> SkillPlacement {
+    SkillPlacement {
+        skill: Skill::PalmPress,
+        yaw0: 0.4,
+        yaw: 0.2,
+        close: 0.0,
+        depth: 0.014,
+        offset: [0.0, 0.0],
+        clearance: 0.002,
+    }
 }
