@@ -5,15 +5,9 @@
 #![allow(clippy::unwrap_used)]
 
 use std::path::Path;
-use std::process::Command;
 
-fn dexwm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args).output().unwrap()
-}
-
-fn text(o: &std::process::Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+mod common;
+use common::{dexwm, text};
 
 /// A palm of `palm` m, three fingers along +x and a thumb under the palm, each
 /// finger two links of `lengths` m; boxes only.

@@ -81,6 +81,54 @@ fn resume_completes_an_interrupted_file() {
     assert_eq!(DatasetReader::open(&part).unwrap().episodes().len(), 5);
 }
 
+/// SIGKILL in the middle of a run loses only the episode in flight: the file
+/// reads with every finished episode, and `--resume` completes it to the same
+/// episodes (every array) as a run that was never interrupted.
+#[cfg(unix)]
+#[test]
+fn a_killed_collection_keeps_its_finished_episodes_and_resumes_to_the_same_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let (killed, full) = (dir.path().join("killed.mcap"), dir.path().join("full.mcap"));
+    let args = |episodes: &str, out: &std::path::Path| {
+        ["collect", "--hand", "leap", "--steps", "4", "--quiet", "--threads", "1", "--episodes", episodes, "--out"]
+            .into_iter()
+            .map(String::from)
+            .chain([out.to_str().unwrap().to_string()])
+            .collect::<Vec<_>>()
+    };
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dexwm")).args(args("100000", &killed)).spawn().unwrap();
+    // Kill once at least three episodes are on disk (the reader recovers an unfinished file).
+    let started = std::time::Instant::now();
+    let finished = loop {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let n = DatasetReader::open(&killed).map(|r| r.episodes().len()).unwrap_or(0);
+        if n >= 3 || started.elapsed().as_secs() > 120 {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            break n;
+        }
+    };
+    assert!(finished >= 3, "no episodes on disk after 120 s");
+    let kept = DatasetReader::open(&killed).unwrap();
+    let k = kept.episodes().len();
+    assert!(k >= finished, "{k} episodes after the kill, {finished} seen before it");
+    assert!(kept.recovery().is_some(), "an unfinished file is read by recovery");
+    drop(kept);
+    // Resume to k + 2 and compare with an uninterrupted run of k + 2.
+    let total = (k + 2).to_string();
+    let mut resume = args(&total, &killed);
+    resume.push("--resume".into());
+    let run = |v: Vec<String>| dexwm(&v.iter().map(String::as_str).collect::<Vec<_>>());
+    let o = run(resume);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(run(args(&total, &full)).status.success());
+    let (r, f) = (DatasetReader::open(&killed).unwrap(), DatasetReader::open(&full).unwrap());
+    assert_eq!(r.episodes().len(), k + 2);
+    for e in 0..k + 2 {
+        assert_eq!(r.episode(e).unwrap(), f.episode(e).unwrap(), "episode {e}");
+    }
+}
+
 #[test]
 fn resuming_a_reshaping_file_on_another_table_is_refused() {
     let dir = tempfile::tempdir().unwrap();
