@@ -103,11 +103,11 @@ fn a_killed_collection_keeps_its_finished_episodes_and_resumes_to_the_same_data(
         std::thread::sleep(std::time::Duration::from_millis(20));
         let n = DatasetReader::open(&killed).map(|r| r.episodes().len()).unwrap_or(0);
         if n >= 3 || started.elapsed().as_secs() > 120 {
-            child.kill().unwrap();
-            child.wait().unwrap();
             break n;
         }
     };
+    child.kill().unwrap();
+    child.wait().unwrap();
     assert!(finished >= 3, "no episodes on disk after 120 s");
     let kept = DatasetReader::open(&killed).unwrap();
     let k = kept.episodes().len();
