@@ -49,8 +49,10 @@ pub struct PlanArgs {
     /// Task: reshaping (clay toward a shape) or pushing (the box toward a pose).
     #[arg(long, default_value = "reshaping")]
     pub task: Task,
-    /// Planner preset: quick (minutes on two cores; pushing: 96 samples, pairs of pushes, 5 iterations, both
-    /// pushes carried out) or paper (500 samples, horizon 4, 10 iterations, execute 2).
+    /// Planner preset: quick (24 samples, horizon 1, 3 iterations: seconds per update on two cores; pushing: 96
+    /// samples, pairs of pushes, 5 iterations, both pushes carried out), middle (120 samples, horizon 2, 6
+    /// iterations: about a minute per update; pushing: 192 samples, 8 iterations) or paper (500 samples,
+    /// horizon 4, 10 iterations, execute 2).
     #[arg(long, default_value = "quick")]
     pub preset: String,
     /// TOML of a closed-loop configuration (`max_skills`, `success_threshold`, `[planner]`, `[planner.space]`,
@@ -94,7 +96,7 @@ fn closed_loop_config(args: &PlanArgs) -> Result<ClosedLoopConfig, CliError> {
             toml::from_str(&text).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?
         }
         None => ClosedLoopConfig::preset(&args.preset, args.task)
-            .ok_or_else(|| CliError::Usage(format!("unknown preset {:?}; use quick or paper", args.preset)))?,
+            .ok_or_else(|| CliError::Usage(format!("unknown preset {:?}; use quick, middle or paper", args.preset)))?,
     };
     if let Some(optimizer) = &args.optimizer {
         config.planner.optimizer = optimizer.clone();

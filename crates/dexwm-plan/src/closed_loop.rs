@@ -116,12 +116,13 @@ impl ClosedLoopConfig {
     }
 
     /// A preset by name for `task` (see [`PlannerConfig::preset_for`]) with its
-    /// budget: quick, 4 reshaping skills or 6 pushes; paper, 8.
+    /// budget: quick, 4 reshaping skills or 6 pushes; middle, 6 skills or 6
+    /// pushes; paper, 8.
     pub fn preset(name: &str, task: Task) -> Option<Self> {
         let planner = PlannerConfig::preset_for(name, task)?;
         let max_skills = match (name, task) {
             ("paper", _) => 8,
-            (_, Task::Pushing) => 6,
+            (_, Task::Pushing) | ("middle", _) => 6,
             _ => 4,
         };
         Some(Self { planner, max_skills, ..Self::default() })
@@ -422,6 +423,23 @@ pub fn closed_loop<P: Plant>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn presets_grow_from_quick_to_paper_and_unknown_names_are_none() {
+        for task in [Task::Reshaping, Task::Pushing] {
+            let work = |name: &str| {
+                let c = ClosedLoopConfig::preset(name, task).unwrap();
+                c.validate().unwrap();
+                c.planner.samples * c.planner.horizon * c.planner.iterations
+            };
+            let [quick, middle, paper] = PlannerConfig::PRESETS.map(work);
+            assert!(quick < middle && middle < paper, "{task:?}: {quick} {middle} {paper}");
+            assert!(ClosedLoopConfig::preset("fast", task).is_none());
+        }
+        let middle = ClosedLoopConfig::preset("middle", Task::Reshaping).unwrap();
+        assert_eq!((middle.planner.samples, middle.planner.horizon, middle.planner.iterations), (120, 2, 6));
+        assert_eq!(middle.max_skills, 6);
+    }
 
     #[test]
     fn the_margin_grows_to_the_largest_model_error_seen() {

@@ -72,12 +72,28 @@ impl PlannerConfig {
         Self { samples: 96, horizon: 2, iterations: 5, execute: 2, ..Self::default() }
     }
 
+    /// Between quick and paper, about a minute per update on two cores with the
+    /// embedded model: reshaping 120 samples, horizon 2, 6 iterations, execute 1
+    /// (1,440 skill rollouts, 1/14 of the paper's); pushing 192 samples, pairs of
+    /// pushes, 8 iterations, both carried out.
+    pub fn middle(task: Task) -> Self {
+        match task {
+            Task::Reshaping => Self { samples: 120, horizon: 2, iterations: 6, execute: 1, ..Self::default() },
+            Task::Pushing => Self { samples: 192, iterations: 8, ..Self::pushing() },
+        }
+    }
+
+    /// The preset names, from the smallest budget to the largest.
+    pub const PRESETS: [&str; 3] = ["quick", "middle", "paper"];
+
     /// A preset by name for `task`: `quick` ([`Self::default`] for reshaping,
-    /// [`Self::pushing`] for pushing) or `paper` (both tasks).
+    /// [`Self::pushing`] for pushing), `middle` ([`Self::middle`]) or `paper`
+    /// (both tasks).
     pub fn preset_for(name: &str, task: Task) -> Option<Self> {
         match (name, task) {
             ("quick", Task::Reshaping) => Some(Self::default()),
             ("quick", Task::Pushing) => Some(Self::pushing()),
+            ("middle", _) => Some(Self::middle(task)),
             ("paper", _) => Some(Self::paper()),
             _ => None,
         }

@@ -106,7 +106,7 @@ fn dynamics_of(model: Option<&DpiNet>) -> plan::Dynamics<'_> {
 /// The closed-loop preset `name` of `task` (its planner and its budget of skills).
 pub fn preset(name: &str, task: dexwm_data::Task) -> PyResult<plan::ClosedLoopConfig> {
     plan::ClosedLoopConfig::preset(name, task)
-        .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {name:?}; use quick or paper")))
+        .ok_or_else(|| PyValueError::new_err(format!("preset: unknown {name:?}; use quick, middle or paper")))
 }
 
 /// A planner config: a preset's planner, then the entries of `config` (a dict with the

@@ -416,7 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="output folder (default: runs/deploy_<target name>)")
     p.add_argument("--hand", default="ability", choices=["ability", "leap", "xhand"], help="dry run: the hand")
     p.add_argument("--model", type=Path, help="world model weights (default: the embedded model)")
-    p.add_argument("--preset", default="quick", help="planner preset: quick or paper")
+    p.add_argument("--preset", default="quick", help="planner preset: quick, middle or paper")
     p.add_argument("--config", type=Path, help="closed-loop TOML, as dexwm plan --config; over the preset")
     p.add_argument("--max-skills", type=int)
     p.add_argument("--samples", type=int)
