@@ -74,8 +74,8 @@ impl PlannerConfig {
 
     /// Between quick and paper, about a minute per update on two cores with the
     /// embedded model: reshaping 120 samples, horizon 2, 6 iterations, execute 1
-    /// (1,440 skill rollouts, 1/14 of the paper's); pushing 192 samples, pairs of
-    /// pushes, 8 iterations, both carried out.
+    /// (1,440 skill rollouts, 1/14 of the paper's; 59 s per update); pushing 192
+    /// samples, pairs of pushes, 8 iterations, both carried out (14 s).
     pub fn middle(task: Task) -> Self {
         match task {
             Task::Reshaping => Self { samples: 120, horizon: 2, iterations: 6, execute: 1, ..Self::default() },
