@@ -7,9 +7,9 @@
 //! - an element given twice where the format allows one (a second
 //!   `<material>` or `<origin>` of a visual, a second `<axis>` of a joint):
 //!   the first is used, as urdfdom's `FirstChildElement` does;
-//! - a link that joints name as their parent but that is never defined (most
-//!   often `world`): an empty link is added, as urdfdom's own error message
-//!   advises.
+//! - a link that joints name as their parent but that is never defined, where
+//!   it would be the tree's root (most often `world`): an empty link is added,
+//!   as urdfdom's own error message advises.
 
 use std::collections::HashSet;
 
@@ -96,7 +96,15 @@ pub fn normalise(text: &str) -> (String, Vec<String>) {
             missing.push(parent);
         }
     }
-    if !missing.is_empty() {
+    // Repaired only where the added link becomes the tree's one root (as `world`
+    // above the hand's base link); otherwise the model's own check names the joint.
+    let children: HashSet<&str> = robot
+        .children()
+        .filter(|c| c.has_tag_name("joint"))
+        .filter_map(|j| j.children().find(|c| c.has_tag_name("child")).and_then(|c| c.attribute("link")))
+        .collect();
+    let one_root = missing.len() == 1 && links.iter().all(|l| children.contains(l));
+    if one_root {
         // Before the closing tag of <robot>.
         let end = robot.range().end;
         let at = text[..end].rfind("</").unwrap_or(end);
