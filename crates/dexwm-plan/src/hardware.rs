@@ -16,6 +16,7 @@ use crate::space::SkillSpace;
 use dexwm_data::{Domain, Task};
 use dexwm_sim::{EpisodeData, Obstacle, ReshapingSetup, SkillPlacement, peak_speed, place_skill};
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// What the hardware plant needs of the devices. Configurations are the
@@ -71,6 +72,7 @@ pub struct HardwarePlant<'s, H> {
     travel_height: f64,
     observed: Vec<[f32; 3]>,
     q: Vec<f64>,
+    stop: Option<&'s AtomicBool>,
 }
 
 impl<'s, H: Hardware> HardwarePlant<'s, H> {
@@ -87,11 +89,24 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
         }
         let q = hardware.q()?;
         hand.check_q(&q, "measured q")?;
-        let mut plant = Self { setup, hardware, travel_height, observed: Vec::new(), q };
+        let mut plant = Self { setup, hardware, travel_height, observed: Vec::new(), q, stop: None };
         let up = plant.at_travel_height(&plant.q.clone());
         plant.move_to(&up)?;
         plant.observed = plant.observe_now()?;
         Ok(plant)
+    }
+
+    /// Watches `stop` (the closed loop's stop flag, set by Ctrl-C) between the
+    /// model steps of a skill: once set, the devices stop where they are, the
+    /// clay is observed without moving, and the skill's episode ends there, so
+    /// that the loop ends as stopped with every file written.
+    pub fn stopping_on(mut self, stop: &'s AtomicBool) -> Self {
+        self.stop = Some(stop);
+        self
+    }
+
+    fn stop_requested(&self) -> bool {
+        self.stop.is_some_and(|s| s.load(Ordering::Relaxed))
     }
 
     /// The devices.
@@ -151,6 +166,20 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
     ) -> Result<Execution<ExecutedSkill>> {
         let before = self.observed.clone();
         let placed = place_skill(self.setup, &Obstacle::Cloud(&before), placement, context.steps)?;
+        if self.stop_requested() {
+            // Stopped during an earlier skill of this update: this one is skipped.
+            let record = ExecutedSkill {
+                placement: *placement,
+                params: placed.params,
+                lift: 0.0,
+                done: false,
+                peak_speed: 0.0,
+                clay_moved: 0.0,
+                closest_approach: f64::INFINITY,
+                touched: false,
+            };
+            return Ok(Execution { record, episode: None, steps: 0 });
+        }
         // Over the start at the travel height, then down to it.
         let from = self.at_travel_height(&self.q.clone());
         let over = self.at_travel_height(&placed.q0);
@@ -165,25 +194,38 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
         episode.info.object_correspondence = false;
         let started = Instant::now();
         let mut object = before.clone();
+        let mut steps = 0;
         for target in &placed.targets {
+            if self.stop_requested() {
+                break;
+            }
             let q = self.q.clone();
             episode.record(self.setup.hand(), &self.setup.hand_particles, &q, target, object)?;
             self.move_to(target)?;
             object = self.observe_now()?;
+            steps += 1;
         }
         let q = self.q.clone();
-        episode.record(self.setup.hand(), &self.setup.hand_particles, &q, &q, object)?;
+        episode.record(self.setup.hand(), &self.setup.hand_particles, &q, &q, object.clone())?;
         let seconds = started.elapsed().as_secs_f64();
-        // Rise clear of the clay and look again, unoccluded.
-        let up = self.at_travel_height(&self.q.clone());
-        self.move_to(&up)?;
-        self.observed = self.observe_now()?;
+        let stopped = self.stop_requested();
+        if stopped {
+            // Stop where the hand is; the last observation stands.
+            self.hardware.stop()?;
+            self.observed = object;
+        } else {
+            // Rise clear of the clay and look again, unoccluded.
+            let up = self.at_travel_height(&self.q.clone());
+            self.move_to(&up)?;
+            self.observed = self.observe_now()?;
+        }
         episode.info.params = serde_json::json!({
             "source": "dexwm deploy (closed loop on hardware)",
             "update": context.update,
             "placement": placement,
             "skill": placed.params,
             "seconds": seconds,
+            "stopped_after_step": stopped.then_some(steps),
             "final_step_has_no_action": true,
         });
         // Against the clay as seen before the skill: later observations mask the
@@ -199,7 +241,7 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
             closest_approach,
             touched: closest_approach < TOUCH_DISTANCE,
         };
-        Ok(Execution { record, episode: Some(episode), steps: placed.targets.len() })
+        Ok(Execution { record, episode: Some(episode), steps })
     }
 }
 

@@ -28,11 +28,13 @@ struct SimDevices<'a> {
     stops: usize,
     /// The move (0-based) that fails, for fault injection.
     fail_move: Option<usize>,
+    /// The move at which the stop flag is set, as Ctrl-C would.
+    stop_at_move: Option<(usize, &'a AtomicBool)>,
 }
 
 impl<'a> SimDevices<'a> {
     fn new(world: ReshapingScene<'a>) -> Self {
-        Self { world, moves: Vec::new(), seen: Vec::new(), stops: 0, fail_move: None }
+        Self { world, moves: Vec::new(), seen: Vec::new(), stops: 0, fail_move: None, stop_at_move: None }
     }
 }
 
@@ -44,6 +46,11 @@ impl Hardware for SimDevices<'_> {
     fn move_to(&mut self, q: &[f64]) -> dexwm_plan::Result<Vec<f64>> {
         if self.fail_move == Some(self.moves.len()) {
             return Err(PlanError::Hardware("injected fault: the arm does not answer".into()));
+        }
+        if let Some((at, stop)) = self.stop_at_move
+            && at == self.moves.len()
+        {
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
         }
         self.moves.push(q.to_vec());
         self.world.move_hand(q, 0.03)?;
@@ -160,6 +167,30 @@ fn a_device_fault_stops_the_devices_and_is_reported() {
     let err = plant.execute(&press(), &context()).unwrap_err();
     assert!(err.to_string().contains("hardware: injected fault"), "{err}");
     assert_eq!(plant.hardware().stops, 1);
+}
+
+#[test]
+fn a_stop_request_stops_the_devices_between_steps_and_the_loop_ends_stopped() {
+    let setup = small_setup();
+    let start = setup.scene(&dexwm_sim::start_q(setup.hand())).unwrap();
+    let stop = AtomicBool::new(false);
+    let mut devices = SimDevices::new(start);
+    // Ctrl-C arrives while the skill's second model step is under way.
+    devices.stop_at_move = Some((4, &stop));
+    let mut plant = HardwarePlant::new(&setup, devices, &HardwareConfig::default()).unwrap().stopping_on(&stop);
+    let done = plant.execute(&press(), &context()).unwrap();
+    assert!(done.steps < STEPS && done.steps >= 1, "{} steps", done.steps);
+    let episode = done.episode.unwrap();
+    assert_eq!(episode.object.len(), done.steps + 1, "the episode ends where the hand stopped");
+    let devices = plant.hardware();
+    assert_eq!(devices.stops, 1);
+    let iz = setup.hand().q_index("mount_z").unwrap();
+    assert!(devices.moves.last().unwrap()[iz] < setup.hand().rest_q()[iz], "no move after the stop");
+    // A further skill of the same update is skipped, nothing sent.
+    let moves = plant.hardware().moves.len();
+    let skipped = plant.execute(&press(), &context()).unwrap();
+    assert!(!skipped.record.done && skipped.episode.is_none());
+    assert_eq!(plant.hardware().moves.len(), moves);
 }
 
 /// Devices that see the wrong number of particles, or NaN.

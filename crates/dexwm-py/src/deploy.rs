@@ -97,7 +97,8 @@ fn closed_loop_config(
 /// `target.ply`, `final.ply`, `final.png`, `final_particles.png` and
 /// `summary.json` into `out`; returns the summary with `final` (the last
 /// observation). An exception raised by the devices stops them and is raised
-/// again as itself.
+/// again as itself. Ctrl-C stops the devices at the next model step, observes,
+/// writes every file and then raises KeyboardInterrupt.
 #[pyfunction]
 #[pyo3(signature = (devices, target, out, *, hand = None, model = None, preset = "quick", config = None, max_skills = None, samples = None, iterations = None, seed = 0, travel_height = None, sim_config = None, target_file = None))]
 #[allow(clippy::too_many_arguments)]
@@ -146,7 +147,7 @@ fn deploy_reshaping(
     let error = Mutex::new(None);
     let run = crate::threads::run_stoppable(py, |stop| -> plan::Result<(serde_json::Value, Vec<[f32; 3]>)> {
         let devices = PyDevices { devices, error: &error };
-        let mut plant = plan::HardwarePlant::new(&setup, devices, &hardware_config)?;
+        let mut plant = plan::HardwarePlant::new(&setup, devices, &hardware_config)?.stopping_on(stop);
         let start = plan::Plant::observe(&plant);
         let dynamics = plan::Dynamics::Model(&net);
         let report = plan::closed_loop(&mut plant, dynamics, &target, &config, stop, &mut |_| {})?;
