@@ -45,9 +45,12 @@ pub fn perceive(args: &PerceiveArgs) -> Result<(), CliError> {
     }
     let out = perceive_files(&args.cameras, &args.frames, args.n, &config, args.dump.as_deref())?;
     write_ply(&args.out, &Cloud::from_points(out.particles.clone()), PlyEncoding::BinaryLittleEndian)?;
+    for warning in &out.warnings {
+        eprintln!("dexwm: warning: {}: {warning}", args.frames.display());
+    }
     if args.json {
-        let doc =
-            serde_json::json!({"out": args.out, "stages": out.stages, "coverage": out.coverage, "config": config});
+        let doc = serde_json::json!({"out": args.out, "stages": out.stages, "coverage": out.coverage,
+            "warnings": out.warnings, "config": config});
         println!("{doc:#}");
         return Ok(());
     }

@@ -241,6 +241,9 @@ pub struct Perceived {
     /// Per camera: its points in the fused object cloud, and the share of
     /// particles it saw (within two voxels of one of its points).
     pub coverage: Vec<CameraCoverage>,
+    /// Where an assumption of the pipeline looks broken (an object that
+    /// overhangs its footprint under `close_resting`), one line each.
+    pub warnings: Vec<String>,
 }
 
 /// One camera's share of a perceived cloud.
@@ -319,6 +322,7 @@ pub fn perceive(
         return Err(bad("n, voxel and outlier_neighbours must be positive".into()));
     }
     let mut stages = Vec::new();
+    let mut warnings = Vec::new();
     // Back-project, crop, drop the table and the hand; remember which camera saw each point.
     let hand: Vec<[f64; 3]> = exclude.iter().map(|p| p.map(|v| v as f64)).collect();
     let hand_grid = Grid::new(&hand, config.exclude_radius.max(1e-6));
@@ -414,7 +418,16 @@ pub fn perceive(
     let even = if config.close_resting {
         let mut closed = even;
         // Closed surfaces near the hand are masked like seen points there.
-        let hidden = close_resting(&closed, config.table_z, config.voxel);
+        let (hidden, overhang) = close_resting(&closed, config.table_z, config.voxel);
+        if overhang > OVERHANG_WARNING {
+            warnings.push(format!(
+                "{:.0} % of the footprint's edge is seen only from {:.0} mm above the table up: the object \
+                 seems to overhang its footprint (a lying cylinder, a sphere), and close_resting fills the space \
+                 under the overhang with points in the air; turn close_resting off for such objects",
+                overhang * 100.0,
+                OVERHANG_HEIGHT_CELLS * config.voxel * 1e3
+            ));
+        }
         closed.extend(hidden.into_iter().filter(|p| !near_hand(&p.map(|v| v as f64))));
         stages.push(("closed on the table".to_string(), closed.len()));
         write("3b_closed.ply", closed.clone())?;
@@ -452,7 +465,7 @@ pub fn perceive(
             }
         })
         .collect();
-    Ok(Perceived { particles, stages, coverage })
+    Ok(Perceived { particles, stages, coverage, warnings })
 }
 
 /// Reads `<frames>/<camera>.png` for every camera of `cameras_file` and perceives them.
@@ -512,7 +525,19 @@ pub fn look_at(
 /// in. Returns points for unseen top cells (their neighbours' mean top), the
 /// underside at `table_z`, and the sides of the footprint's border columns from
 /// the table up to where the cameras saw them.
-fn close_resting(seen: &[[f32; 3]], table_z: f64, cell: f64) -> Vec<[f32; 3]> {
+/// A footprint edge column whose lowest seen point is this many voxels above
+/// the table was seen from the side only higher up: the side curves inward.
+const OVERHANG_HEIGHT_CELLS: f64 = 3.0;
+
+/// Above this share of such edge columns, perception warns of an overhang.
+/// A resting block's sides are seen down to the table (no warning in the
+/// tests); a sphere's are not (100 % of its edge columns, 6 mm and more up).
+const OVERHANG_WARNING: f64 = 0.5;
+
+/// The hidden faces of an object resting on the table (its underside, the
+/// sides below what was seen), and the share of the footprint's edge columns
+/// whose lowest seen point is [`OVERHANG_HEIGHT_CELLS`] above the table.
+fn close_resting(seen: &[[f32; 3]], table_z: f64, cell: f64) -> (Vec<[f32; 3]>, f64) {
     let key = |p: &[f32; 3]| [(p[0] as f64 / cell).floor() as i64, (p[1] as f64 / cell).floor() as i64];
     // Per column: highest and lowest seen point.
     let mut columns: HashMap<[i64; 2], (f64, f64)> = HashMap::new();
@@ -522,7 +547,7 @@ fn close_resting(seen: &[[f32; 3]], table_z: f64, cell: f64) -> Vec<[f32; 3]> {
         (e.0, e.1) = (e.0.max(z), e.1.min(z));
     }
     if columns.is_empty() {
-        return Vec::new();
+        return (Vec::new(), 0.0);
     }
     let (lo, hi) = columns.keys().fold(([i64::MAX; 2], [i64::MIN; 2]), |(lo, hi), k| {
         ([lo[0].min(k[0]), lo[1].min(k[1])], [hi[0].max(k[0]), hi[1].max(k[1])])
@@ -594,6 +619,7 @@ fn close_resting(seen: &[[f32; 3]], table_z: f64, cell: f64) -> Vec<[f32; 3]> {
         holes = next;
     }
     let mut out = Vec::new();
+    let (mut edge, mut high) = (0usize, 0usize);
     for i in (0..w * h).filter(|&i| !outside[i]) {
         let k = [lo[0] + (i / h) as i64, lo[1] + (i % h) as i64];
         let (x, y) = (((k[0] as f64 + 0.5) * cell) as f32, ((k[1] as f64 + 0.5) * cell) as f32);
@@ -609,6 +635,10 @@ fn close_resting(seen: &[[f32; 3]], table_z: f64, cell: f64) -> Vec<[f32; 3]> {
         out.push([x, y, table_z as f32]);
         // A border column's side, from the table up to its lowest seen point.
         if SIDES.iter().any(|d| outside[at([k[0] + d[0], k[1] + d[1]])]) {
+            if columns.contains_key(&k) {
+                edge += 1;
+                high += usize::from(low > table_z + OVERHANG_HEIGHT_CELLS * cell);
+            }
             let mut z = table_z + cell;
             while z < low - 0.5 * cell {
                 out.push([x, y, z as f32]);
@@ -616,5 +646,5 @@ fn close_resting(seen: &[[f32; 3]], table_z: f64, cell: f64) -> Vec<[f32; 3]> {
             }
         }
     }
-    out
+    (out, if edge == 0 { 0.0 } else { high as f64 / edge as f64 })
 }

@@ -287,4 +287,20 @@ fn closing_a_resting_box_recovers_the_faces_no_camera_sees() {
     let underside = closed.particles.iter().filter(|p| p[2].abs() < 1e-3).count();
     assert!(underside > 100, "{underside} particles on the underside");
     assert!(open.particles.iter().all(|p| p[2] > 1e-3));
+    assert!(closed.warnings.is_empty(), "a block's sides reach the table: {:?}", closed.warnings);
+}
+
+#[test]
+fn closing_an_object_that_overhangs_its_footprint_is_warned_of() {
+    // A sphere rests on a point: its sides are seen only from well above the table,
+    // and the closure's underside and sides under it are in the air.
+    let cameras = rig();
+    let frames: Vec<DepthImage> = cameras.iter().map(|c| render_depth(c, &|o, d| Shape::Sphere.hit(o, d))).collect();
+    let config = PerceptionConfig { close_resting: true, ..PerceptionConfig::default() };
+    let closed = perceive(&cameras, &frames, 300, &config, Path::new("sphere"), None, &[]).unwrap();
+    assert_eq!(closed.warnings.len(), 1, "{:?}", closed.warnings);
+    assert!(closed.warnings[0].contains("overhang its footprint"), "{:?}", closed.warnings);
+    // Without the closure there is nothing to warn of.
+    let open = perceive(&cameras, &frames, 300, &PerceptionConfig::default(), Path::new("sphere"), None, &[]).unwrap();
+    assert!(open.warnings.is_empty());
 }

@@ -23,7 +23,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// images; `config` a dict of the pipeline's parameters; `exclude` `(M, 3)`
 /// points of the hand to mask out; `dump` a folder for every stage's PLY.
 /// Returns `(particles (n, 3) float32, report)` with the stage counts and the
-/// coverage of each camera.
+/// coverage of each camera, and `warnings` (an object that overhangs its
+/// footprint under `close_resting`).
 #[pyfunction]
 #[pyo3(signature = (cameras, frames, n = 300, *, config = None, exclude = None, dump = None))]
 fn perceive(
@@ -55,7 +56,7 @@ fn perceive(
             perception::perceive(&cams, &images, n, &config, &frames, dump.as_deref(), &exclude)
         })
         .map_err(data_err)?;
-    let report = serde_json::json!({"stages": out.stages, "coverage": out.coverage});
+    let report = serde_json::json!({"stages": out.stages, "coverage": out.coverage, "warnings": out.warnings});
     Ok((crate::convert::points_array(py, out.particles)?, crate::convert::from_json(py, &report)?))
 }
 
