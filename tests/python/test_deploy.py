@@ -171,3 +171,15 @@ def test_devices_refuse_a_driver_of_another_hand_and_a_calibration_that_is_not_r
             d.move_to([float("nan")] * d.hand.dof)
     finally:
         stand_ins.close()
+
+
+def test_a_deployment_file_without_its_devices_is_refused_with_what_it_lacks(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    devices = tmp_path / "deploy.json"
+    devices.write_text('{"hand": "ability"}')
+    target = tmp_path / "t.ply"
+    dexwm_py.write_ply(target, pressed_clay())
+    assert deploy.main(["--devices", str(devices), "--target", str(target), "--out", str(tmp_path / "run")]) == 1
+    err = capsys.readouterr().err
+    assert "deploy.json: the deployment file needs port, arm_ip, arm_from_table, cameras" in err, err

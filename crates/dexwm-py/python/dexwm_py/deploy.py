@@ -8,7 +8,7 @@ real-domain episode in the run's `trajectory.mcap`. The outputs are those of
 `final_particles.png`, `summary.json`.
 
     python -m dexwm_py.deploy --dry-run --target examples/targets/X.ply --out runs/deploy_X
-    python -m dexwm_py.deploy --config deploy.json --target examples/targets/X.ply --out runs/X
+    python -m dexwm_py.deploy --devices deploy.json --target examples/targets/X.ply --out runs/X
 
 `--dry-run` runs the whole loop against stand-ins: the hand's device
 emulator on a pseudo-terminal behind the real driver, `SimulatedArm` behind
@@ -378,6 +378,9 @@ def live_devices(config_file: str | Path, frames: str | Path) -> tuple[Devices, 
     from dexwm_py.cameras import RealSenseCamera
 
     c = json.loads(Path(config_file).read_text())
+    missing = [k for k in ("hand", "port", "arm_ip", "arm_from_table", "cameras") if k not in c]
+    if missing:
+        raise ValueError(f"{config_file}: the deployment file needs {', '.join(missing)} (docs/deployment.md)")
     model = Hand.builtin(c["hand"])
     driver = HandDriver(c["hand"], c["port"], max_speed=float(c.get("hand_speed", 1.0)))
     limits = ArmLimits(**c.get("arm_limits", {}))
@@ -425,12 +428,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     out = args.out or Path("runs") / f"deploy_{args.target.stem}"
     frames = out / "frames"
-    config = _closed_loop_config(args.config)
-    if args.dry_run:
-        stand_ins = dry_run_devices(cast(Literal["ability", "leap", "xhand"], args.hand), frames, seed=args.seed)
-        devices, close = stand_ins.devices, stand_ins.close
-    else:
-        devices, close = live_devices(args.devices, frames)
+    try:
+        config = _closed_loop_config(args.config)
+        if args.dry_run:
+            stand_ins = dry_run_devices(cast(Literal["ability", "leap", "xhand"], args.hand), frames, seed=args.seed)
+            devices, close = stand_ins.devices, stand_ins.close
+        else:
+            devices, close = live_devices(args.devices, frames)
+    except (DexwmError, ValueError, OSError) as e:
+        print(f"deploy: error: {e}", file=sys.stderr)
+        return 1
     try:
         target = load_target(args.target, devices.n_object)
         started = time.monotonic()
