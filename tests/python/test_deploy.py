@@ -14,8 +14,15 @@ import pytest
 from dexwm_py import deploy
 from dexwm_py.arm import SafeArm, SimulatedArm
 
-PRESS = {"skill": "palm_press", "yaw0": 0.4, "yaw": 0.2, "close": 0.0, "depth": 0.014, "offset": [0.0, 0.0]}
-PRESS["clearance"] = 0.002
+PRESS = {
+    "skill": "palm_press",
+    "yaw0": 0.4,
+    "yaw": 0.2,
+    "close": 0.0,
+    "depth": 0.014,
+    "offset": [0.0, 0.0],
+    "clearance": 0.002,
+}
 
 # One small update, its plan carried out whatever it predicts: these tests are about the devices.
 CONFIG = {
@@ -59,13 +66,17 @@ def still_clay_difference(tmp_path: Path) -> float:
     return hausdorff(a, b)
 
 
-def test_a_dry_run_writes_what_dexwm_plan_writes_and_records_real_episodes(tmp_path: Path) -> None:
+def test_a_dry_run_writes_what_dexwm_plan_writes_and_records_real_episodes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     target = tmp_path / "pressed.ply"
     dexwm_py.write_ply(target, pressed_clay())
     (tmp_path / "loop.toml").write_text(CONFIG_TOML)
     out = tmp_path / "run"
     args = ["--dry-run", "--target", str(target), "--config", str(tmp_path / "loop.toml"), "--out", str(out)]
     assert deploy.main(args) == 0
+    printed = capsys.readouterr().out
+    assert "CD+EMD" in printed and "touched the clay" in printed, printed
     files = {p.name for p in out.iterdir()}
     plan_files = {"trajectory.mcap", "target.ply", "final.ply", "final.png", "final_particles.png", "summary.json"}
     assert files == plan_files | {"frames"}
@@ -183,3 +194,17 @@ def test_a_deployment_file_without_its_devices_is_refused_with_what_it_lacks(
     assert deploy.main(["--devices", str(devices), "--target", str(target), "--out", str(tmp_path / "run")]) == 1
     err = capsys.readouterr().err
     assert "deploy.json: the deployment file needs port, arm_ip, arm_from_table, cameras" in err, err
+
+
+def test_a_target_is_read_as_dexwm_plan_reads_it(tmp_path: Path) -> None:
+    many, few = tmp_path / "many.ply", tmp_path / "few.ply"
+    clay = pressed_clay()
+    pool = np.concatenate([clay, clay + 0.001])
+    dexwm_py.write_ply(many, pool)
+    dexwm_py.write_ply(few, clay[:10])
+    target = dexwm_py.read_target(many, 300)
+    assert target.shape == (300, 3)
+    # Sampled from the file's own points.
+    assert (target[:, None] == pool[None]).all(axis=2).any(axis=1).all()
+    with pytest.raises(ValueError, match="the target has 10 points; the object has 300 particles"):
+        dexwm_py.read_target(few, 300)

@@ -193,7 +193,7 @@ pub fn show(args: &ShowArgs) -> Result<(), CliError> {
                 .fingers()
                 .iter()
                 .filter_map(|f| hand.spec().finger(*f))
-                .map(|g| format!("{} ({}; tip {})", format!("{:?}", g.name).to_lowercase(), g.joints.join(", "), g.tip))
+                .map(|g| format!("{} ({}; tip {})", g.name.name(), g.joints.join(", "), g.tip))
                 .collect();
             let uses = if groups.is_empty() { "the palm".to_string() } else { groups.join(", ") };
             println!("  {:<14} ready: {uses}", skill.name());

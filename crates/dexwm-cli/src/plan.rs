@@ -4,10 +4,9 @@
 
 use crate::error::CliError;
 use crate::hands::HandArgs;
-use dexwm_data::{Task, read_ply};
+use dexwm_data::Task;
 use dexwm_graph::DpiNet;
 use dexwm_kin::Hand;
-use dexwm_kin::farthest_point_sampling;
 use dexwm_plan::{
     Carried, ClosedLoopConfig, Dynamics, Optimizer, Plant, RUN_FILES, RunFiles, RunInfo, RunSummary, UpdateOf,
     closed_loop, write_run,
@@ -111,18 +110,7 @@ fn closed_loop_config(args: &PlanArgs) -> Result<ClosedLoopConfig, CliError> {
 
 /// The target with `n` points: FPS where the file has more, an error where it has fewer.
 fn load_target(path: &Path, n: usize) -> Result<Vec<[f32; 3]>, CliError> {
-    let cloud = read_ply(path)?;
-    if cloud.points.len() < n {
-        return Err(CliError::Usage(format!(
-            "{}: the target has {} points; the object has {n} particles (EMD needs equal sizes)",
-            path.display(),
-            cloud.points.len()
-        )));
-    }
-    if cloud.points.len() == n {
-        return Ok(cloud.points);
-    }
-    Ok(farthest_point_sampling(&cloud.points, n, 0).into_iter().map(|i| cloud.points[i]).collect())
+    Ok(dexwm_plan::read_target(path, n)?)
 }
 
 fn output(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> CliError + '_ {

@@ -2,24 +2,13 @@
 #![allow(clippy::unwrap_used)]
 
 use dexwm_data::{DatasetReader, Domain};
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
 
 mod common;
-use common::{dexwm, text};
+use common::{dexwm, spawn_emulator, text};
 
 #[test]
 fn hw_commands_drive_the_emulated_leap_hand() {
-    let mut emu = Command::new(env!("CARGO_BIN_EXE_dexwm"))
-        .args(["hw", "emulate", "--hand", "leap"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(emu.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    let port = line.trim().to_string();
-    assert!(port.starts_with("/dev/"), "{port}");
+    let (mut emu, port) = spawn_emulator("leap");
 
     let o = dexwm(&["hw", "ping", "--hand", "leap", "--port", &port]);
     assert!(o.status.success(), "{}", text(&o));

@@ -6,13 +6,11 @@
 
 use dexwm_data::DatasetReader;
 use std::io::{BufRead, BufReader};
-use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
-fn repo() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-}
+mod common;
+use common::{repo, spawn_emulator};
+use std::time::{Duration, Instant};
 
 /// Ctrl-C, as a terminal sends it: SIGINT (through kill(1), as the workspace has no unsafe code).
 fn interrupt(child: &std::process::Child) {
@@ -58,15 +56,7 @@ fn ctrl_c_during_plan_keeps_every_executed_skill_and_writes_the_summary() {
 
 #[test]
 fn ctrl_c_during_hw_read_record_keeps_a_readable_recording() {
-    let mut emu = Command::new(env!("CARGO_BIN_EXE_dexwm"))
-        .args(["hw", "emulate", "--hand", "leap"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(emu.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    let port = line.trim().to_string();
+    let (mut emu, port) = spawn_emulator("leap");
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("rec.mcap");
     // No --duration: it records until interrupted.

@@ -6,11 +6,7 @@ use dexwm_data::{DatasetReader, read_ply};
 use std::path::Path;
 
 mod common;
-use common::{dexwm, text};
-
-fn repo() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-}
+use common::{dexwm, repo, text};
 
 /// The `summary.json` of a run written to `out`.
 fn read_summary(out: &Path) -> serde_json::Value {

@@ -56,8 +56,7 @@ impl Skill {
             .collect();
         for f in self.fingers() {
             if hand.spec().finger(*f).is_none() {
-                // The spec's spelling (serde's lowercase).
-                let name = format!("{f:?}").to_lowercase();
+                let name = f.name();
                 missing.push(format!(
                     "the {name} finger group ([[fingers]] with name = \"{name}\", its joints and tip link)"
                 ));
@@ -134,4 +133,22 @@ pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize
         out.push(hand.clamp(&q));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod name_tests {
+    use super::*;
+    use serde::de::IntoDeserializer;
+    use serde::de::value::{Error, StrDeserializer};
+
+    #[test]
+    fn skill_and_finger_names_are_the_ones_specs_and_configs_parse() {
+        let de = |s: &'static str| -> StrDeserializer<'static, Error> { s.into_deserializer() };
+        for skill in Skill::ALL {
+            assert_eq!(Skill::deserialize(de(skill.name())).unwrap(), skill);
+        }
+        for f in [Finger::Thumb, Finger::Index, Finger::Middle, Finger::Ring, Finger::Little] {
+            assert_eq!(Finger::deserialize(de(f.name())).unwrap(), f);
+        }
+    }
 }

@@ -107,6 +107,19 @@ pub enum Finger {
     Little,
 }
 
+impl Finger {
+    /// The name in hand specs (`thumb`, `index`, `middle`, `ring`, `little`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Thumb => "thumb",
+            Self::Index => "index",
+            Self::Middle => "middle",
+            Self::Ring => "ring",
+            Self::Little => "little",
+        }
+    }
+}
+
 /// A finger group: its joints (a subset of the actuated joints) and fingertip link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -137,36 +137,57 @@ impl Lanes {
     }
 }
 
-/// Mean over `a` of the distance to the nearest point of `b`, by all pairs.
-fn mean_nearest(a: &[[f32; 3]], b: &Lanes) -> f64 {
-    let mut sum = 0.0f64;
-    for p in a {
-        let mut best = [f32::INFINITY; LANES];
-        for ((x, y), z) in b.x.iter().zip(&b.y).zip(&b.z) {
-            for l in 0..LANES {
-                let (dx, dy, dz) = (p[0] - x[l], p[1] - y[l], p[2] - z[l]);
-                let d = dx * dx + dy * dy + dz * dz;
-                best[l] = if d < best[l] { d } else { best[l] };
-            }
+/// Distance from `p` to its nearest point of `b`, by all pairs.
+fn nearest_in_lanes(p: &[f32; 3], b: &Lanes) -> f32 {
+    let mut best = [f32::INFINITY; LANES];
+    for ((x, y), z) in b.x.iter().zip(&b.y).zip(&b.z) {
+        for l in 0..LANES {
+            let (dx, dy, dz) = (p[0] - x[l], p[1] - y[l], p[2] - z[l]);
+            let d = dx * dx + dy * dy + dz * dz;
+            best[l] = if d < best[l] { d } else { best[l] };
         }
-        sum += best.iter().fold(f32::INFINITY, |m, &d| if d < m { d } else { m }).sqrt() as f64;
     }
-    sum / a.len() as f64
+    best.iter().fold(f32::INFINITY, |m, &d| if d < m { d } else { m }).sqrt()
+}
+
+/// The distance from each point of `a` to its nearest point of `b`, folded
+/// by `fold` from `init`: small clouds (the planner's hundreds of points) by
+/// one pass over all pairs, large ones through a grid index.
+fn fold_nearest(a: &[[f32; 3]], b: &[[f32; 3]], init: f64, fold: impl Fn(f64, f64) -> f64) -> f64 {
+    if a.len() * b.len() <= ALL_PAIRS_LIMIT {
+        let lanes = Lanes::new(b);
+        a.iter().map(|p| nearest_in_lanes(p, &lanes) as f64).fold(init, fold)
+    } else {
+        let grid = Grid::new(b);
+        a.iter().map(|p| grid.nearest(p) as f64).fold(init, fold)
+    }
 }
 
 /// Chamfer distance: mean nearest distance from `a` to `b` plus from `b` to `a`.
-/// Small clouds (the planner's hundreds of points) by one pass over all
-/// pairs, large ones through a grid index.
 pub fn chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<f32> {
     check("first cloud", a)?;
     check("second cloud", b)?;
-    if a.len() * b.len() <= ALL_PAIRS_LIMIT {
-        return Ok((mean_nearest(a, &Lanes::new(b)) + mean_nearest(b, &Lanes::new(a))) as f32);
+    let mean = |a: &[[f32; 3]], b: &[[f32; 3]]| fold_nearest(a, b, 0.0, |s, d| s + d) / a.len() as f64;
+    Ok((mean(a, b) + mean(b, a)) as f32)
+}
+
+/// The symmetric Hausdorff distance (m): the largest distance from a point of
+/// either cloud to the other, e.g. how far the clay moved between two
+/// observations whose particles do not correspond. 0 where a cloud is empty.
+pub fn hausdorff(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
+    if a.is_empty() || b.is_empty() {
+        return 0.0;
     }
-    let (ga, gb) = (Grid::new(a), Grid::new(b));
-    let ab: f64 = a.iter().map(|p| gb.nearest(p) as f64).sum::<f64>() / a.len() as f64;
-    let ba: f64 = b.iter().map(|p| ga.nearest(p) as f64).sum::<f64>() / b.len() as f64;
-    Ok((ab + ba) as f32)
+    fold_nearest(a, b, 0.0, f64::max).max(fold_nearest(b, a, 0.0, f64::max))
+}
+
+/// The smallest distance between a point of `a` and a point of `b` (m;
+/// infinite where a cloud is empty), e.g. how close a hand came to the clay.
+pub fn closest_distance(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
+    if b.is_empty() {
+        return f64::INFINITY;
+    }
+    fold_nearest(a, b, f64::INFINITY, f64::min)
 }
 
 /// The Euclidean cost matrix, row-major `a.len() × b.len()`, in f64 (each

@@ -8,10 +8,11 @@
 //! real-domain episode, so that deployments become training data.
 
 use crate::closed_loop::{Execution, ExecutionContext, Plant};
+use crate::cost::{closest_distance, hausdorff};
 use crate::error::{PlanError, Result};
 use crate::planner::PlannerConfig;
 use crate::predictor::{Predictor, Timing};
-use crate::reshaping::{ClayPose, ExecutedSkill, TOUCH_DISTANCE, closest_distance};
+use crate::reshaping::{ClayPose, ExecutedSkill, TOUCH_DISTANCE};
 use crate::space::SkillSpace;
 use dexwm_data::{Domain, Task};
 use dexwm_sim::{EpisodeData, Obstacle, ReshapingSetup, SkillPlacement, peak_speed, place_skill};
@@ -69,6 +70,8 @@ impl Predictor for NoSimulator {
 pub struct HardwarePlant<'s, H> {
     setup: &'s ReshapingSetup,
     hardware: H,
+    /// Index of `mount_z` in q, and the height the hand travels at.
+    iz: usize,
     travel_height: f64,
     observed: Vec<[f32; 3]>,
     q: Vec<f64>,
@@ -89,8 +92,8 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
         }
         let q = hardware.q()?;
         hand.check_q(&q, "measured q")?;
-        let mut plant = Self { setup, hardware, travel_height, observed: Vec::new(), q, stop: None };
-        let up = plant.at_travel_height(&plant.q.clone());
+        let mut plant = Self { setup, hardware, iz, travel_height, observed: Vec::new(), q, stop: None };
+        let up = plant.at_travel_height(&plant.q);
         plant.move_to(&up)?;
         plant.observed = plant.observe_now()?;
         Ok(plant)
@@ -127,9 +130,7 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
     /// `q` with the mount raised to the travel height (never lowered).
     fn at_travel_height(&self, q: &[f64]) -> Vec<f64> {
         let mut q = q.to_vec();
-        if let Some(iz) = self.setup.hand().q_index("mount_z") {
-            q[iz] = q[iz].max(self.travel_height);
-        }
+        q[self.iz] = q[self.iz].max(self.travel_height);
         q
     }
 
@@ -181,7 +182,7 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
             return Ok(Execution { record, episode: None, steps: 0 });
         }
         // Over the start at the travel height, then down to it.
-        let from = self.at_travel_height(&self.q.clone());
+        let from = self.at_travel_height(&self.q);
         let over = self.at_travel_height(&placed.q0);
         for waypoint in [from, over, placed.q0.clone()] {
             self.move_to(&waypoint)?;
@@ -199,14 +200,12 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
             if self.stop_requested() {
                 break;
             }
-            let q = self.q.clone();
-            episode.record(self.setup.hand(), &self.setup.hand_particles, &q, target, object)?;
+            episode.record(self.setup.hand(), &self.setup.hand_particles, &self.q, target, object)?;
             self.move_to(target)?;
             object = self.observe_now()?;
             steps += 1;
         }
-        let q = self.q.clone();
-        episode.record(self.setup.hand(), &self.setup.hand_particles, &q, &q, object.clone())?;
+        episode.record(self.setup.hand(), &self.setup.hand_particles, &self.q, &self.q, object.clone())?;
         let seconds = started.elapsed().as_secs_f64();
         let stopped = self.stop_requested();
         if stopped {
@@ -215,7 +214,7 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
             self.observed = object;
         } else {
             // Rise clear of the clay and look again, unoccluded.
-            let up = self.at_travel_height(&self.q.clone());
+            let up = self.at_travel_height(&self.q);
             self.move_to(&up)?;
             self.observed = self.observe_now()?;
         }
@@ -243,25 +242,6 @@ impl<'s, H: Hardware> HardwarePlant<'s, H> {
         };
         Ok(Execution { record, episode: Some(episode), steps })
     }
-}
-
-/// The symmetric Hausdorff distance between two clouds (m): how far the clay
-/// moved where the particles of two observations do not correspond.
-pub fn hausdorff(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
-    let directed = |a: &[[f32; 3]], b: &[[f32; 3]]| {
-        a.iter()
-            .map(|p| {
-                b.iter()
-                    .map(|q| (0..3).map(|k| ((p[k] - q[k]) as f64).powi(2)).sum::<f64>())
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .fold(0.0, f64::max)
-            .sqrt()
-    };
-    if a.is_empty() || b.is_empty() {
-        return 0.0;
-    }
-    directed(a, b).max(directed(b, a))
 }
 
 impl<H: Hardware> Plant for HardwarePlant<'_, H> {

@@ -22,18 +22,18 @@ pub use closed_loop::{
     Acceptance, Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, Execution, ExecutionContext,
     MIN_IMPROVEMENT, PlacementOf, Plant, ReportOf, SUCCESS_THRESHOLD, UpdateOf, UpdateRecord, closed_loop, plan_on,
 };
-pub use cost::{cd_emd_batch, chamfer, cost_matrix, emd};
+pub use cost::{cd_emd_batch, chamfer, closest_distance, cost_matrix, emd, hausdorff};
 pub use default_model::{
     DEFAULT_PUSHING_MODEL, DEFAULT_RESHAPING_MODEL, default_pushing_model, default_reshaping_model,
 };
 pub use error::{PlanError, Result};
 pub use figures::{Layer, draw_height_maps, draw_views};
-pub use hardware::{Hardware, HardwareConfig, HardwarePlant, NoSimulator, hausdorff};
+pub use hardware::{Hardware, HardwareConfig, HardwarePlant, NoSimulator};
 pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution, refit};
 pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update, plan_update_in};
 pub use predictor::{JointMotion, ModelPredictor, ModelScratch, Placer, Predictor, Timing};
 pub use pushing::{BoxPose, PushingSimPredictor, fit_box_pose};
-pub use reshaping::{ClayPose, ExecutedSkill, ReshapingSimPredictor, TOUCH_DISTANCE, closest_distance};
+pub use reshaping::{ClayPose, ExecutedSkill, ReshapingSimPredictor, TOUCH_DISTANCE};
 
 /// The report of a reshaping run.
 pub type ReshapingReport = ClosedLoopReport<dexwm_sim::SkillPlacement, ExecutedSkill, ClayPose>;
@@ -46,4 +46,4 @@ pub type PushingUpdate = UpdateRecord<dexwm_sim::PushPlacement, dexwm_sim::PushP
 pub use run_files::{RUN_FILES, RunFiles, write_run};
 pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, wrap_unit};
 pub use summary::{RunInfo, RunSummary};
-pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};
+pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable, read_target};

@@ -3,6 +3,7 @@
 //! known-dynamics predictor, and where the clay is.
 
 use crate::closed_loop::{Carried, Execution, ExecutionContext, Plant};
+use crate::cost::closest_distance;
 use crate::error::{PlanError, Result};
 use crate::planner::PlannerConfig;
 use crate::predictor::{JointMotion, Placer, Predictor, Timing};
@@ -102,25 +103,13 @@ pub struct ExecutedSkill {
     pub touched: bool,
 }
 
-/// The smallest distance between a point of `a` and a point of `b` (m; infinite if either is empty).
-pub fn closest_distance(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
-    let mut best = f32::INFINITY;
-    for p in a {
-        for q in b {
-            best = best.min((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2));
-        }
-    }
-    (best as f64).sqrt()
-}
-
 impl Carried for ExecutedSkill {
     fn carried_out(&self) -> bool {
         self.done
     }
 
     fn describe(&self) -> String {
-        let skill = serde_json::to_value(self.placement.skill).ok();
-        let name = skill.as_ref().and_then(|v| v.as_str()).unwrap_or("skill");
+        let name = self.placement.skill.name();
         if !self.done {
             return format!("{name}: skipped (the hand could not be placed over the clay)");
         }

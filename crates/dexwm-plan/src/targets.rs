@@ -230,3 +230,21 @@ pub fn reachable(scene: &mut ReshapingScene<'_>, target: &ReachableTarget) -> Re
     }
     Ok(scene.object_particles())
 }
+
+/// The target cloud of `path` (PLY) with `n` points: farthest-point sampled
+/// where the file has more, refused where it has fewer (EMD pairs the target
+/// with the object particle for particle).
+pub fn read_target(path: &std::path::Path, n: usize) -> Result<Vec<[f32; 3]>> {
+    let cloud = dexwm_data::read_ply(path)?;
+    if cloud.points.len() < n {
+        return Err(PlanError::Input(format!(
+            "{}: the target has {} points; the object has {n} particles (EMD needs equal sizes)",
+            path.display(),
+            cloud.points.len()
+        )));
+    }
+    if cloud.points.len() == n {
+        return Ok(cloud.points);
+    }
+    Ok(dexwm_data::farthest_point_sampling(&cloud.points, n, 0).into_iter().map(|i| cloud.points[i]).collect())
+}

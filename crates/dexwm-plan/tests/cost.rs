@@ -108,3 +108,22 @@ fn every_supported_simd_level_gives_the_scalar_emd() {
         assert_eq!((e, assignment), (scalar.1, scalar.2.clone()), "{level:?}");
     }
 }
+
+#[test]
+fn hausdorff_and_closest_distance_match_brute_force_on_both_search_paths() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let d = |p: &[f32; 3], q: &[f32; 3]| (0..3).map(|k| ((p[k] - q[k]) as f64).powi(2)).sum::<f64>().sqrt();
+    let nearest = |p: &[f32; 3], b: &[[f32; 3]]| b.iter().map(|q| d(p, q)).fold(f64::INFINITY, f64::min);
+    // 300 x 200 points search all pairs, 1000 x 900 a grid.
+    for (na, nb) in [(300, 200), (1000, 900)] {
+        let (a, mut b) = (cloud(&mut rng, na), cloud(&mut rng, nb));
+        b.iter_mut().for_each(|p| p[2] += 0.03); // overlapping, offset clouds
+        let directed = |a: &[[f32; 3]], b: &[[f32; 3]]| a.iter().map(|p| nearest(p, b)).fold(0.0, f64::max);
+        let hausdorff = directed(&a, &b).max(directed(&b, &a));
+        let closest = a.iter().map(|p| nearest(p, &b)).fold(f64::INFINITY, f64::min);
+        assert!((dexwm_plan::hausdorff(&a, &b) - hausdorff).abs() < 1e-6, "{na} x {nb}");
+        assert!((dexwm_plan::closest_distance(&a, &b) - closest).abs() < 1e-6, "{na} x {nb}");
+    }
+    assert_eq!(dexwm_plan::hausdorff(&[], &[[0.0; 3]]), 0.0);
+    assert_eq!(dexwm_plan::closest_distance(&[[0.0; 3]], &[]), f64::INFINITY);
+}

@@ -61,29 +61,6 @@ impl plan::Hardware for PyDevices<'_> {
     }
 }
 
-/// `base` with the entries of `config` (a dict of `dexwm plan --config`'s fields;
-/// its `planner` dict merged into the planner's, one level deep).
-fn closed_loop_config(
-    py: Python<'_>,
-    base: plan::ClosedLoopConfig,
-    config: &Bound<'_, PyAny>,
-) -> PyResult<plan::ClosedLoopConfig> {
-    let bad = |e: serde_json::Error| PyValueError::new_err(format!("config: {e}"));
-    let mut merged = serde_json::to_value(&base).map_err(bad)?;
-    let serde_json::Value::Object(entries) = to_json(py, config)? else {
-        return Err(PyValueError::new_err("config: expected a dict of closed-loop settings"));
-    };
-    for (key, value) in entries {
-        match (merged.get_mut(&key), value) {
-            (Some(serde_json::Value::Object(inner)), serde_json::Value::Object(extra)) => inner.extend(extra),
-            (_, value) => {
-                merged[key] = value;
-            }
-        }
-    }
-    serde_json::from_value(merged).map_err(bad)
-}
-
 /// Closed-loop reshaping on devices, as `dexwm plan` on the simulator:
 /// `devices` has `q()` (the hand model's measured configuration: mount
 /// coordinates, then joints), `move_to(q)` (moves within its own limits and
@@ -96,7 +73,7 @@ fn closed_loop_config(
 /// and recorded as a real-domain episode. Writes `trajectory.mcap`,
 /// `target.ply`, `final.ply`, `final.png`, `final_particles.png` and
 /// `summary.json` into `out`; returns the summary with `final` (the last
-/// observation). An exception raised by the devices stops them and is raised
+/// observation) and `lines` (what `dexwm plan` prints of a run). An exception raised by the devices stops them and is raised
 /// again as itself. Ctrl-C stops the devices at the next model step, observes,
 /// writes every file and then raises KeyboardInterrupt.
 #[pyfunction]
@@ -133,7 +110,7 @@ fn deploy_reshaping(
     let target = points(target, "target", Some(setup.config().n_object))?;
     let base = crate::plan::preset(preset, dexwm_data::Task::Reshaping)?;
     let base = match config {
-        Some(c) => closed_loop_config(py, base, c)?,
+        Some(c) => crate::plan::merged(py, &base, c, "closed-loop settings", true)?,
         None => base,
     };
     let planner = crate::plan::planner_config(py, base.planner.clone(), None, samples, iterations, None, Some(seed))?;
@@ -164,7 +141,10 @@ fn deploy_reshaping(
         let files =
             plan::RunFiles { hand: &kin, target: &target, start: &start, end: &end, episodes: &report.episodes };
         plan::write_run(&out, &files, &summary)?;
-        let value = serde_json::to_value(&summary).map_err(|e| plan::PlanError::Input(e.to_string()))?;
+        let mut value = serde_json::to_value(&summary).map_err(|e| plan::PlanError::Input(e.to_string()))?;
+        // What `dexwm plan` prints: the summary line, then a line per executed skill.
+        let skills = report.updates.iter().flat_map(|u| &u.executed).map(plan::Carried::describe);
+        value["lines"] = std::iter::once(summary.line()).chain(skills).collect();
         Ok((value, end))
     })?;
     // The devices' own exception, where one ended the run.

@@ -16,6 +16,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(emd, m)?)?;
     m.add_function(wrap_pyfunction!(linear_sum_assignment, m)?)?;
     m.add_function(wrap_pyfunction!(letter_target, m)?)?;
+    m.add_function(wrap_pyfunction!(read_target, m)?)?;
     m.add_function(wrap_pyfunction!(plan_reshaping, m)?)?;
     m.add_class::<Planner>()?;
     Ok(())
@@ -42,6 +43,16 @@ pub fn closed_loop_err(e: plan::PlanError) -> PyErr {
 #[pyo3(signature = (letter, points = 300))]
 fn letter_target(py: Python<'_>, letter: char, points: usize) -> PyResult<Py<PyAny>> {
     let cloud = plan::letter(letter, &plan::LetterConfig { points, ..Default::default() }).map_err(plan_err)?;
+    crate::convert::points_array(py, cloud)
+}
+
+/// The target cloud of a PLY file with `n` points, as `dexwm plan --target`
+/// reads it: farthest-point sampled where the file has more, refused where it
+/// has fewer. `(n, 3)` float32.
+#[pyfunction]
+#[pyo3(signature = (path, n = 300))]
+fn read_target(py: Python<'_>, path: std::path::PathBuf, n: usize) -> PyResult<Py<PyAny>> {
+    let cloud = py.detach(|| plan::read_target(&path, n)).map_err(closed_loop_err)?;
     crate::convert::points_array(py, cloud)
 }
 
@@ -121,15 +132,8 @@ pub fn planner_config(
     seed: Option<u64>,
 ) -> PyResult<plan::PlannerConfig> {
     if let Some(c) = config {
-        // Entries override the preset: merge them into its JSON form.
-        let mut base = serde_json::to_value(&planner).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        let serde_json::Value::Object(extra) = crate::convert::to_json(py, c)? else {
-            return Err(PyValueError::new_err("config: expected a dict of planner settings"));
-        };
-        if let Some(map) = base.as_object_mut() {
-            map.extend(extra);
-        }
-        planner = serde_json::from_value(base).map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
+        // Entries override the preset.
+        planner = merged(py, &planner, c, "planner settings", false)?;
     }
     planner.samples = samples.unwrap_or(planner.samples);
     planner.iterations = iterations.unwrap_or(planner.iterations);
@@ -139,6 +143,34 @@ pub fn planner_config(
     }
     planner.validate().map_err(plan_err)?;
     Ok(planner)
+}
+
+/// `base` with the entries of the dict `config` over its fields (as JSON);
+/// with `nested`, a dict given for a field that is itself a table is merged
+/// into it, one level deep, instead of replacing it. `what` names the dict in errors.
+pub fn merged<T: serde::Serialize + serde::de::DeserializeOwned>(
+    py: Python<'_>,
+    base: &T,
+    config: &Bound<'_, PyAny>,
+    what: &str,
+    nested: bool,
+) -> PyResult<T> {
+    let bad = |e: serde_json::Error| PyValueError::new_err(format!("config: {e}"));
+    let mut merged = serde_json::to_value(base).map_err(bad)?;
+    let (serde_json::Value::Object(fields), serde_json::Value::Object(entries)) =
+        (&mut merged, crate::convert::to_json(py, config)?)
+    else {
+        return Err(PyValueError::new_err(format!("config: expected a dict of {what}")));
+    };
+    for (key, value) in entries {
+        match (fields.get_mut(&key), value) {
+            (Some(serde_json::Value::Object(inner)), serde_json::Value::Object(extra)) if nested => inner.extend(extra),
+            (_, value) => {
+                fields.insert(key, value);
+            }
+        }
+    }
+    serde_json::from_value(merged).map_err(bad)
 }
 
 /// The planner's dynamics: `model` (a path, a `WorldModel`, or None for the

@@ -46,9 +46,8 @@ from dexwm_py._dexwm import (
     ReshapingScene,
     default_cameras,
     deploy_reshaping,
-    farthest_point_sampling,
     perceive,
-    read_ply,
+    read_target,
     render_depth,
 )
 from dexwm_py.arm import ArmLimits, Pose, SafeArm, SimulatedArm, distance, rotation, rpy_of
@@ -137,8 +136,9 @@ class Devices:
     streams at `rate_hz`: the arm steps toward the wrist's target within
     `SafeArm`'s caps, the fingers follow in proportion (the driver's safety
     layer ramps them), until both arrive; the measured wrist must follow the
-    commands within `max_lag` (m, rad) and end within `arrival` of its target. A move that takes longer than `timeout`
-    seconds raises HardwareError (the loop then stops the devices). Each
+    commands within `max_lag` (m, rad) and end within `arrival` of its
+    target. A move that takes longer than `timeout` seconds raises
+    HardwareError (the loop then stops the devices). Each
     observation captures every camera into `frames/<k>/` and perceives the
     clay with the hand's particles masked out."""
 
@@ -362,16 +362,6 @@ def dry_run_devices(
     return DryRun(devices, world, emulator, driver, sim_arm)
 
 
-def load_target(path: str | Path, n: int) -> np.ndarray:
-    """A target PLY with `n` points (farthest-point sampled where it has more)."""
-    points, _ = read_ply(path)
-    if len(points) < n:
-        raise ValueError(f"{path}: the target has {len(points)} points; the clay has {n} particles")
-    if len(points) > n:
-        points = points[farthest_point_sampling(points, n)]
-    return points
-
-
 def live_devices(config_file: str | Path, frames: str | Path) -> tuple[Devices, Callable[[], None]]:
     """The devices of a deployment file (docs/deployment.md), and how to close them."""
     from dexwm_py.arm import XArm
@@ -428,6 +418,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     out = args.out or Path("runs") / f"deploy_{args.target.stem}"
     frames = out / "frames"
+
+    def close() -> None:  # replaced once the devices are open
+        pass
+
     try:
         config = _closed_loop_config(args.config)
         if args.dry_run:
@@ -435,15 +429,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             devices, close = stand_ins.devices, stand_ins.close
         else:
             devices, close = live_devices(args.devices, frames)
-    except (DexwmError, ValueError, OSError) as e:
-        print(f"deploy: error: {e}", file=sys.stderr)
-        return 1
-    try:
-        target = load_target(args.target, devices.n_object)
-        started = time.monotonic()
         summary = deploy_reshaping(
             devices,
-            target,
+            read_target(args.target, devices.n_object),
             out,
             hand=devices.hand,
             model=args.model,
@@ -460,18 +448,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     finally:
         close()
-    start, end = summary["start"]["total"], summary["end"]["total"]
-    print(
-        f"{out}: CD+EMD {start:.4f} -> {end:.4f} in {summary['skills']} skills, "
-        f"{time.monotonic() - started:.0f} s; {summary['ending']}"
-    )
-    for update in summary["updates"]:
-        for skill in update["executed"]:
-            touch = "touched the clay" if skill["touched"] else "missed the clay"
-            print(
-                f"  {skill['placement']['skill']}: {touch} (hand within {skill['closest_approach'] * 1e3:.1f} mm of it), "
-                f"clay moved {skill['clay_moved'] * 1e3:.1f} mm"
-            )
+    first, *skills = summary["lines"]
+    print(f"{out}: {first}")
+    for line in skills:
+        print(f"  {line}")
     print("  trajectory.mcap (real-domain episodes), final.ply, final.png, final_particles.png, summary.json, frames/")
     return 0
 
