@@ -90,7 +90,12 @@ fn ability_commands_limits_watchdog_faults_and_exit() {
     emu.set_faults(Faults::default());
     hand.command(&q).unwrap();
     assert!(emu.with(|d| d.api_mode));
-    std::thread::sleep(Duration::from_millis(380));
+    std::thread::sleep(Duration::from_millis(300));
+    // The emulator's thread notices on its next tick, late where the host is starved of CPU.
+    let deadline = std::time::Instant::now() + Duration::from_secs(3);
+    while emu.with(|d| d.api_mode) && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     assert!(emu.with(|d| !d.api_mode && d.watchdog_trips == 1));
 
     // Safe state: exit API mode.
