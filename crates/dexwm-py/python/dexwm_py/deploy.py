@@ -349,7 +349,8 @@ def dry_run_devices(
     model = Hand.builtin(hand)
     world = SimulatedWorld(model, sim_config, seed)
     emulator = Emulator(hand, **(faults or {}))
-    driver = HandDriver(hand, emulator.path, max_speed=hand_speed)
+    # A pseudo-terminal on a loaded host answers late: twice the driver's default deadline.
+    driver = HandDriver(hand, emulator.path, max_speed=hand_speed, timeout_ms=100)
     calibration = Calibration(DRY_RUN_ARM_FROM_TABLE)
     q0 = [float(v) for v in world.scene.q]
     wrist = dict(zip(model.joint_names[: model.mount_dof], q0, strict=False))
