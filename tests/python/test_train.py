@@ -248,3 +248,33 @@ def test_pseudo_real_clay_trains_with_the_chamfer_emd_loss(tmp_path: Path) -> No
     assert min(r["train_loss"] for r in log[1:]) < log[0]["train_loss"], log
     # The baseline is doing nothing under the same CD + EMD loss.
     assert all(r["do_nothing_val_loss"] > 0 for r in log)
+
+
+def test_validation_can_be_capped_to_a_fixed_subset(tmp_path: Path) -> None:
+    data = tmp_path / "d.mcap"
+    pushing_dataset(data)
+
+    def run(cap: int | None, seed: int = 0) -> tr.TrainResult:
+        config = tr.TrainConfig(
+            data=[str(data)],
+            task="pushing",
+            out=tmp_path / f"m{cap}_{seed}.safetensors",
+            epochs=1,
+            batch=4,
+            seq=2,
+            hidden=8,
+            val_fraction=0.5,
+            max_val_windows=cap,
+            seed=seed,
+            quiet=True,
+        )
+        return tr.train(config)
+
+    full = run(None)
+    assert full.val_windows == 9  # 3 held-out episodes x 3 windows of 2 steps
+    capped = run(4)
+    assert capped.val_windows == 4 and capped.train_windows == full.train_windows
+    # The same seed scores the same windows, other than the whole set's.
+    assert run(4).do_nothing_loss == capped.do_nothing_loss
+    assert capped.do_nothing_loss != full.do_nothing_loss
+    assert run(20).val_windows == 9, "a cap above the set keeps it whole"

@@ -51,9 +51,11 @@ def load_windows(
     """Windows of every episode of `task`, split into train and validation by episode."""
     episodes: list[tuple[str, int, Path]] = []
     source_of = {path: k for k, path in enumerate(paths)}
+    # `Dataset.episodes` builds every header on each access: read them once per file.
+    datasets = {path: dexwm_py.Dataset(path) for path in paths}
+    headers = {path: ds.episodes for path, ds in datasets.items()}
     for path in paths:
-        ds = dexwm_py.Dataset(path)
-        for h in ds.episodes:
+        for h in headers[path]:
             if h["task"] == task and h["steps"] > seq:
                 episodes.append((h["hand"], h["index"], path))
     if not episodes:
@@ -66,11 +68,9 @@ def load_windows(
     train: list[Window] = []
     val: list[Window] = []
     hands = sorted({e[0] for e in episodes})
-    cache: dict[Path, dexwm_py.Dataset] = {}
     for k, (_, index, path) in enumerate(episodes):
-        ds = cache.setdefault(path, dexwm_py.Dataset(path))
-        e = ds.episode(index)
-        corr = bool(ds.episodes[index]["object_correspondence"])
+        e = datasets[path].episode(index)
+        corr = bool(headers[path][index]["object_correspondence"])
         steps = e["object"].shape[0]
         for t in range(steps - seq):
             w = Window(
@@ -223,6 +223,8 @@ class TrainConfig:
     length_scale: float = 1.0
     val_fraction: float = 0.1
     max_windows: int | None = None
+    max_val_windows: int | None = None
+    """Validate on at most this many windows, drawn once with the seed (every epoch scores the same ones)."""
     checkpoint_every: int = 0
     init: Path | None = None
     seed: int = 0
@@ -268,6 +270,8 @@ def train(config: TrainConfig) -> TrainResult:
     torch.manual_seed(c.seed)
     paths, weights = parse_data(c.data)
     train_w, val, hands = load_windows(paths, c.task, c.seq, c.val_fraction, c.seed)
+    if c.max_val_windows is not None and len(val) > c.max_val_windows:
+        val = random.Random(c.seed + 1).sample(val, c.max_val_windows)
     net: torch.nn.Module
     if c.init:
         net = dm.load(c.init)
@@ -361,6 +365,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--val-fraction", type=float, default=d.val_fraction)
     p.add_argument(
         "--max-windows", type=int, default=d.max_windows, help="use at most this many training windows per epoch"
+    )
+    p.add_argument(
+        "--max-val-windows",
+        type=int,
+        default=d.max_val_windows,
+        help="validate on at most this many windows (drawn once with the seed)",
     )
     p.add_argument(
         "--checkpoint-every",
