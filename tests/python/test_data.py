@@ -22,6 +22,7 @@ def test_episodes_round_trip_bit_exactly(dataset: tuple[Path, list[dict[str, np.
     assert [h["hand"] for h in headers] == ["leap", "ability", "leap"]
     assert headers[1]["task"] == "reshaping" and headers[1]["steps"] == 5
     assert headers[2]["params"] == {"episode": 2, "box": [0.1, 0.1, 0.1]}
+    assert [ds.header(e) for e in range(3)] == headers
     assert ds.attachments == {"hands/leap/hand.urdf": b"<robot name='leap'/>"}
     for e, expected in enumerate(episodes):
         got = ds.episode(e)
@@ -155,6 +156,8 @@ def test_reader_errors_map_to_python_exceptions(
     ds = dexwm_py.Dataset(dataset[0])
     with pytest.raises(IndexError, match="no episode 7"):
         ds.episode(7)
+    with pytest.raises(IndexError, match=r"no episode 3 \(the file holds 3\)"):
+        ds.header(3)
     with pytest.raises(IndexError, match="no step"):
         ds.steps(0, 2, 99)
 

@@ -25,7 +25,7 @@ fn ctrl_c_during_plan_keeps_every_executed_skill_and_writes_the_summary() {
     // Eight skills, each carried out whatever it predicts: the run lasts far longer than the wait below.
     std::fs::write(
         &config,
-        "max_skills = 8\nmin_improvement = 0.0\nmargin_from_model_error = false\nsuccess_threshold = 0.0\n",
+        "max_skills = 8\nmin_improvement = 0.0\nmargin_from_model_error = false\ndiscount_by_realised_gain = false\nsuccess_threshold = 0.0\n",
     )
     .unwrap();
     let target = repo().join("examples/targets/X.ply");

@@ -135,6 +135,37 @@ pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize
     Ok(out)
 }
 
+/// Makes the wrist rotation of `targets` (their `mount_yaw` relative to `q0`'s)
+/// a twist about the vertical axis through `pivot` (world x, y in m) instead of
+/// about the wrist: each target's `mount_x`/`mount_y` move on the arc that keeps
+/// the whole hand turning rigidly about the pivot. With the pivot at the skill's
+/// contact point the fingers turn in place on the clay; about the wrist, a
+/// 0.6 rad turn sweeps fingertips 10 cm away from it through 6 cm of clay.
+pub fn twist_about(hand: &Hand, q0: &[f64], targets: &mut [Vec<f64>], pivot: [f64; 2]) -> Result<()> {
+    hand.check_q(q0, "q0")?;
+    let need = |name: &str| {
+        hand.q_index(name).ok_or_else(|| KinError::Particles {
+            hand: hand.name().into(),
+            reason: format!("a twist needs the mount coordinate {name} in q"),
+        })
+    };
+    let (ix, iy, iyaw) = (need("mount_x")?, need("mount_y")?, need("mount_yaw")?);
+    if !pivot.iter().all(|v| v.is_finite()) {
+        return Err(KinError::Particles {
+            hand: hand.name().into(),
+            reason: format!("pivot must be finite: {pivot:?}"),
+        });
+    }
+    let (rx, ry) = (q0[ix] - pivot[0], q0[iy] - pivot[1]);
+    for q in targets.iter_mut() {
+        hand.check_q(q, "target")?;
+        let (sin, cos) = (q[iyaw] - q0[iyaw]).sin_cos();
+        q[ix] += pivot[0] + cos * rx - sin * ry - q0[ix];
+        q[iy] += pivot[1] + sin * rx + cos * ry - q0[iy];
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod name_tests {
     use super::*;

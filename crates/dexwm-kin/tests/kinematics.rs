@@ -474,3 +474,37 @@ fn what_is_seen_only_through_a_slot_is_inside() {
     let on_motor = set.links().iter().filter(|&&l| l == 1).count();
     assert_eq!(on_motor, 0, "{on_motor} of 500 particles on the motor");
 }
+
+#[test]
+fn a_twist_turns_the_whole_hand_rigidly_about_its_pivot() {
+    use dexwm_kin::{Skill, SkillParams, skill_targets, twist_about};
+    let mut r = rng(11);
+    for name in BUILTIN_HANDS {
+        let hand = builtin_hand(name).unwrap();
+        let mut q0 = hand.rest_q();
+        let (ix, iy, iyaw) =
+            (hand.q_index("mount_x").unwrap(), hand.q_index("mount_y").unwrap(), hand.q_index("mount_yaw").unwrap());
+        q0[ix] = r.random_range(-0.05..0.05);
+        q0[iy] = r.random_range(-0.05..0.05);
+        q0[iyaw] = r.random_range(-3.0..3.0);
+        let pivot = [r.random_range(-0.03..0.03), r.random_range(-0.03..0.03)];
+        let params = SkillParams { skill: Skill::PalmPress, yaw: 0.6, close: 0.0, depth: 0.01 };
+        let still = skill_targets(&hand, &q0, &SkillParams { yaw: 0.0, ..params }, 4).unwrap();
+        let mut twisted = skill_targets(&hand, &q0, &params, 4).unwrap();
+        twist_about(&hand, &q0, &mut twisted, pivot).unwrap();
+        for (t, (a, b)) in still.iter().zip(&twisted).enumerate() {
+            let angle = 0.6 * (t + 1) as f64 / 4.0;
+            let (sin, cos) = angle.sin_cos();
+            for (pa, pb) in hand.link_poses(a).unwrap().iter().zip(hand.link_poses(b).unwrap()) {
+                let (pa, pb) = (pa.translation.vector, pb.translation.vector);
+                let (dx, dy) = (pa.x - pivot[0], pa.y - pivot[1]);
+                let expected = [pivot[0] + cos * dx - sin * dy, pivot[1] + sin * dx + cos * dy, pa.z];
+                for k in 0..3 {
+                    assert!((pb[k] - expected[k]).abs() < 1e-9, "{name} step {t}: {pb:?} vs {expected:?}");
+                }
+            }
+        }
+        let mut none = Vec::new();
+        assert!(twist_about(&hand, &q0, &mut none, [f64::NAN, 0.0]).is_err(), "{name}: a NaN pivot is refused");
+    }
+}

@@ -44,6 +44,12 @@ pub struct ClosedLoopConfig {
     /// seen so far in the run: a plan predicted to improve by less than the
     /// model has been wrong by is not trusted.
     pub margin_from_model_error: bool,
+    /// Whether predicted gains are discounted by the run's realised ratio:
+    /// the gain the plans carried out so far achieved over the gain they were
+    /// predicted to achieve (at most 1; a trust-region ratio). A model that
+    /// has delivered a third of what it promised must promise three times the
+    /// margin; one whose plans made things worse is not trusted again.
+    pub discount_by_realised_gain: bool,
 }
 
 impl Default for ClosedLoopConfig {
@@ -55,6 +61,7 @@ impl Default for ClosedLoopConfig {
             patience: 2,
             min_improvement: MIN_IMPROVEMENT,
             margin_from_model_error: true,
+            discount_by_realised_gain: true,
         }
     }
 }
@@ -62,15 +69,23 @@ impl Default for ClosedLoopConfig {
 /// Which plans the loop carries out: those predicted to beat doing nothing by
 /// a margin, the configured least improvement or, where enabled, the largest
 /// error of the run's predictions so far (predicted against observed cost of
-/// the plans carried out in full). With known dynamics the error is zero.
+/// the plans carried out in full), the predicted gain discounted, where
+/// enabled, by the share of predicted gains the run has realised. With known
+/// dynamics the error is zero and the share one.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Acceptance {
     /// The configured least improvement (m).
     pub min_improvement: f64,
     /// Whether the margin follows the model's error.
     pub from_model_error: bool,
+    /// Whether predicted gains are discounted by [`Acceptance::realised_ratio`].
+    pub discount: bool,
     /// Largest |predicted − observed| cost of a plan carried out in full (m).
     pub model_error: f64,
+    /// Sum of the gains predicted for the plans carried out in full (m).
+    pub predicted_gain: f64,
+    /// Sum of the gains those plans realised (m; negative where they made things worse).
+    pub realised_gain: f64,
 }
 
 impl Acceptance {
@@ -79,25 +94,47 @@ impl Acceptance {
         Self {
             min_improvement: config.min_improvement,
             from_model_error: config.margin_from_model_error,
+            discount: config.discount_by_realised_gain,
             model_error: 0.0,
+            predicted_gain: 0.0,
+            realised_gain: 0.0,
         }
     }
 
-    /// The predicted improvement a plan needs (m).
-    pub fn margin(&self) -> f64 {
-        if self.from_model_error { self.min_improvement.max(self.model_error) } else { self.min_improvement }
+    /// The share of its predicted gains the run has realised, at most 1 (1
+    /// before any plan was carried out, or without the discount).
+    pub fn realised_ratio(&self) -> f64 {
+        if !self.discount || self.predicted_gain <= 0.0 {
+            1.0
+        } else {
+            (self.realised_gain / self.predicted_gain).min(1.0)
+        }
+    }
+
+    /// The predicted improvement a plan needs (m); `None` once the run's plans
+    /// have realised no gain, when none is trusted.
+    pub fn margin(&self) -> Option<f64> {
+        let margin =
+            if self.from_model_error { self.min_improvement.max(self.model_error) } else { self.min_improvement };
+        let ratio = self.realised_ratio();
+        (ratio > 0.0).then(|| margin / ratio)
     }
 
     /// Whether a plan predicted to cost `predicted` from `current` is carried out.
     pub fn accepts(&self, predicted: f64, current: f64) -> bool {
-        predicted < current - self.margin()
+        self.margin().is_some_and(|margin| predicted < current - margin)
     }
 
-    /// Records a plan carried out in full: its predicted and the observed cost.
-    pub fn observe(&mut self, predicted: f64, observed: f64) {
+    /// Records a plan carried out in full: the cost before it, its predicted and the observed cost.
+    pub fn observe(&mut self, current: f64, predicted: f64, observed: f64) {
         let error = (predicted - observed).abs();
         if error.is_finite() {
             self.model_error = self.model_error.max(error);
+        }
+        let (gain, realised) = (current - predicted, current - observed);
+        if gain.is_finite() && realised.is_finite() {
+            self.predicted_gain += gain;
+            self.realised_gain += realised;
         }
     }
 }
@@ -288,8 +325,9 @@ pub struct UpdateRecord<Pl, Ex, Po> {
     pub after: Distances,
     /// Where the object is after them.
     pub pose: Po,
-    /// The predicted improvement the next plan needs ([`Acceptance::margin`], m).
-    pub margin: f64,
+    /// The predicted improvement the next plan needs ([`Acceptance::margin`], m;
+    /// `None` where the run's plans realised no gain and none is trusted).
+    pub margin: Option<f64>,
 }
 
 /// What a closed-loop run did.
@@ -408,7 +446,7 @@ pub fn closed_loop<P: Plant>(
         report.poses[1] = pose;
         report.success = after.total < config.success_threshold;
         if executed.len() == plan.placements.len() && executed.iter().all(|e| e.carried_out()) {
-            acceptance.observe(plan.cost, after.total);
+            acceptance.observe(plan.current_cost, plan.cost, after.total);
         }
         let margin = acceptance.margin();
         let record = UpdateRecord { update, plan, executed, after, pose, margin };
@@ -443,25 +481,32 @@ mod tests {
 
     #[test]
     fn the_margin_grows_to_the_largest_model_error_seen() {
-        let mut rule = Acceptance::of(&ClosedLoopConfig::default());
+        let rule = Acceptance::of(&ClosedLoopConfig::default());
         // No error seen: a predicted improvement of at least MIN_IMPROVEMENT will do.
         assert!(rule.accepts(0.0214, 0.0220));
         assert!(!rule.accepts(0.0218, 0.0220), "0.0002 is below the metric's resolution");
         assert!(!rule.accepts(0.0220, 0.0220));
         // A plan predicted at 0.0216 ended at 0.0223: the model was 0.0007 wrong.
-        rule.observe(0.0216, 0.0223);
-        assert!((rule.margin() - 0.0007).abs() < 1e-12);
+        let config = ClosedLoopConfig { discount_by_realised_gain: false, ..Default::default() };
+        let mut rule = Acceptance::of(&config);
+        rule.observe(0.0220, 0.0216, 0.0223);
+        assert!((rule.margin().unwrap() - 0.0007).abs() < 1e-12);
         assert!(!rule.accepts(0.0219, 0.0223), "0.0004 predicted is within the model's error");
         assert!(rule.accepts(0.0213, 0.0223));
         // A smaller error later does not shrink the margin; NaN is ignored.
-        rule.observe(0.0200, 0.0201);
-        rule.observe(f64::NAN, 0.02);
-        assert!((rule.margin() - 0.0007).abs() < 1e-12);
+        rule.observe(0.0223, 0.0200, 0.0201);
+        rule.observe(0.0201, f64::NAN, 0.02);
+        assert!((rule.margin().unwrap() - 0.0007).abs() < 1e-12);
         // The configured floor holds; without the model-error rule only it counts.
-        let config = ClosedLoopConfig { min_improvement: 0.001, margin_from_model_error: false, ..Default::default() };
+        let config = ClosedLoopConfig {
+            min_improvement: 0.001,
+            margin_from_model_error: false,
+            discount_by_realised_gain: false,
+            ..Default::default()
+        };
         let mut fixed = Acceptance::of(&config);
-        fixed.observe(0.0, 0.01);
-        assert_eq!(fixed.margin(), 0.001);
+        fixed.observe(0.01, 0.0, 0.01);
+        assert_eq!(fixed.margin(), Some(0.001));
         assert!(!fixed.accepts(0.0215, 0.0223) && fixed.accepts(0.0212, 0.0223));
         // A margin that is not a length is refused.
         for bad in [-0.001, f64::NAN] {
@@ -469,5 +514,31 @@ mod tests {
             assert!(config.validate().unwrap_err().to_string().contains("min_improvement"));
         }
         ClosedLoopConfig::default().validate().unwrap();
+    }
+
+    #[test]
+    fn predicted_gains_are_discounted_by_the_share_the_run_realised() {
+        let mut rule = Acceptance::of(&ClosedLoopConfig { margin_from_model_error: false, ..Default::default() });
+        assert_eq!(rule.realised_ratio(), 1.0);
+        assert!(rule.accepts(0.0214, 0.0220), "nothing carried out yet: the gain is taken as predicted");
+        // Predicted 0.0300 -> 0.0260, realised 0.0300 -> 0.0290: a quarter of the gain.
+        rule.observe(0.0300, 0.0260, 0.0290);
+        assert!((rule.realised_ratio() - 0.25).abs() < 1e-9);
+        assert!((rule.margin().unwrap() - 4.0 * MIN_IMPROVEMENT).abs() < 1e-12);
+        assert!(!rule.accepts(0.0275, 0.0290), "0.0015 predicted is 0.000375 expected");
+        assert!(rule.accepts(0.0265, 0.0290));
+        // Known dynamics realises what it predicts: no discount, never above 1.
+        let mut exact = Acceptance::of(&ClosedLoopConfig::default());
+        exact.observe(0.0300, 0.0260, 0.0260);
+        exact.observe(0.0260, 0.0250, 0.0249);
+        assert_eq!(exact.realised_ratio(), 1.0);
+        // A run whose plans made things worse trusts no predicted gain.
+        rule.observe(0.0290, 0.0250, 0.0330);
+        assert!(rule.realised_ratio() < 0.0 && rule.margin().is_none());
+        assert!(!rule.accepts(0.0, 0.0330));
+        // Without the discount only the margin counts.
+        let mut plain = Acceptance::of(&ClosedLoopConfig { discount_by_realised_gain: false, ..Default::default() });
+        plain.observe(0.0300, 0.0260, 0.0330);
+        assert_eq!(plain.realised_ratio(), 1.0);
     }
 }

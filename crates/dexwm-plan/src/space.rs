@@ -33,7 +33,7 @@ pub struct SkillSpace {
     /// only; `offset` is then not used. `false` in a config file: offsets about the centre.
     #[serde(with = "dexwm_sim::number_or_false")]
     pub footprint_margin: Option<f64>,
-    /// Largest rotation about z during a skill (rad).
+    /// Largest twist during a skill (rad), about the vertical axis through its contact point.
     pub yaw: f64,
     /// Range of the closing fraction of pinches.
     pub close: [f64; 2],

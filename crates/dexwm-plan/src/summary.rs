@@ -132,13 +132,16 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
         let ending = match self.ending {
             Ending::Success => "success".to_string(),
             Ending::Budget => format!("not reached within the budget of {what}"),
-            Ending::NoImprovement => {
-                let margin = self.updates.last().map_or(0.0, |u| u.margin);
-                format!(
+            Ending::NoImprovement => match self.updates.last().and_then(|u| u.margin) {
+                Some(margin) => format!(
                     "not reached: none of the {what} was predicted to improve on doing nothing by more than {margin:.4} \
-                     (the acceptance margin: min_improvement or the model's largest error so far)"
-                )
-            }
+                     (the acceptance margin: min_improvement or the model's largest error so far, over the share of \
+                     predicted gains the run realised)"
+                ),
+                None => format!(
+                    "not reached: the {what} carried out realised none of their predicted gain, so no prediction is trusted"
+                ),
+            },
             Ending::Stopped => "stopped".to_string(),
         };
         format!(

@@ -140,6 +140,7 @@ fn the_closed_loop_runs_on_hardware_with_a_model_and_refuses_known_dynamics() {
         // Carry out the plan whatever it predicts: this test is about the plant.
         min_improvement: 0.0,
         margin_from_model_error: false,
+        discount_by_realised_gain: false,
         ..ClosedLoopConfig::default()
     };
     let stop = AtomicBool::new(false);

@@ -59,7 +59,7 @@ fn a_closed_loop_on_known_dynamics_approaches_a_reachable_target_and_records_it(
     assert_eq!(target, reachable(&mut fresh(), &script).unwrap(), "scripted targets are deterministic");
     let config = ClosedLoopConfig {
         planner: PlannerConfig {
-            samples: 10,
+            samples: 16,
             iterations: 2,
             space: SkillSpace { steps: 4, ..SkillSpace::default() },
             ..PlannerConfig::default()

@@ -3,7 +3,7 @@
 use crate::convert::{f32_array, from_json, points, points_array, step_array, to_json};
 use crate::errors::{DataError, data_err};
 use dexwm_data as data;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::path::PathBuf;
@@ -115,10 +115,23 @@ impl Dataset {
         self.inner.path().to_path_buf()
     }
 
-    /// Episode headers, in file order.
+    /// Episode headers, in file order (built on each access: keep the list, or use `header(i)`).
     #[getter]
     fn episodes<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         self.inner.episodes().iter().map(|e| info_dict(py, e)).collect()
+    }
+
+    /// The header of episode `index` alone.
+    fn header<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyDict>> {
+        let episodes = self.inner.episodes();
+        let e = episodes.get(index).ok_or_else(|| {
+            PyIndexError::new_err(format!(
+                "{}: no episode {index} (the file holds {})",
+                self.inner.path().display(),
+                episodes.len()
+            ))
+        })?;
+        info_dict(py, e)
     }
 
     /// Why the file had to be recovered by a scan (its writer did not finish), or None.

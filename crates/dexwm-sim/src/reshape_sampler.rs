@@ -16,7 +16,7 @@ pub struct ReshapeSampler {
     pub steps: usize,
     /// Skills to draw from, uniformly.
     pub skills: Vec<Skill>,
-    /// Largest total wrist rotation about z (rad), drawn uniformly in ±yaw.
+    /// Largest twist of the hand about the contact point (rad), drawn uniformly in ±yaw.
     pub yaw: f64,
     /// Range of the closing fraction of pinches.
     pub close: [f64; 2],

@@ -5,7 +5,7 @@
 
 use crate::error::{Result, config_err};
 use crate::reshaping::{ReshapingScene, ReshapingSetup};
-use dexwm_kin::{Finger, Skill, SkillParams, skill_targets};
+use dexwm_kin::{Finger, Skill, SkillParams, skill_targets, twist_about};
 use serde::{Deserialize, Serialize};
 
 /// A fingertip's position in the table plane, where the hand has that finger.
@@ -87,7 +87,7 @@ pub struct SkillPlacement {
     pub skill: Skill,
     /// Wrist yaw at the start (rad).
     pub yaw0: f64,
-    /// Rotation about z over the skill (rad).
+    /// Rotation over the skill (rad): a twist about the vertical axis through the contact point.
     pub yaw: f64,
     /// Closing fraction of pinches in [0, 1].
     pub close: f64,
@@ -102,7 +102,8 @@ pub struct SkillPlacement {
 /// The start configuration and joint targets of `placement` over `steps`
 /// model steps next to `obstacle`: the contact point (the palm for a press,
 /// the closing fingertips at the end of a pinch) over the object's centre plus
-/// the offset, the hand's lowest point `clearance` above the top, pinches
+/// the offset, the rotation a twist of the whole hand about that point, the
+/// hand's lowest point `clearance` above the top, pinches
 /// lowered until the hand would come within the clearance; slowed down where
 /// a step would move the hand faster than the simulator allows.
 pub fn place_skill(
@@ -126,10 +127,11 @@ pub fn place_skill(
     q0[ix] = 0.0;
     q0[iy] = 0.0;
     q0[iyaw] = yaw0;
-    // Pinches are placed by where their fingers meet at the end of the motion.
+    // Pinches are placed by where their fingers meet at the end of the closing (the
+    // twist turns the hand about that point, so it does not move it).
     let pinch_end = match skill {
         Skill::PalmPress => None,
-        _ => skill_targets(hand, &q0, &SkillParams { skill, yaw, close, depth: 0.0 }, steps)?.pop(),
+        _ => skill_targets(hand, &q0, &SkillParams { skill, yaw: 0.0, close, depth: 0.0 }, steps)?.pop(),
     };
     // The skill's contact point: the palm for a press; for pinches, the closing fingertips
     // at the end of the motion (between index and thumb, or the thumb alone).
@@ -168,6 +170,7 @@ pub fn place_skill(
     let centre = obstacle.centre();
     q0[ix] = centre[0] - anchor[0] + offset[0];
     q0[iy] = centre[1] - anchor[1] + offset[1];
+    let contact = [centre[0] + offset[0], centre[1] + offset[1]];
     // Lowest hand point just above the clay top.
     let x = hand.particles(&setup.hand_particles, &q0)?;
     let low = x.iter().map(|p| p[2] as f64).fold(f64::INFINITY, f64::min);
@@ -191,10 +194,11 @@ pub fn place_skill(
         Skill::PalmPress => SkillParams { skill, yaw, close: 0.0, depth },
         _ => SkillParams { skill, yaw, close, depth: 0.0 },
     };
-    // Targets of a parameter set; fingers that would close through the table
-    // lift the wrist instead.
+    // Targets of a parameter set, twisting about the contact point; fingers that
+    // would close through the table lift the wrist instead.
     let make = |params: &SkillParams| -> Result<(Vec<Vec<f64>>, usize)> {
         let mut targets = skill_targets(hand, &q0, params, steps)?;
+        twist_about(hand, &q0, &mut targets, contact)?;
         let clamps = targets.iter_mut().map(|t| setup.clamp_above_table(t)).filter(|&c| c).count();
         Ok((targets, clamps))
     };

@@ -1,0 +1,76 @@
+"""The paper's Table I layout for `dexwm plan`: closed loops toward the letters
+X, R, T and A, five seeds each, on the Ability Hand and the XHand, and the
+markdown table of docs/planning.md (start -> mean end, range, trials that end
+farther from the letter than they started, successes below 0.0125).
+
+    python scripts/letters_table.py --out runs/letters                 # the embedded defaults
+    python scripts/letters_table.py --out runs/known -- --dynamics simulator \\
+        --config examples/configs/known_dynamics_ceiling.toml          # extra dexwm plan arguments
+
+Runs already in --out (a summary.json) are kept, so an interrupted table resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+ROOT = Path(__file__).resolve().parent.parent
+SUCCESS = 0.0125
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
+    p.add_argument("--out", type=Path, required=True, help="one folder per trial: HAND_LETTER_SEED")
+    p.add_argument("--dexwm", default=str(ROOT / "target" / "release" / "dexwm"), help="the dexwm binary")
+    p.add_argument("--hands", nargs="+", default=["ability", "xhand"])
+    p.add_argument("--letters", default="XRTA")
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("plan_args", nargs=argparse.REMAINDER, help="after --: more dexwm plan arguments")
+    a = p.parse_args(argv)
+    extra = [x for x in a.plan_args if x != "--"]
+    trials = [(h, letter, s) for h in a.hands for letter in a.letters for s in range(a.seeds)]
+    for h, letter, s in tqdm(trials, desc="trials"):
+        run = a.out / f"{h}_{letter}_{s}"
+        if (run / "summary.json").exists():
+            continue
+        target = ROOT / "examples" / "targets" / f"{letter}.ply"
+        cmd = [a.dexwm, "plan", "--hand", h, "--target", str(target), "--seed", str(s), "--out", str(run), *extra]
+        done = subprocess.run(cmd, capture_output=True, text=True)
+        if done.returncode != 0:
+            print(f"{' '.join(cmd)} failed:\n{done.stderr}", file=sys.stderr)
+            return 1
+    print(table(a.out, a.hands, a.letters, a.seeds))
+    return 0
+
+
+def table(out: Path, hands: list[str], letters: str, seeds: int) -> str:
+    """The markdown table of the runs in `out`."""
+    names = {"ability": "Ability", "xhand": "XHand"}
+    lines = [f"| hand | {' | '.join(letters)} | all {len(letters) * seeds} |", "|---" * (len(letters) + 2) + "|"]
+    for h in hands:
+        cells, reached, worse_all = [], 0, 0
+        for letter in letters:
+            runs = [json.loads((out / f"{h}_{letter}_{s}" / "summary.json").read_text()) for s in range(seeds)]
+            end = [r["end"]["total"] for r in runs]
+            # Farther than the start at the precision the summary line prints.
+            worse = sum(round(r["end"]["total"], 4) > round(r["start"]["total"], 4) for r in runs)
+            ok = sum(e < SUCCESS for e in end)
+            reached, worse_all = reached + ok, worse_all + worse
+            cells.append(
+                f"{runs[0]['start']['total']:.4f} → {statistics.mean(end):.4f} ({min(end):.4f}–{max(end):.4f}); "
+                f"{worse} worse, {ok}/{seeds}"
+            )
+        cells.append(f"{reached}/{len(letters) * seeds} reached, {worse_all} worse")
+        lines.append(f"| {names.get(h, h)} | {' | '.join(cells)} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
