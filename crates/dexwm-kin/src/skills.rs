@@ -71,7 +71,8 @@ impl Skill {
 pub struct SkillParams {
     /// Which primitive.
     pub skill: Skill,
-    /// Total rotation of the wrist about world z over the execution (rad).
+    /// Total rotation of the wrist about world z over the execution (rad);
+    /// [`twist_about`] turns it about a contact point instead.
     pub yaw: f64,
     /// Closing fraction of the moving fingers in [0, 1] (pinches), 0 for a press.
     pub close: f64,
@@ -100,13 +101,7 @@ pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize
             reason: format!("skill parameters must be finite: {params:?}"),
         });
     }
-    let need = |name: &str| {
-        hand.q_index(name).ok_or_else(|| KinError::Particles {
-            hand: hand.name().into(),
-            reason: format!("skills need the mount coordinate {name} in q"),
-        })
-    };
-    let (iyaw, iz) = (need("mount_yaw")?, need("mount_z")?);
+    let (iyaw, iz) = (mount_index(hand, "mount_yaw")?, mount_index(hand, "mount_z")?);
     let fingers = params.skill.fingers();
     let mut moving = Vec::new();
     for f in fingers {
@@ -135,6 +130,14 @@ pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize
     Ok(out)
 }
 
+/// The index in q of the mount coordinate `name`, which skills move.
+fn mount_index(hand: &Hand, name: &str) -> Result<usize> {
+    hand.q_index(name).ok_or_else(|| KinError::Particles {
+        hand: hand.name().into(),
+        reason: format!("skills need the mount coordinate {name} in q"),
+    })
+}
+
 /// Makes the wrist rotation of `targets` (their `mount_yaw` relative to `q0`'s)
 /// a twist about the vertical axis through `pivot` (world x, y in m) instead of
 /// about the wrist: each target's `mount_x`/`mount_y` move on the arc that keeps
@@ -143,13 +146,8 @@ pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize
 /// 0.6 rad turn sweeps fingertips 10 cm away from it through 6 cm of clay.
 pub fn twist_about(hand: &Hand, q0: &[f64], targets: &mut [Vec<f64>], pivot: [f64; 2]) -> Result<()> {
     hand.check_q(q0, "q0")?;
-    let need = |name: &str| {
-        hand.q_index(name).ok_or_else(|| KinError::Particles {
-            hand: hand.name().into(),
-            reason: format!("a twist needs the mount coordinate {name} in q"),
-        })
-    };
-    let (ix, iy, iyaw) = (need("mount_x")?, need("mount_y")?, need("mount_yaw")?);
+    let (ix, iy, iyaw) =
+        (mount_index(hand, "mount_x")?, mount_index(hand, "mount_y")?, mount_index(hand, "mount_yaw")?);
     if !pivot.iter().all(|v| v.is_finite()) {
         return Err(KinError::Particles {
             hand: hand.name().into(),
