@@ -133,6 +133,25 @@ def test_one_planning_update_from_python_matches_the_cost_functions_and_carries_
     assert dexwm_py.Planner(config=planner.config).config == planner.config
 
 
+def test_an_ensemble_plans_with_the_mean_of_its_members_costs() -> None:
+    scene = dexwm_py.ReshapingScene("ability")
+    scene.settle(1)
+    target = dexwm_py.letter_target("T")
+    model = dexwm_py.WorldModel.load(Path(__file__).resolve().parents[2] / "models/reshaping.safetensors")
+    one = dexwm_py.Planner(model=model, samples=8, iterations=2, seed=3).plan(scene, target)
+    twice = dexwm_py.Planner(model=[model, model], samples=8, iterations=2, seed=3).plan(scene, target)
+    assert twice["choices"] == one["choices"] and twice["cost"] == one["cost"]
+    assert twice["member_costs"] == [one["cost"]] * 2 and one["member_costs"] == [one["cost"]]
+    # The embedded default is an ensemble: a candidate scores the mean of its members' costs.
+    default = dexwm_py.Planner(samples=8, iterations=2, seed=3).plan(scene, target)
+    members = default["member_costs"]
+    assert len(members) == 3 and len(set(members)) == 3
+    assert default["cost"] == pytest.approx(sum(members) / 3, rel=1e-12)
+    assert default["executed_costs"] == members
+    with pytest.raises(ValueError, match="at least one model"):
+        dexwm_py.Planner(model=[])
+
+
 def test_a_skill_placed_from_python_gives_the_planners_particle_actions() -> None:
     scene = dexwm_py.ReshapingScene("ability")
     hand = dexwm_py.Hand.builtin(scene.hand)

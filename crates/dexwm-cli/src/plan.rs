@@ -42,9 +42,11 @@ pub struct PlanArgs {
     /// Pushing: the target position of the box centre, `x,y` (m; default 0,0, where the box starts).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub target_xy: Option<Vec<f64>>,
-    /// World model weights (default: the embedded model of the task).
+    /// World model weights (default: the embedded models of the task); give it
+    /// more than once for an ensemble, scored by the mean of its members'
+    /// predicted costs and carried out only where every member predicts a gain.
     #[arg(long)]
-    pub model: Option<PathBuf>,
+    pub model: Vec<PathBuf>,
     /// Task: reshaping (clay toward a shape) or pushing (the box toward a pose).
     #[arg(long, default_value = "reshaping")]
     pub task: Task,
@@ -120,13 +122,13 @@ fn output(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> CliError + '_ {
 pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
     let hand = args.hand.load("ability")?;
     let config = closed_loop_config(args)?;
-    let model = match (&args.model, args.task) {
-        (Some(path), _) => DpiNet::load(path)?,
-        (None, Task::Reshaping) => dexwm_plan::default_reshaping_model()?,
-        (None, Task::Pushing) => dexwm_plan::default_pushing_model()?,
+    let models = match (args.model.as_slice(), args.task) {
+        ([], Task::Reshaping) => dexwm_plan::default_reshaping_models()?,
+        ([], Task::Pushing) => vec![dexwm_plan::default_pushing_model()?],
+        (paths, _) => paths.iter().map(DpiNet::load).collect::<Result<_, _>>()?,
     };
     let dynamics = match args.dynamics {
-        DynamicsArg::Model => Dynamics::Model(&model),
+        DynamicsArg::Model => Dynamics::Model(&models),
         DynamicsArg::Simulator => Dynamics::Simulator,
     };
     match args.task {
@@ -256,7 +258,8 @@ fn run<P: Plant + Send>(
     bar.finish_and_clear();
     let info = RunInfo {
         hand: hand.name(),
-        model: args.model.as_deref(),
+        model: &args.model,
+        members: dynamics.members(),
         dynamics: dynamics.name(),
         target: args.target.as_deref(),
         seconds: t0.elapsed().as_secs_f64(),

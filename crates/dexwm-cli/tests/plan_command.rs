@@ -33,11 +33,50 @@ fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
     let (start, end) = (summary["start"]["total"].as_f64().unwrap(), summary["end"]["total"].as_f64().unwrap());
     assert!(end < start, "CD+EMD {start} -> {end}: {}", text(&o));
     assert_eq!(summary["model"], "embedded default");
+    assert_eq!(summary["members"], 3, "the embedded reshaping default is an ensemble");
     // Outputs: the trajectory as a dataset (one episode per skill), the final state, a picture.
     let r = DatasetReader::open(out.join("trajectory.mcap")).unwrap();
     assert_eq!(r.episodes().len() as u64, summary["skills"].as_u64().unwrap());
     assert_eq!(read_ply(out.join("final.ply")).unwrap().points.len(), 300);
     assert!(std::fs::metadata(out.join("final.png")).unwrap().len() > 1000);
+}
+
+/// `--model` given twice plans with an ensemble of the two: every plan carries
+/// both members' predicted costs, and the candidates' score is their mean.
+#[test]
+fn plan_takes_an_ensemble_of_models() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let model = repo().join("models/reshaping.safetensors");
+    let other = repo().join("models/reshaping_capped.safetensors");
+    let o = dexwm(&[
+        "plan",
+        "--target",
+        repo().join("examples/targets/press.ply").to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--model",
+        other.to_str().unwrap(),
+        "--samples",
+        "4",
+        "--iterations",
+        "1",
+        "--max-skills",
+        "1",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let summary = read_summary(&out);
+    assert_eq!(summary["members"], 2);
+    assert_eq!(summary["model"], format!("{} + {}", model.display(), other.display()));
+    for u in summary["updates"].as_array().unwrap() {
+        let members: Vec<f64> =
+            u["plan"]["member_costs"].as_array().unwrap().iter().map(|c| c.as_f64().unwrap()).collect();
+        assert_eq!(members.len(), 2);
+        assert!((u["plan"]["cost"].as_f64().unwrap() - (members[0] + members[1]) / 2.0).abs() < 1e-12, "{u}");
+    }
 }
 
 /// A hand that is not built in, written from docs/hands.md (examples/hands/trident): the skills

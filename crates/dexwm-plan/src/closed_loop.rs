@@ -5,7 +5,7 @@
 
 use crate::cost::{chamfer, emd};
 use crate::error::{PlanError, Result};
-use crate::planner::{PlanUpdate, PlannerConfig, WarmStart, plan_update_in};
+use crate::planner::{PlanUpdate, PlannerConfig, WarmStart, plan_update_ensemble, plan_update_in};
 use crate::predictor::{ModelPredictor, Placer, Predictor};
 use crate::space::ActionSpace;
 use dexwm_data::Task;
@@ -169,8 +169,10 @@ impl ClosedLoopConfig {
 /// Which model the planner predicts with (either task).
 #[derive(Clone, Copy)]
 pub enum Dynamics<'m> {
-    /// A learned world model.
-    Model(&'m DpiNet),
+    /// A learned world model, or an ensemble of them: the planner scores a
+    /// candidate by the mean of their predicted costs and the loop acts on the
+    /// least optimistic of them.
+    Model(&'m [DpiNet]),
     /// The plant's own simulator (known dynamics).
     Simulator,
 }
@@ -181,6 +183,14 @@ impl Dynamics<'_> {
         match self {
             Self::Model(_) => "model",
             Self::Simulator => "simulator",
+        }
+    }
+
+    /// How many learned models predict (0 for the simulator).
+    pub fn members(&self) -> usize {
+        match self {
+            Self::Model(models) => models.len(),
+            Self::Simulator => 0,
         }
     }
 }
@@ -380,9 +390,11 @@ pub fn plan_on<P: Plant>(
 ) -> Result<(PlanUpdate<PlacementOf<P>>, WarmStart)> {
     let space = P::space(config);
     match dynamics {
-        Dynamics::Model(model) => {
-            let predictor = ModelPredictor::new(plant.placer(), model, plant.observe());
-            plan_update_in(config, space, &predictor, target, warm, update)
+        Dynamics::Model(models) => {
+            let observed = plant.observe();
+            let members: Vec<_> =
+                models.iter().map(|model| ModelPredictor::new(plant.placer(), model, observed.clone())).collect();
+            plan_update_ensemble(config, space, &members, target, warm, update)
         }
         Dynamics::Simulator => plan_update_in(config, space, &plant.simulator()?, target, warm, update),
     }
@@ -425,9 +437,9 @@ pub fn closed_loop<P: Plant>(
         }
         let update = report.updates.len();
         let (plan, carry) = plan_on(plant, dynamics, &config.planner, target, warm.as_ref(), update as u64)?;
-        // Doing nothing is a candidate too: carry out only plans predicted to beat it
-        // by more than the model has been wrong by.
-        let improves = acceptance.accepts(plan.cost, plan.current_cost);
+        // Doing nothing is a candidate too: carry out only plans that every member
+        // predicts to beat it by more than the models have been wrong by.
+        let improves = acceptance.accepts(plan.worst_cost(), plan.current_cost);
         idle = if improves { 0 } else { idle + 1 };
         let budget = if improves { config.planner.execute.min(config.max_skills - skills) } else { 0 };
         let context = ExecutionContext { steps: space.steps(), update, seed: config.planner.seed };
@@ -445,8 +457,10 @@ pub fn closed_loop<P: Plant>(
         report.end = after;
         report.poses[1] = pose;
         report.success = after.total < config.success_threshold;
-        if executed.len() == plan.placements.len() && executed.iter().all(|e| e.carried_out()) {
-            acceptance.observe(plan.current_cost, plan.cost, after.total);
+        // What the executed skills were predicted to give (the least optimistic
+        // member, as the acceptance judged) against what they gave.
+        if executed.len() == config.planner.execute && executed.iter().all(|e| e.carried_out()) {
+            acceptance.observe(plan.current_cost, plan.worst_executed_cost(), after.total);
         }
         let margin = acceptance.margin();
         let record = UpdateRecord { update, plan, executed, after, pose, margin };

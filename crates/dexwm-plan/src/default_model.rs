@@ -13,6 +13,25 @@ pub fn default_reshaping_model() -> Result<DpiNet> {
     Ok(DpiNet::from_safetensors(DEFAULT_RESHAPING_MODEL, Path::new("<embedded default reshaping model>"))?)
 }
 
+/// The other members of the default reshaping ensemble: models trained on
+/// data of today's simulator (skills at up to 1 m/s, contact over the whole
+/// footprint), from scratch and by fine-tuning the first (docs/models.md).
+pub const DEFAULT_RESHAPING_ENSEMBLE: [(&str, &[u8]); 3] = [
+    ("reshaping", DEFAULT_RESHAPING_MODEL),
+    ("reshaping_capped", include_bytes!("../../../models/reshaping_capped.safetensors")),
+    ("reshaping_capped_finetuned", include_bytes!("../../../models/reshaping_capped_finetuned.safetensors")),
+];
+
+/// The embedded default reshaping ensemble, [`default_reshaping_model`] first.
+pub fn default_reshaping_models() -> Result<Vec<DpiNet>> {
+    DEFAULT_RESHAPING_ENSEMBLE
+        .iter()
+        .map(|(name, bytes)| {
+            Ok(DpiNet::from_safetensors(bytes, Path::new(&format!("<embedded default model {name}>")))?)
+        })
+        .collect()
+}
+
 /// `models/pushing.safetensors`, trained by the project's own pipeline.
 pub const DEFAULT_PUSHING_MODEL: &[u8] = include_bytes!("../../../models/pushing.safetensors");
 

@@ -24,13 +24,16 @@ pub use closed_loop::{
 };
 pub use cost::{cd_emd_batch, chamfer, closest_distance, cost_matrix, emd, hausdorff};
 pub use default_model::{
-    DEFAULT_PUSHING_MODEL, DEFAULT_RESHAPING_MODEL, default_pushing_model, default_reshaping_model,
+    DEFAULT_PUSHING_MODEL, DEFAULT_RESHAPING_ENSEMBLE, DEFAULT_RESHAPING_MODEL, default_pushing_model,
+    default_reshaping_model, default_reshaping_models,
 };
 pub use error::{PlanError, Result};
 pub use figures::{Layer, draw_height_maps, draw_views};
 pub use hardware::{Hardware, HardwareConfig, HardwarePlant, NoSimulator};
 pub use optimizer::{MIN_SKILL_PROBABILITY, MIN_STD, Optimizer, SkillDistribution, refit};
-pub use planner::{IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update, plan_update_in};
+pub use planner::{
+    IterationStats, PlanUpdate, PlannerConfig, WarmStart, cost, plan_update, plan_update_ensemble, plan_update_in,
+};
 pub use predictor::{JointMotion, ModelPredictor, ModelScratch, Placer, Predictor, Timing};
 pub use pushing::{BoxPose, PushingSimPredictor, fit_box_pose};
 pub use reshaping::{ClayPose, ExecutedSkill, ReshapingSimPredictor, TOUCH_DISTANCE};

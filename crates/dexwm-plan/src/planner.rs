@@ -1,7 +1,10 @@
 //! Sampling-based MPC over skill sequences: sample candidates from per-skill
 //! distributions, predict each with the model (in parallel), score the
 //! predicted object against the target with J = CD + EMD, refit (MPPI or
-//! CEM), repeat; keep the best candidate seen.
+//! CEM), repeat; keep the best candidate seen. With an ensemble of models a
+//! candidate's score is the mean of its members' costs, and the best plan
+//! carries every member's cost, of the whole plan and of the skills the loop
+//! carries out, so the loop can act on the least optimistic of them.
 
 use crate::assignment::Assignment;
 use crate::cost::{chamfer, emd};
@@ -148,8 +151,16 @@ pub struct PlanUpdate<T = SkillPlacement> {
     pub choices: Vec<SkillChoice>,
     /// The same, decoded.
     pub placements: Vec<T>,
-    /// Its predicted cost J = CD + EMD against the target.
+    /// Its predicted cost J = CD + EMD against the target (with an ensemble,
+    /// the mean of [`Self::member_costs`]).
     pub cost: f64,
+    /// Each ensemble member's predicted cost of the best sequence (one entry
+    /// for a single model).
+    pub member_costs: Vec<f64>,
+    /// Each member's predicted cost after the first `execute` skills, the
+    /// ones the loop carries out before replanning (equal to
+    /// [`Self::member_costs`] where the whole sequence is carried out).
+    pub executed_costs: Vec<f64>,
     /// Predicted cost of doing nothing (the current state against the target).
     pub current_cost: f64,
     /// Per iteration; `iterations[0].best` is the best of the first (random) samples.
@@ -158,6 +169,18 @@ pub struct PlanUpdate<T = SkillPlacement> {
     pub timing: Timing,
     /// Wall-clock seconds of the update.
     pub seconds: f64,
+}
+
+impl<T> PlanUpdate<T> {
+    /// The least optimistic member's predicted cost of the whole sequence.
+    pub fn worst_cost(&self) -> f64 {
+        self.member_costs.iter().copied().fold(self.cost, f64::max)
+    }
+
+    /// The least optimistic member's predicted cost after the executed skills.
+    pub fn worst_executed_cost(&self) -> f64 {
+        self.executed_costs.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    }
 }
 
 /// J = CD + EMD of `prediction` against `target`, with a previous assignment as warm start.
@@ -189,8 +212,33 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
     warm: Option<&WarmStart>,
     update: u64,
 ) -> Result<(PlanUpdate<S::Placement>, WarmStart)> {
+    plan_update_ensemble(config, space, std::slice::from_ref(predictor), target, warm, update)
+}
+
+/// [`plan_update_in`] with an ensemble of predictors of the same state: each
+/// candidate is predicted by every member and scored by the mean of their
+/// costs. Picking the lowest of many noisy predictions picks the model's
+/// errors in its favour; the mean of models trained apart shares fewer of them.
+pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
+    config: &PlannerConfig,
+    space: &S,
+    members: &[P],
+    target: &[[f32; 3]],
+    warm: Option<&WarmStart>,
+    update: u64,
+) -> Result<(PlanUpdate<S::Placement>, WarmStart)> {
     config.validate()?;
     space.validate()?;
+    let Some(predictor) = members.first() else {
+        return Err(PlanError::Config("an ensemble needs at least one model".into()));
+    };
+    if let Some(other) = members.iter().find(|m| m.object() != predictor.object()) {
+        return Err(PlanError::Input(format!(
+            "the ensemble's members predict from different states ({} and {} object points)",
+            predictor.object().len(),
+            other.object().len()
+        )));
+    }
     if predictor.object().len() != target.len() {
         return Err(PlanError::Input(format!(
             "the target has {} points and the object {}; EMD needs equal sizes (resample the target)",
@@ -211,9 +259,10 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
     let (current_cost, _) = cost(predictor.object(), target, None)?;
     // Where the observed object is, once per update: skills are decoded against it.
     let observed = ClayPose::of(predictor.object())?;
-    let mut best: Option<(f64, Vec<SkillChoice>)> = None;
+    let mut best: Option<(f64, Vec<f64>, Vec<SkillChoice>)> = None;
     let mut iterations = Vec::with_capacity(config.iterations);
-    let mut assignments: Vec<Option<Assignment>> = vec![None; config.samples];
+    // Each candidate's last EMD assignment per member: the warm start of its next solve.
+    let mut assignments: Vec<Vec<Option<Assignment>>> = vec![vec![None; members.len()]; config.samples];
     for it in 0..config.iterations {
         // Sampled in order on this thread, so the plan does not depend on the thread count.
         let mut samples: Vec<Vec<SkillChoice>> =
@@ -226,29 +275,33 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
                 samples[0][k] = *c;
             }
         }
-        let scored: Vec<Result<(f64, Option<Assignment>, Timing)>> = samples
+        let scored: Vec<Result<(Vec<f64>, Timing)>> = samples
             .par_iter()
-            .zip(assignments.par_iter())
-            .map_init(P::Scratch::default, |scratch, (choices, warm_assignment)| {
+            .zip(assignments.par_iter_mut())
+            .map_init(P::Scratch::default, |scratch, (choices, warm_assignments)| {
                 let mut t = Timing::default();
                 let placements: Vec<S::Placement> = choices.iter().map(|c| space.decode(c, &observed)).collect();
-                let Some(prediction) = predictor.predict(&placements, space.steps(), scratch, &mut t)? else {
-                    return Ok((f64::INFINITY, None, t));
-                };
-                let c0 = Instant::now();
-                let (j, a) = cost(&prediction, target, warm_assignment.as_ref())?;
-                t.cost += c0.elapsed();
-                Ok((j, Some(a), t))
+                let mut js = Vec::with_capacity(members.len());
+                for (member, warm_assignment) in members.iter().zip(warm_assignments.iter_mut()) {
+                    let Some(prediction) = member.predict(&placements, space.steps(), scratch, &mut t)? else {
+                        return Ok((vec![f64::INFINITY; members.len()], t));
+                    };
+                    let c0 = Instant::now();
+                    let (j, a) = cost(&prediction, target, warm_assignment.as_ref())?;
+                    t.cost += c0.elapsed();
+                    *warm_assignment = Some(a);
+                    js.push(j);
+                }
+                Ok((js, t))
             })
             .collect();
         let mut costs = Vec::with_capacity(config.samples);
-        for (i, s) in scored.into_iter().enumerate() {
-            let (j, a, t) = s?;
+        let mut member_costs = Vec::with_capacity(config.samples);
+        for s in scored {
+            let (js, t) = s?;
             timing += t;
-            costs.push(j);
-            if a.is_some() {
-                assignments[i] = a;
-            }
+            costs.push(js.iter().sum::<f64>() / js.len() as f64);
+            member_costs.push(js);
         }
         let feasible: Vec<f64> = costs.iter().copied().filter(|c| c.is_finite()).collect();
         let it_best = feasible.iter().copied().fold(f64::INFINITY, f64::min);
@@ -263,13 +316,13 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
         });
         if let Some(i) =
             (0..costs.len()).filter(|&i| costs[i].is_finite()).min_by(|&a, &b| costs[a].total_cmp(&costs[b]))
-            && best.as_ref().is_none_or(|(b, _)| costs[i] < *b)
+            && best.as_ref().is_none_or(|(b, _, _)| costs[i] < *b)
         {
-            best = Some((costs[i], samples[i].clone()));
+            best = Some((costs[i], member_costs[i].clone(), samples[i].clone()));
         }
         refit(&config.optimizer, &mut dists, &samples, &costs);
     }
-    let Some((best_cost, choices)) = best else {
+    let Some((best_cost, best_member_costs, choices)) = best else {
         return Err(PlanError::Infeasible(format!(
             "none of {} × {} candidates could be carried out",
             config.samples, config.iterations
@@ -290,15 +343,42 @@ pub fn plan_update_in<S: ActionSpace, P: Predictor<Placement = S::Placement>>(
             .collect(),
         best: choices[e..].to_vec(),
     };
-    let placements = choices.iter().map(|c| space.decode(c, &observed)).collect();
+    let placements: Vec<S::Placement> = choices.iter().map(|c| space.decode(c, &observed)).collect();
+    let executed_costs = if e == h {
+        best_member_costs.clone()
+    } else {
+        // What each member predicts of the skills carried out before replanning:
+        // the loop compares it with what it observes.
+        members_cost(members, &placements[..e], space.steps(), target, &mut timing)?
+    };
     let result = PlanUpdate {
         choices,
         placements,
         cost: best_cost,
+        member_costs: best_member_costs,
+        executed_costs,
         current_cost,
         iterations,
         timing,
         seconds: started.elapsed().as_secs_f64(),
     };
     Ok((result, carry))
+}
+
+/// Each member's cost of `placements` carried out from its state.
+fn members_cost<P: Predictor>(
+    members: &[P],
+    placements: &[P::Placement],
+    steps: usize,
+    target: &[[f32; 3]],
+    timing: &mut Timing,
+) -> Result<Vec<f64>> {
+    let mut scratch = P::Scratch::default();
+    members
+        .iter()
+        .map(|member| match member.predict(placements, steps, &mut scratch, timing)? {
+            Some(prediction) => Ok(cost(&prediction, target, None)?.0),
+            None => Ok(f64::INFINITY),
+        })
+        .collect()
 }

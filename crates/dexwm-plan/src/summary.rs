@@ -6,15 +6,18 @@ use crate::closed_loop::{Carried, ClosedLoopConfig, ClosedLoopReport, Distances,
 use crate::error::{PlanError, Result};
 use dexwm_data::Task;
 use serde::Serialize;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// What a run was, beside what it did.
 #[derive(Debug, Clone, Copy)]
 pub struct RunInfo<'a> {
     /// The hand's name.
     pub hand: &'a str,
-    /// The world model's file; `None`: the embedded default (or the simulator).
-    pub model: Option<&'a Path>,
+    /// The world model's files (several: an ensemble); none: the embedded
+    /// default (or the simulator).
+    pub model: &'a [PathBuf],
+    /// Models the planner predicted with (0 with the simulator).
+    pub members: usize,
     /// `"model"` or `"simulator"` ([`crate::Dynamics::name`]).
     pub dynamics: &'static str,
     /// The target's file, where it came from one.
@@ -36,8 +39,10 @@ pub struct RunSummary<'r, Pl, Ex, Po> {
     pub target_pose: Po,
     /// The hand.
     pub hand: &'r str,
-    /// The model's file, or `"embedded default"`.
+    /// The model's file (an ensemble's joined by `" + "`), or `"embedded default"`.
     pub model: String,
+    /// Models the planner predicted with: 1, more for an ensemble, 0 with the simulator.
+    pub members: usize,
     /// `"model"` or `"simulator"`.
     pub dynamics: &'static str,
     /// Distances to the target at the start.
@@ -98,9 +103,10 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
             hand: info.hand,
             model: match (info.dynamics, info.model) {
                 ("simulator", _) => "none (the simulator predicts)".into(),
-                (_, Some(path)) => path.display().to_string(),
-                (_, None) => "embedded default".into(),
+                (_, []) => "embedded default".into(),
+                (_, paths) => paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" + "),
             },
+            members: info.members,
             dynamics: info.dynamics,
             start: report.start,
             end: report.end,

@@ -145,7 +145,9 @@ fn the_closed_loop_runs_on_hardware_with_a_model_and_refuses_known_dynamics() {
     };
     let stop = AtomicBool::new(false);
     let mut plant = HardwarePlant::new(&setup, SimDevices::new(start.clone()), &HardwareConfig::default()).unwrap();
-    let report = closed_loop(&mut plant, Dynamics::Model(&model), &target, &config, &stop, &mut |_| {}).unwrap();
+    let report =
+        closed_loop(&mut plant, Dynamics::Model(std::slice::from_ref(&model)), &target, &config, &stop, &mut |_| {})
+            .unwrap();
     let u = &report.updates[0];
     assert_eq!(report.skills(), 1, "predicted {} from {}", u.plan.cost, u.plan.current_cost);
     assert_eq!(report.episodes.len(), 1);

@@ -117,3 +117,77 @@ fn bad_settings_and_targets_are_refused() {
     let e = plan_update(&config(Optimizer::default()), &predictor, &target[..50], None, 0).unwrap_err().to_string();
     assert!(e.contains("50 points") && e.contains("100"), "{e}");
 }
+
+/// An ensemble member for the tests: the simulator, or a model that predicts
+/// that nothing moves.
+enum Member<'s, 'a> {
+    Simulator(ReshapingSimPredictor<'s, 'a>),
+    Still(Vec<[f32; 3]>),
+}
+
+impl Predictor for Member<'_, '_> {
+    type Scratch = ();
+    type Placement = dexwm_sim::SkillPlacement;
+
+    fn object(&self) -> &[[f32; 3]] {
+        match self {
+            Self::Simulator(p) => p.object(),
+            Self::Still(object) => object,
+        }
+    }
+
+    fn predict(
+        &self,
+        skills: &[Self::Placement],
+        steps: usize,
+        scratch: &mut (),
+        timing: &mut Timing,
+    ) -> dexwm_plan::Result<Option<Vec<[f32; 3]>>> {
+        match self {
+            Self::Simulator(p) => p.predict(skills, steps, scratch, timing),
+            Self::Still(object) => Ok(Some(object.clone())),
+        }
+    }
+}
+
+#[test]
+fn an_ensemble_scores_by_the_mean_and_reports_each_members_costs() {
+    let setup = small_setup();
+    let mut scene = setup.scene(&lifted_rest(&setup)).unwrap();
+    scene.settle(1).unwrap();
+    let mut reached = scene.clone();
+    let observed = reached.object_particles();
+    let plan = place_skill(&setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
+    reached.execute_skill::<dexwm_sim::SimError>(&plan, &mut |_, _| Ok(())).unwrap().unwrap();
+    let target = reached.object_particles();
+    let c = PlannerConfig { samples: 4, iterations: 2, horizon: 2, execute: 1, ..config(Optimizer::default()) };
+    let space = c.space.clone();
+
+    // Two copies of one model plan exactly as the model alone.
+    let alone = plan_update(&c, &ReshapingSimPredictor::new(&scene), &target, None, 0).unwrap().0;
+    let twins = [ReshapingSimPredictor::new(&scene), ReshapingSimPredictor::new(&scene)];
+    let both = dexwm_plan::plan_update_ensemble(&c, &space, &twins, &target, None, 0).unwrap().0;
+    assert_eq!((alone.choices.clone(), alone.cost), (both.choices, both.cost));
+    assert_eq!(both.member_costs, vec![alone.cost; 2]);
+
+    // The simulator and a model that predicts no motion: the mean of the two.
+    let members = [Member::Simulator(ReshapingSimPredictor::new(&scene)), Member::Still(scene.object_particles())];
+    let mixed = dexwm_plan::plan_update_ensemble(&c, &space, &members, &target, None, 0).unwrap().0;
+    let [sim, still] = mixed.member_costs[..] else { panic!("{:?}", mixed.member_costs) };
+    assert!((mixed.cost - (sim + still) / 2.0).abs() < 1e-12);
+    assert_eq!(still, mixed.current_cost);
+    assert!(sim < still, "the simulator predicts a gain: {sim} vs {still}");
+    assert_eq!(mixed.worst_cost(), still);
+    // What each member predicts of the one skill carried out, not of the plan.
+    let mut t = Timing::default();
+    let first = members[0].predict(&mixed.placements[..1], STEPS, &mut (), &mut t).unwrap().unwrap();
+    let executed = cost(&first, &target, None).unwrap().0;
+    assert_eq!(mixed.executed_costs, vec![executed, still]);
+    assert_eq!(mixed.worst_executed_cost(), still);
+    let whole = members[0].predict(&mixed.placements, STEPS, &mut (), &mut t).unwrap().unwrap();
+    assert!((cost(&whole, &target, None).unwrap().0 - sim).abs() < 1e-12);
+
+    let none: [Member; 0] = [];
+    let e = dexwm_plan::plan_update_ensemble(&c, &space, &none, &target, None, 0).unwrap_err().to_string();
+    assert!(e.contains("at least one model"), "{e}");
+}

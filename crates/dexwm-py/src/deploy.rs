@@ -116,7 +116,7 @@ fn deploy_reshaping(
     let planner = crate::plan::planner_config(py, base.planner.clone(), None, samples, iterations, None, Some(seed))?;
     let config = plan::ClosedLoopConfig { planner, max_skills: max_skills.unwrap_or(base.max_skills), ..base };
     config.validate().map_err(crate::plan::closed_loop_err)?;
-    let model_path: Option<PathBuf> = model.and_then(|m| m.extract().ok());
+    let model_paths = crate::plan::model_paths(model);
     let net = crate::plan::dynamics_model(model, "model", dexwm_data::Task::Reshaping)?
         .ok_or_else(|| PyValueError::new_err("deploy needs a world model"))?;
     let hardware_config = plan::HardwareConfig { travel_height };
@@ -127,10 +127,12 @@ fn deploy_reshaping(
         let mut plant = plan::HardwarePlant::new(&setup, devices, &hardware_config)?.stopping_on(stop);
         let start = plan::Plant::observe(&plant);
         let dynamics = plan::Dynamics::Model(&net);
+        let members = dynamics.members();
         let report = plan::closed_loop(&mut plant, dynamics, &target, &config, stop, &mut |_| {})?;
         let info = plan::RunInfo {
             hand: kin.name(),
-            model: model_path.as_deref(),
+            model: &model_paths,
+            members,
             dynamics: dynamics.name(),
             target: target_file.as_deref(),
             seconds: started.elapsed().as_secs_f64(),

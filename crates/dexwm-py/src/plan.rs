@@ -57,7 +57,7 @@ fn read_target(py: Python<'_>, path: std::path::PathBuf, n: usize) -> PyResult<P
 }
 
 /// Closed-loop reshaping toward `target` `(N, 3)`, as `dexwm plan` without its files: the
-/// world model (`model`: a path, or the embedded default) or the simulator
+/// world model (`model`: a path, a list of paths for an ensemble, or the embedded default) or the simulator
 /// (`dynamics="simulator"`) plans, the simulator carries out. Runs with the GIL released on
 /// dexwm_py's thread pool. Returns a dict: `start`, `end` (cd, emd, total), `success`,
 /// `ending`, `skills`, `steps`, `final` (the object particles), `updates` (every plan).
@@ -68,7 +68,7 @@ fn plan_reshaping(
     py: Python<'_>,
     target: &Bound<'_, PyAny>,
     hand: &str,
-    model: Option<std::path::PathBuf>,
+    model: Option<&Bound<'_, PyAny>>,
     preset: &str,
     max_skills: Option<usize>,
     samples: Option<usize>,
@@ -84,16 +84,17 @@ fn plan_reshaping(
     let base = self::preset(preset, dexwm_data::Task::Reshaping)?;
     let planner = planner_config(py, base.planner.clone(), None, samples, iterations, optimizer, Some(seed))?;
     let config = plan::ClosedLoopConfig { planner, max_skills: max_skills.unwrap_or(base.max_skills), ..base };
-    let model_arg = model.as_ref().map(|p| p.into_pyobject(py)).transpose()?;
-    let net = dynamics_model(model_arg.as_ref().map(|m| m.as_any()), dynamics, dexwm_data::Task::Reshaping)?;
+    let model_paths = model_paths(model);
+    let net = dynamics_model(model, dynamics, dexwm_data::Task::Reshaping)?;
     let started = std::time::Instant::now();
     let run = crate::threads::run_stoppable(py, |stop| -> plan::Result<(serde_json::Value, Vec<[f32; 3]>)> {
         let mut scene = setup.start_scene()?;
-        let dynamics = dynamics_of(net.as_deref());
+        let dynamics = dynamics_of(net.as_deref().map(Vec::as_slice));
         let report = plan::closed_loop(&mut scene, dynamics, &target, &config, stop, &mut |_| {})?;
         let info = plan::RunInfo {
             hand: kin.name(),
-            model: model.as_deref(),
+            model: &model_paths,
+            members: dynamics.members(),
             dynamics: dynamics.name(),
             target: None,
             seconds: started.elapsed().as_secs_f64(),
@@ -109,9 +110,31 @@ fn plan_reshaping(
     Ok(out)
 }
 
-/// The world model where there is one, else the simulator.
-fn dynamics_of(model: Option<&DpiNet>) -> plan::Dynamics<'_> {
-    model.map_or(plan::Dynamics::Simulator, plan::Dynamics::Model)
+/// The world models where there are some, else the simulator.
+fn dynamics_of(models: Option<&[DpiNet]>) -> plan::Dynamics<'_> {
+    models.map_or(plan::Dynamics::Simulator, plan::Dynamics::Model)
+}
+
+/// The files `model` names (a path or a list of them), for the run's summary.
+pub fn model_paths(model: Option<&Bound<'_, PyAny>>) -> Vec<std::path::PathBuf> {
+    let Some(m) = model else { return Vec::new() };
+    m.extract::<std::path::PathBuf>()
+        .map(|p| vec![p])
+        .or_else(|_| m.extract::<Vec<std::path::PathBuf>>())
+        .unwrap_or_default()
+}
+
+/// One model argument: a `WorldModel` or a path.
+fn one_model(m: &Bound<'_, PyAny>) -> PyResult<DpiNet> {
+    match m.cast::<crate::graph::WorldModel>() {
+        Ok(w) => Ok(w.get().inner().clone()),
+        Err(_) => {
+            let path: std::path::PathBuf = m.extract().map_err(|_| {
+                PyValueError::new_err("model: expected a path, a WorldModel, a list of them (an ensemble) or None")
+            })?;
+            DpiNet::load(&path).map_err(crate::errors::graph_err)
+        }
+    }
 }
 
 /// The closed-loop preset `name` of `task` (its planner and its budget of skills).
@@ -173,33 +196,33 @@ pub fn merged<T: serde::Serialize + serde::de::DeserializeOwned>(
     serde_json::from_value(merged).map_err(bad)
 }
 
-/// The planner's dynamics: `model` (a path, a `WorldModel`, or None for the
-/// embedded default) for `dynamics="model"`, nothing for `"simulator"`.
+/// The planner's dynamics: `model` (a path, a `WorldModel`, a list of them for
+/// an ensemble, or None for the embedded defaults) for `dynamics="model"`,
+/// nothing for `"simulator"`.
 pub fn dynamics_model(
     model: Option<&Bound<'_, PyAny>>,
     dynamics: &str,
     task: dexwm_data::Task,
-) -> PyResult<Option<Arc<DpiNet>>> {
+) -> PyResult<Option<Arc<Vec<DpiNet>>>> {
     match dynamics {
         "simulator" => Ok(None),
         "model" => {
-            let net = match model {
+            let nets = match model {
                 None => match task {
-                    dexwm_data::Task::Reshaping => plan::default_reshaping_model(),
-                    dexwm_data::Task::Pushing => plan::default_pushing_model(),
+                    dexwm_data::Task::Reshaping => plan::default_reshaping_models(),
+                    dexwm_data::Task::Pushing => plan::default_pushing_model().map(|m| vec![m]),
                 }
                 .map_err(closed_loop_err)?,
-                Some(m) => match m.cast::<crate::graph::WorldModel>() {
-                    Ok(w) => w.get().inner().clone(),
-                    Err(_) => {
-                        let path: std::path::PathBuf = m
-                            .extract()
-                            .map_err(|_| PyValueError::new_err("model: expected a path, a WorldModel or None"))?;
-                        DpiNet::load(&path).map_err(crate::errors::graph_err)?
+                Some(m) if m.is_instance_of::<pyo3::types::PyList>() || m.is_instance_of::<pyo3::types::PyTuple>() => {
+                    let nets = m.try_iter()?.map(|item| one_model(&item?)).collect::<PyResult<Vec<_>>>()?;
+                    if nets.is_empty() {
+                        return Err(PyValueError::new_err("model: an ensemble needs at least one model"));
                     }
-                },
+                    nets
+                }
+                Some(m) => vec![one_model(m)?],
             };
-            Ok(Some(Arc::new(net)))
+            Ok(Some(Arc::new(nets)))
         }
         d => Err(PyValueError::new_err(format!("dynamics: unknown {d:?}; use model or simulator"))),
     }
@@ -219,7 +242,7 @@ pub fn dynamics_model(
 pub struct Planner {
     config: plan::PlannerConfig,
     task: dexwm_data::Task,
-    model: Option<Arc<DpiNet>>,
+    model: Option<Arc<Vec<DpiNet>>>,
     warm: Option<plan::WarmStart>,
     updates: u64,
 }
@@ -281,7 +304,7 @@ impl Planner {
     /// `timing`, `seconds`.
     fn plan(&mut self, py: Python<'_>, scene: &Bound<'_, PyAny>, target: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
         let (config, warm, update) = (&self.config, self.warm.as_ref(), self.updates);
-        let model = self.model.as_deref();
+        let model = self.model.as_deref().map(Vec::as_slice);
         let (value, next) = match self.task {
             dexwm_data::Task::Reshaping => {
                 let scene = scene.cast::<crate::sim::ReshapingScene>().map_err(|_| {

@@ -11,6 +11,7 @@ use std::sync::Arc;
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(collect, m)?)?;
+    m.add_function(wrap_pyfunction!(mpm_substeps, m)?)?;
     m.add_class::<ReshapingScene>()?;
     m.add_class::<PushingScene>()?;
     Ok(())
@@ -45,6 +46,59 @@ fn collect(
     })?
     .map_err(sim_err)?;
     Ok(report.written)
+}
+
+/// Runs dexwm's MLS-MPM alone on clay particles at `x` `(N, 3)` (unit-cube
+/// coordinates, at rest, undeformed, each of volume `particle_volume`) for
+/// `substeps`, with the `solver` and `material` tables of `[reshaping.solver]`
+/// and `[reshaping.material]` (dicts; None: the defaults) and, optionally, a
+/// rigid ball (`sphere`: a dict of `centre`, `radius`, `velocity`, `friction`)
+/// moving at a constant velocity. For checking the solver against other MPM
+/// codes. Returns the positions after, `(N, 3)`.
+#[pyfunction]
+#[pyo3(signature = (x, substeps, *, particle_volume, solver = None, material = None, sphere = None))]
+fn mpm_substeps(
+    py: Python<'_>,
+    x: &Bound<'_, PyAny>,
+    substeps: usize,
+    particle_volume: f64,
+    solver: Option<Bound<'_, PyAny>>,
+    material: Option<Bound<'_, PyAny>>,
+    sphere: Option<Bound<'_, PyAny>>,
+) -> PyResult<Py<PyAny>> {
+    use dexwm_sim::mpm::{Clay, Material, Mpm, Solver, Sphere};
+    use nalgebra::{Matrix3, Vector3};
+    let points = crate::convert::points(x, "x", None)?;
+    if let Some(p) = points.iter().find(|p| !p.iter().all(|c| (0.0..=1.0).contains(c))) {
+        return Err(PyValueError::new_err(format!("x: every point must lie in the unit cube, got {p:?}")));
+    }
+    if !(particle_volume.is_finite() && particle_volume > 0.0) {
+        return Err(PyValueError::new_err(format!("particle_volume: must be positive, got {particle_volume}")));
+    }
+    let solver: Solver = config_arg(py, solver.as_ref(), "solver")?;
+    let material: Material = config_arg(py, material.as_ref(), "material")?;
+    let mut ball: Option<Sphere> = sphere.as_ref().map(|s| from_dict(py, s, "sphere")).transpose()?;
+    let n = points.len();
+    let volume = particle_volume as f32;
+    let mut clay = Clay {
+        x: points.iter().map(|p| Vector3::from(*p)).collect(),
+        v: vec![Vector3::zeros(); n],
+        c: vec![Matrix3::zeros(); n],
+        f: vec![Matrix3::identity(); n],
+        mass: volume * material.density as f32,
+        volume,
+    };
+    let dt = solver.dt as f32;
+    let mut mpm = Mpm::new(solver, material).map_err(sim_err)?;
+    crate::threads::run(py, || {
+        for _ in 0..substeps {
+            mpm.substep(&mut clay, ball.as_slice());
+            if let Some(b) = ball.as_mut() {
+                b.advance(dt);
+            }
+        }
+    })?;
+    points_array(py, clay.x.iter().map(|p| [p.x, p.y, p.z]).collect())
 }
 
 /// A built-in hand name or a `Hand`, as the Rust hand.

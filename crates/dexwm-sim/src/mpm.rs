@@ -478,6 +478,49 @@ impl Mpm {
     }
 }
 
+/// A rigid ball moving at a constant velocity: the simplest scripted collider,
+/// for checking the solver against other MPM codes (`benches/taichi_mpm.py`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sphere {
+    /// Centre (normalised units); [`Sphere::advance`] moves it.
+    pub centre: [f32; 3],
+    /// Radius.
+    pub radius: f32,
+    /// Velocity (normalised units per second).
+    pub velocity: [f32; 3],
+    /// Coulomb friction with the clay.
+    pub friction: f32,
+}
+
+impl Sphere {
+    /// Moves the centre by `dt` of its velocity.
+    pub fn advance(&mut self, dt: f32) {
+        for (c, v) in self.centre.iter_mut().zip(self.velocity) {
+            *c += v * dt;
+        }
+    }
+}
+
+impl Collider for Sphere {
+    fn bounds(&self) -> Option<([f32; 3], [f32; 3])> {
+        let r = self.radius;
+        let c = self.centre;
+        Some(([c[0] - r, c[1] - r, c[2] - r], [c[0] + r, c[1] + r, c[2] + r]))
+    }
+
+    fn query(&self, p: Vector3<f32>, band: f32) -> Option<(f32, Vector3<f32>, Vector3<f32>)> {
+        let offset = p - Vector3::from(self.centre);
+        let length = offset.norm();
+        let d = length - self.radius;
+        (d < band && length > 0.0).then(|| (d, offset / length, Vector3::from(self.velocity)))
+    }
+
+    fn friction(&self) -> f32 {
+        self.friction
+    }
+}
+
 /// Removes the velocity into a surface of normal `n` moving at `vc`, with Coulomb friction `mu`.
 #[inline]
 fn collide(v: Vector3<f32>, vc: Vector3<f32>, n: Vector3<f32>, mu: f32) -> Vector3<f32> {

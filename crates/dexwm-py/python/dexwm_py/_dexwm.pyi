@@ -220,12 +220,24 @@ def collect(
     resume: bool = False,
 ) -> int: ...
 def letter_target(letter: str, points: int = 300) -> npt.NDArray[np.float32]: ...
+def mpm_substeps(
+    x: FloatArray,
+    substeps: int,
+    *,
+    particle_volume: float,
+    solver: Mapping[str, Any] | None = None,
+    material: Mapping[str, Any] | None = None,
+    sphere: Mapping[str, Any] | None = None,
+) -> npt.NDArray[np.float32]: ...
 def read_target(path: StrPath, n: int = 300) -> npt.NDArray[np.float32]: ...
+# A world model, an ensemble of them (a list), or None for the embedded defaults.
+_Models = StrPath | WorldModel | Sequence[StrPath | WorldModel] | None
+
 def plan_reshaping(
     target: FloatArray,
     *,
     hand: str = "ability",
-    model: StrPath | None = None,
+    model: _Models = None,
     preset: Literal["quick", "middle", "paper"] = "quick",
     max_skills: int | None = None,
     samples: int | None = None,
@@ -247,7 +259,7 @@ def deploy_reshaping(
     out: StrPath,
     *,
     hand: str | Hand | None = None,
-    model: StrPath | WorldModel | None = None,
+    model: _Models = None,
     preset: Literal["quick", "middle", "paper"] = "quick",
     config: Mapping[str, Any] | None = None,
     max_skills: int | None = None,
@@ -331,7 +343,7 @@ class Planner:
         cls,
         *,
         task: Literal["reshaping", "pushing"] = "reshaping",
-        model: StrPath | WorldModel | None = None,
+        model: _Models = None,
         dynamics: Literal["model", "simulator"] = "model",
         preset: Literal["quick", "middle", "paper"] = "quick",
         config: Mapping[str, Any] | None = None,
