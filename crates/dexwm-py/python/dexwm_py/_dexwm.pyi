@@ -230,6 +230,7 @@ def mpm_substeps(
     sphere: Mapping[str, Any] | None = None,
 ) -> npt.NDArray[np.float32]: ...
 def read_target(path: StrPath, n: int = 300) -> npt.NDArray[np.float32]: ...
+
 # A world model, an ensemble of them (a list), or None for the embedded defaults.
 _Models = StrPath | WorldModel | Sequence[StrPath | WorldModel] | None
 
