@@ -29,17 +29,22 @@ fn config(optimizer: Optimizer) -> PlannerConfig {
     }
 }
 
+/// The settled scene, and the target: its clay after a known press.
+fn scene_and_press_target(setup: &ReshapingSetup) -> (dexwm_sim::ReshapingScene<'_>, Vec<[f32; 3]>) {
+    let mut scene = setup.scene(&lifted_rest(setup)).unwrap();
+    scene.settle(1).unwrap();
+    let mut reached = scene.clone();
+    let observed = reached.object_particles();
+    let plan = place_skill(setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
+    assert!(reached.execute_skill::<dexwm_sim::SimError>(&plan, &mut |_, _| Ok(())).unwrap().is_some());
+    let target = reached.object_particles();
+    (scene, target)
+}
+
 #[test]
 fn mppi_and_cem_halve_the_cost_of_a_reachable_target() {
     let setup = small_setup();
-    let mut scene = setup.scene(&lifted_rest(&setup)).unwrap();
-    scene.settle(1).unwrap();
-    // The target: the clay after a known press.
-    let mut reached = scene.clone();
-    let observed = reached.object_particles();
-    let plan = place_skill(&setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
-    assert!(reached.execute_skill::<dexwm_sim::SimError>(&plan, &mut |_, _| Ok(())).unwrap().is_some());
-    let target = reached.object_particles();
+    let (scene, target) = scene_and_press_target(&setup);
     let predictor = ReshapingSimPredictor::new(&scene);
     let (start_cost, _) = cost(predictor.object(), &target, None).unwrap();
     assert!(start_cost > 0.004, "the press must change the clay measurably: J0 = {start_cost}");
@@ -76,15 +81,7 @@ fn mppi_and_cem_halve_the_cost_of_a_reachable_target() {
 #[test]
 fn plans_do_not_depend_on_the_thread_count() {
     let setup = small_setup();
-    let mut scene = setup.scene(&lifted_rest(&setup)).unwrap();
-    scene.settle(1).unwrap();
-    let target = {
-        let mut s = scene.clone();
-        let observed = s.object_particles();
-        let plan = place_skill(&setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
-        s.execute_skill::<dexwm_sim::SimError>(&plan, &mut |_, _| Ok(())).unwrap();
-        s.object_particles()
-    };
+    let (scene, target) = scene_and_press_target(&setup);
     let predictor = ReshapingSimPredictor::new(&scene);
     let c = PlannerConfig { samples: 4, iterations: 2, ..config(Optimizer::default()) };
     let run = |threads: usize| {
@@ -153,13 +150,7 @@ impl Predictor for Member<'_, '_> {
 #[test]
 fn an_ensemble_scores_by_the_mean_and_reports_each_members_costs() {
     let setup = small_setup();
-    let mut scene = setup.scene(&lifted_rest(&setup)).unwrap();
-    scene.settle(1).unwrap();
-    let mut reached = scene.clone();
-    let observed = reached.object_particles();
-    let plan = place_skill(&setup, &Obstacle::Cloud(&observed), &press(), STEPS).unwrap();
-    reached.execute_skill::<dexwm_sim::SimError>(&plan, &mut |_, _| Ok(())).unwrap().unwrap();
-    let target = reached.object_particles();
+    let (scene, target) = scene_and_press_target(&setup);
     let c = PlannerConfig { samples: 4, iterations: 2, horizon: 2, execute: 1, ..config(Optimizer::default()) };
     let space = c.space.clone();
 
