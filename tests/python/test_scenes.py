@@ -150,6 +150,9 @@ def test_an_ensemble_plans_with_the_mean_of_its_members_costs() -> None:
     assert default["executed_costs"] == members
     with pytest.raises(ValueError, match="at least one model"):
         dexwm_py.Planner(model=[])
+    # A run's summary names models given in memory as such, not as the embedded default.
+    run = dexwm_py.plan_reshaping(target, model=[model, model], max_skills=0)
+    assert run["model"] == "<WorldModel> + <WorldModel>" and run["members"] == 2
 
 
 def test_a_skill_placed_from_python_gives_the_planners_particle_actions() -> None:

@@ -259,8 +259,7 @@ fn run<P: Plant + Send>(
     let info = RunInfo {
         hand: hand.name(),
         model: &args.model,
-        members: dynamics.members(),
-        dynamics: dynamics.name(),
+        dynamics,
         target: args.target.as_deref(),
         seconds: t0.elapsed().as_secs_f64(),
         threads: pool.current_num_threads(),

@@ -177,6 +177,12 @@ pub enum Dynamics<'m> {
     Simulator,
 }
 
+impl std::fmt::Debug for Dynamics<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Dynamics::{}({} members)", self.name(), self.members())
+    }
+}
+
 impl Dynamics<'_> {
     /// `"model"` or `"simulator"`, as `dexwm plan --dynamics` spells it.
     pub fn name(&self) -> &'static str {

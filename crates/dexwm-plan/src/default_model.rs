@@ -13,9 +13,10 @@ pub fn default_reshaping_model() -> Result<DpiNet> {
     Ok(DpiNet::from_safetensors(DEFAULT_RESHAPING_MODEL, Path::new("<embedded default reshaping model>"))?)
 }
 
-/// The other members of the default reshaping ensemble: models trained on
-/// data of today's simulator (skills at up to 1 m/s, contact over the whole
-/// footprint), from scratch and by fine-tuning the first (docs/models.md).
+/// The default reshaping ensemble, by name: the first model and two trained on
+/// data of the simulator with the hand-speed cap (skills at up to 1 m/s,
+/// contact over the whole footprint), from scratch and by fine-tuning the
+/// first (docs/models.md).
 pub const DEFAULT_RESHAPING_ENSEMBLE: [(&str, &[u8]); 3] = [
     ("reshaping", DEFAULT_RESHAPING_MODEL),
     ("reshaping_capped", include_bytes!("../../../models/reshaping_capped.safetensors")),

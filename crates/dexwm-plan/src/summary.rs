@@ -2,7 +2,9 @@
 //! of `dexwm_py.plan_reshaping`): one definition, so that every front end
 //! reports the same run the same way.
 
-use crate::closed_loop::{Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Ending, Plant, UpdateRecord};
+use crate::closed_loop::{
+    Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, Plant, UpdateRecord,
+};
 use crate::error::{PlanError, Result};
 use dexwm_data::Task;
 use serde::Serialize;
@@ -16,10 +18,8 @@ pub struct RunInfo<'a> {
     /// The world model's files (several: an ensemble); none: the embedded
     /// default (or the simulator).
     pub model: &'a [PathBuf],
-    /// Models the planner predicted with (0 with the simulator).
-    pub members: usize,
-    /// `"model"` or `"simulator"` ([`crate::Dynamics::name`]).
-    pub dynamics: &'static str,
+    /// What the planner predicted with (its name and member count go in the summary).
+    pub dynamics: Dynamics<'a>,
     /// The target's file, where it came from one.
     pub target: Option<&'a Path>,
     /// Wall-clock seconds of the whole run.
@@ -102,12 +102,12 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
             target_pose: plant.pose(target)?,
             hand: info.hand,
             model: match (info.dynamics, info.model) {
-                ("simulator", _) => "none (the simulator predicts)".into(),
+                (Dynamics::Simulator, _) => "none (the simulator predicts)".into(),
                 (_, []) => "embedded default".into(),
                 (_, paths) => paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" + "),
             },
-            members: info.members,
-            dynamics: info.dynamics,
+            members: info.dynamics.members(),
+            dynamics: info.dynamics.name(),
             start: report.start,
             end: report.end,
             cd: report.end.cd,

@@ -127,13 +127,11 @@ fn deploy_reshaping(
         let mut plant = plan::HardwarePlant::new(&setup, devices, &hardware_config)?.stopping_on(stop);
         let start = plan::Plant::observe(&plant);
         let dynamics = plan::Dynamics::Model(&net);
-        let members = dynamics.members();
         let report = plan::closed_loop(&mut plant, dynamics, &target, &config, stop, &mut |_| {})?;
         let info = plan::RunInfo {
             hand: kin.name(),
             model: &model_paths,
-            members,
-            dynamics: dynamics.name(),
+            dynamics,
             target: target_file.as_deref(),
             seconds: started.elapsed().as_secs_f64(),
             threads: rayon::current_num_threads(),

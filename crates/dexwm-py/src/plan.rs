@@ -94,8 +94,7 @@ fn plan_reshaping(
         let info = plan::RunInfo {
             hand: kin.name(),
             model: &model_paths,
-            members: dynamics.members(),
-            dynamics: dynamics.name(),
+            dynamics,
             target: None,
             seconds: started.elapsed().as_secs_f64(),
             threads: rayon::current_num_threads(),
@@ -115,13 +114,16 @@ fn dynamics_of(models: Option<&[DpiNet]>) -> plan::Dynamics<'_> {
     models.map_or(plan::Dynamics::Simulator, plan::Dynamics::Model)
 }
 
-/// The files `model` names (a path or a list of them), for the run's summary.
+/// What `model` names (a path, a `WorldModel`, or a list of them), for the
+/// run's summary: each path, and `<WorldModel>` for a model given in memory.
 pub fn model_paths(model: Option<&Bound<'_, PyAny>>) -> Vec<std::path::PathBuf> {
     let Some(m) = model else { return Vec::new() };
-    m.extract::<std::path::PathBuf>()
-        .map(|p| vec![p])
-        .or_else(|_| m.extract::<Vec<std::path::PathBuf>>())
-        .unwrap_or_default()
+    let name = |item: &Bound<'_, PyAny>| item.extract::<std::path::PathBuf>().unwrap_or_else(|_| "<WorldModel>".into());
+    if m.is_instance_of::<pyo3::types::PyList>() || m.is_instance_of::<pyo3::types::PyTuple>() {
+        m.try_iter().map(|items| items.flatten().map(|item| name(&item)).collect()).unwrap_or_default()
+    } else {
+        vec![name(m)]
+    }
 }
 
 /// One model argument: a `WorldModel` or a path.
