@@ -115,7 +115,7 @@ fn main() {
     assert!(rolled.iter().all(|p| p.iter().all(|c| c.is_finite())));
     let threads = rayon::current_num_threads();
     // The start's object–object edges are encoded once for the whole batch (see StartCache).
-    let shared_edges = net.object_cache(&object).map_or(0, |c| c.edges().len());
+    let shared_edges = net.object_cache(&object).edges().len();
     let shared = net.multiply_adds(0, 0, shared_edges) as f64;
     let done = batch as f64 * (steps as f64 * macs - shared) + shared;
     let rate = 2.0 * done / t_batch / 1e9;

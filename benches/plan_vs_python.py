@@ -15,7 +15,10 @@ iterations and its time is scaled to 500 x 10 candidates (--python-samples 500
 --python-iterations 10 times it in full: about an hour and a half on 2 cores). Before timing, the
 Python planner scores the Rust plan's best sequence: both predictions of it must agree.
 
-    .venv/bin/python benches/plan_vs_python.py [--python-samples 24] [--python-iterations 2]
+    .venv/bin/python benches/plan_vs_python.py [--python-samples 24] [--python-iterations 2] [--keep 0.5]
+
+With --keep the Rust planner prunes candidates after each skill (successive halving, `keep` of
+`[planner]`); the Python planner predicts every candidate in full.
 """
 
 from __future__ import annotations
@@ -137,6 +140,8 @@ def main() -> None:
     p.add_argument("--python-iterations", type=int, default=2, help="iterations timed in Python")
     p.add_argument("--samples", type=int, help="override the paper preset's 500 samples (both planners)")
     p.add_argument("--iterations", type=int, help="override the paper preset's 10 iterations (both planners)")
+    p.add_argument("--keep", type=float, help="successive halving in Rust: share of candidates kept after each skill")
+    p.add_argument("--model", type=Path, default=MODEL, help="the model both planners predict with")
     p.add_argument("--hand", default="ability")
     p.add_argument("--letter", default="X")
     args = p.parse_args()
@@ -144,7 +149,10 @@ def main() -> None:
     dexwm_py.set_num_threads(2)
     scene = dexwm_py.ReshapingScene(args.hand)
     target = dexwm_py.letter_target(args.letter)
-    planner = dexwm_py.Planner(model=str(MODEL), preset="paper", samples=args.samples, iterations=args.iterations)
+    config = None if args.keep is None else {"keep": args.keep}
+    planner = dexwm_py.Planner(
+        model=str(args.model), preset="paper", config=config, samples=args.samples, iterations=args.iterations
+    )
     cfg = planner.config
     n_candidates = cfg["samples"] * cfg["iterations"]
     forwards = n_candidates * cfg["horizon"] * cfg["space"]["steps"]
@@ -155,7 +163,7 @@ def main() -> None:
     rt = update["timing"]
     cpu = sum(rt[s] for s in STAGES)
 
-    ref = ReferencePlanner(scene, dm.load(MODEL).eval(), cfg)
+    ref = ReferencePlanner(scene, dm.load(args.model).eval(), cfg)
     # The same candidate through both: Rust's best sequence, scored by the Python planner.
     best_seq = [(int(c["skill"]), np.asarray(c["params"], float)) for c in update["choices"]]
     pred = ref.predict(scene.object_particles(), best_seq)
@@ -178,6 +186,8 @@ def main() -> None:
         f"{preset}: {cfg['samples']} samples x {cfg['horizon']} skills x {cfg['iterations']} iterations, "
         f"{cfg['space']['steps']} steps per skill = {forwards:,} model forwards; {args.hand}, letter {args.letter}"
     )
+    if cfg["keep"] < 1.0:
+        print(f"Rust drops all but the best {cfg['keep']} of the candidates after each skill but the last")
     print(
         f"Rust   (dexwm_py.Planner, 2 threads): {t_rust:8.1f} s; best J {update['cost']:.4f} "
         f"(doing nothing {update['current_cost']:.4f})"

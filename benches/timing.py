@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import platform
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,3 +25,15 @@ def criterion(name: str) -> float:
     """The median (s) criterion measured for benchmark `name` in its last run."""
     est = json.loads((ROOT / "target" / "criterion" / name / "new" / "estimates.json").read_text())
     return est["median"]["point_estimate"] * 1e-9
+
+
+def cpu() -> str:
+    """The CPU's model name and its widest vector instruction set, for every timing."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.processor() or "unknown CPU"
+    name = next((line.split(":", 1)[1].strip() for line in text.splitlines() if line.startswith("model name")), "?")
+    flags = next((line for line in text.splitlines() if line.startswith("flags")), "")
+    isa = "AVX-512" if " avx512f" in flags else "AVX2" if " avx2" in flags else "no AVX2"
+    return f"{name}, {isa}"

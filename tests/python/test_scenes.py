@@ -131,6 +131,12 @@ def test_one_planning_update_from_python_matches_the_cost_functions_and_carries_
     assert np.abs(scene.object_particles() - obj).max() > 1e-3
     # Settings come back as a dict that configures an equal planner.
     assert dexwm_py.Planner(config=planner.config).config == planner.config
+    # Successive halving over two skills: half the candidates' second skills, the best plan
+    # among those that went on.
+    halved = dexwm_py.Planner(samples=8, iterations=1, seed=3, config={"horizon": 2, "execute": 1, "keep": 0.5})
+    plan = halved.plan(scene, target)
+    assert halved.config["keep"] == 0.5 and plan["iterations"][0]["feasible"] == 4
+    assert len(plan["placements"]) == 2 and np.isfinite(plan["cost"])
 
 
 def test_an_ensemble_plans_with_the_mean_of_its_members_costs() -> None:
@@ -190,6 +196,8 @@ def test_planner_refuses_bad_settings_and_targets() -> None:
         dexwm_py.Planner(config={"sample": 3})
     with pytest.raises(ValueError, match="preset"):
         dexwm_py.Planner(preset="slow")
+    with pytest.raises(ValueError, match=r"keep must be in \(0, 1\]"):
+        dexwm_py.Planner(config={"keep": 0.0})
     with pytest.raises(ValueError, match="dynamics"):
         dexwm_py.Planner(dynamics="oracle")
     with pytest.raises(FileNotFoundError):

@@ -66,6 +66,8 @@ def test_train_cli_writes_a_model_rust_loads(tmp_path: Path) -> None:
                 "2",
                 "--hidden",
                 "16",
+                "--max-neighbors",
+                "8",
                 "--quiet",
                 "--val-fraction",
                 "0.34",
@@ -84,7 +86,7 @@ def test_train_cli_writes_a_model_rust_loads(tmp_path: Path) -> None:
     assert len(log) == 2 and {"epoch", "train_loss", "val_loss", "do_nothing_val_loss", "lr"} <= set(log[0])
     assert all(np.isfinite(r["train_loss"]) and np.isfinite(r["val_loss"]) for r in log)
     rust = dexwm_py.WorldModel.load(out)
-    assert rust.config["hidden"] == 16
+    assert (rust.config["hidden"], rust.config["max_neighbors"]) == (16, 8)
     torch_model = dm.load(out)
     ds = dexwm_py.Dataset(data)
     e = ds.episode(0)

@@ -16,7 +16,8 @@ pub struct DpiConfig {
     pub radius_inner: f32,
     /// Radius of edges between object and hand, both directions, m.
     pub radius_outer: f32,
-    /// Keep at most this many nearest incoming edges per particle (`None`: all).
+    /// Keep at most this many nearest incoming edges per particle from its own
+    /// group (`None`: all); edges between the object and the hand are all kept.
     pub max_neighbors: Option<usize>,
     /// Add the previous effect in the node update (the original DPI-Net; off in the authors' code).
     pub residual: bool,

@@ -116,7 +116,10 @@ fn cell_key(c: [i32; 3]) -> u64 {
 
 /// Builds the edges of `positions` where `is_hand[i]` tells the group of
 /// particle `i`. Edges are sorted by (source, target). With `max_neighbors`,
-/// each target keeps its nearest incoming edges only.
+/// each target keeps only its nearest incoming edges from its own group
+/// (object–object, hand–hand: the authors' `k_neighbors_inner`); edges between
+/// the object and the hand are all kept, as they carry the action, so the
+/// object's edges never depend on where the hand is.
 pub fn radius_graph(
     positions: &[[f32; 3]],
     is_hand: &[bool],
@@ -199,10 +202,13 @@ fn grid(
                         }
                         let (a, b) = (&positions[s_us], &positions[t]);
                         let d2 = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2);
-                        let same = is_hand[s_us] == is_hand[t];
-                        let (r2, r) = if same { (ri2, radius_inner) } else { (ro2, radius_outer) };
-                        if d2 < r2 {
-                            candidates.push((d2, s, r));
+                        if is_hand[s_us] != is_hand[t] {
+                            // Object–hand edges carry the action: never capped.
+                            if d2 < ro2 {
+                                incoming.push((s, t as u32, radius_outer));
+                            }
+                        } else if d2 < ri2 {
+                            candidates.push((d2, s, radius_inner));
                         }
                     }
                 }

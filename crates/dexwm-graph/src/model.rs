@@ -384,18 +384,14 @@ impl DpiNet {
         self.step_with(object, hand, hand_action, None, ws, out);
     }
 
-    /// The object-only part of a step from `object`: see [`ObjectCache`]. With a
-    /// neighbour cap the object's edges depend on the hand, and nothing is shared.
-    pub fn object_cache(&self, object: &[[f32; 3]]) -> Option<ObjectCache> {
-        if self.config.max_neighbors.is_some() {
-            return None;
-        }
+    /// The object-only part of a step from `object`: see [`ObjectCache`].
+    pub fn object_cache(&self, object: &[[f32; 3]]) -> ObjectCache {
         let mut ws = Workspace::default();
         self.encode_inputs(object, &[], &[], None, &mut ws);
         let mut message = Vec::new();
         self.object_messages(&mut ws, &mut message);
         // `message` was empty, so it holds exactly one row per object edge.
-        Some(ObjectCache { object: object.to_vec(), edges: std::mem::take(&mut ws.edges), message })
+        ObjectCache { object: object.to_vec(), edges: std::mem::take(&mut ws.edges), message }
     }
 
     /// Node inputs, edges (object–object first), and the first edge layer's
@@ -703,7 +699,7 @@ impl DpiNet {
         out.par_chunks_mut(steps * object.len()).zip(actions.par_chunks(per)).for_each_init(
             Workspace::default,
             |ws, (dst, a)| {
-                self.rollout_into(object, hand, shared.as_ref(), a, steps, ws, dst);
+                self.rollout_into(object, hand, Some(&shared), a, steps, ws, dst);
             },
         );
         Ok(out)

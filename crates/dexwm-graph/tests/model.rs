@@ -41,13 +41,21 @@ fn radius_graph_matches_brute_force() {
         (0..edges.len()).map(|k| (edges.source[k], edges.target[k], edges.radius[k])).collect();
     assert_eq!(ours, brute);
     assert!(ours.iter().any(|&(s, t, _)| !is_hand[s as usize] && is_hand[t as usize]), "object→hand edges exist");
-    // A cap keeps each target's nearest sources.
+    // A cap keeps each target's nearest sources of its own group, and every edge between the groups.
     radius_graph(&pts, &is_hand, 0.025, 0.04, Some(5), &mut GraphScratch::default(), &mut edges);
-    let mut per_target = vec![0; pts.len()];
-    for &t in &edges.target {
-        per_target[t as usize] += 1;
+    let capped: Vec<(u32, u32, f32)> =
+        (0..edges.len()).map(|k| (edges.source[k], edges.target[k], edges.radius[k])).collect();
+    let cross = |e: &&(u32, u32, f32)| is_hand[e.0 as usize] != is_hand[e.1 as usize];
+    assert_eq!(capped.iter().filter(cross).collect::<Vec<_>>(), brute.iter().filter(cross).collect::<Vec<_>>());
+    let d2 = |s: u32, t: u32| -> f32 { (0..3).map(|k| (pts[s as usize][k] - pts[t as usize][k]).powi(2)).sum() };
+    for t in 0..pts.len() as u32 {
+        let same = |e: &&(u32, u32, f32)| e.1 == t && !cross(e);
+        let mut all: Vec<f32> = brute.iter().filter(same).map(|e| d2(e.0, t)).collect();
+        let mut kept: Vec<f32> = capped.iter().filter(same).map(|e| d2(e.0, t)).collect();
+        all.sort_by(f32::total_cmp);
+        kept.sort_by(f32::total_cmp);
+        assert_eq!(kept, all[..all.len().min(5)], "target {t}: its five nearest of its group");
     }
-    assert!(per_target.iter().all(|&c| c <= 5));
 }
 
 #[test]
@@ -87,7 +95,7 @@ fn batched_rollouts_equal_single_rollouts() {
         let a = &actions[b * steps * h.len()..(b * steps + 1) * h.len()];
         assert_eq!(net.step(&o, &h, a).unwrap(), &batch[b * steps * o.len()..(b * steps + 1) * o.len()], "{b}");
     }
-    let cache = net.object_cache(&o).unwrap();
+    let cache = net.object_cache(&o);
     let all: Vec<[f32; 3]> = o.iter().chain(&h).copied().collect();
     let is_hand: Vec<bool> = (0..all.len()).map(|i| i >= o.len()).collect();
     let mut edges = Edges::default();
@@ -119,8 +127,10 @@ fn batched_rollouts_equal_single_rollouts() {
     assert_eq!(out, net.rollout(&o, &h, a, steps).unwrap());
     let moved: Vec<[f32; 3]> = o.iter().map(|p| [p[0] + 1e-3, p[1], p[2]]).collect();
     assert!(net.rollout_in(&moved, &h, a, steps, Some(&cache), &mut ws, &mut out).is_err());
+    // A neighbour cap leaves the object's edges independent of the hand: the cache still holds.
     let capped = DpiNet::random(DpiConfig { max_neighbors: Some(8), ..DpiConfig::pushing() }, 4);
-    assert!(capped.object_cache(&o).is_none(), "a neighbour cap couples the object's edges to the hand");
+    capped.rollout_in(&o, &h, a, steps, Some(&capped.object_cache(&o)), &mut ws, &mut out).unwrap();
+    assert_eq!(out, capped.rollout(&o, &h, a, steps).unwrap());
     let e = net.rollout_batch(&o, &h, &actions[1..], steps).unwrap_err();
     assert!(matches!(e, GraphError::Input(_)), "{e}");
     let mut late = actions[..steps * h.len()].to_vec();

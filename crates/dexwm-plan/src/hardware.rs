@@ -17,6 +17,7 @@ use crate::space::SkillSpace;
 use dexwm_data::{Domain, Task};
 use dexwm_sim::{EpisodeData, Obstacle, ReshapingSetup, SkillPlacement, peak_speed, place_skill};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -56,12 +57,21 @@ pub enum NoSimulator {}
 impl Predictor for NoSimulator {
     type Scratch = ();
     type Placement = SkillPlacement;
+    type State = ();
 
     fn object(&self) -> &[[f32; 3]] {
         match *self {}
     }
 
-    fn predict(&self, _: &[SkillPlacement], _: usize, _: &mut (), _: &mut Timing) -> Result<Option<Vec<[f32; 3]>>> {
+    fn start(&self) {
+        match *self {}
+    }
+
+    fn particles<'s>(&self, _: &'s ()) -> Cow<'s, [[f32; 3]]> {
+        match *self {}
+    }
+
+    fn advance(&self, _: &mut (), _: &SkillPlacement, _: usize, _: &mut (), _: &mut Timing) -> Result<bool> {
         match *self {}
     }
 }

@@ -43,6 +43,12 @@ pub struct PlannerConfig {
     pub push_space: PushSpace,
     /// Seed of the sampling; the same seed gives the same plans for any thread count.
     pub seed: u64,
+    /// Share of the candidates kept after each skill but the last (successive
+    /// halving): after skill k < horizon the candidates are scored on the
+    /// predicted object so far and only the best `keep` of them (at least two)
+    /// are predicted further; the dropped ones count as infeasible in the
+    /// refit. 1 predicts every candidate's whole sequence.
+    pub keep: f64,
 }
 
 impl Default for PlannerConfig {
@@ -58,6 +64,7 @@ impl Default for PlannerConfig {
             space: SkillSpace::default(),
             push_space: PushSpace::default(),
             seed: 0,
+            keep: 1.0,
         }
     }
 }
@@ -114,6 +121,9 @@ impl PlannerConfig {
         if self.execute == 0 || self.execute > self.horizon {
             return bad(format!("execute must be in 1..={} (the horizon), got {}", self.horizon, self.execute));
         }
+        if !(self.keep > 0.0 && self.keep <= 1.0) {
+            return bad(format!("keep must be in (0, 1], got {}", self.keep));
+        }
         if !self.init_std.iter().all(|s| s.is_finite() && *s > 0.0) {
             return bad(format!("init_std must be positive: {:?}", self.init_std));
         }
@@ -140,7 +150,8 @@ pub struct IterationStats {
     pub best: f64,
     /// Mean cost of the feasible samples.
     pub mean: f64,
-    /// Samples the predictor could carry out.
+    /// Samples the predictor could carry out to the end (not dropped after
+    /// their first skills by [`PlannerConfig::keep`]).
     pub feasible: usize,
 }
 
@@ -261,8 +272,8 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
     let observed = ClayPose::of(predictor.object())?;
     let mut best: Option<(f64, Vec<f64>, Vec<SkillChoice>)> = None;
     let mut iterations = Vec::with_capacity(config.iterations);
-    // Each candidate's last EMD assignment per member: the warm start of its next solve.
-    let mut assignments: Vec<Vec<Option<Assignment>>> = vec![vec![None; members.len()]; config.samples];
+    // Each candidate's last EMD assignment per scored skill and member: the warm start of its next solve.
+    let mut assignments: Vec<Vec<Vec<Option<Assignment>>>> = vec![vec![vec![None; members.len()]; h]; config.samples];
     for it in 0..config.iterations {
         // Sampled in order on this thread, so the plan does not depend on the thread count.
         let mut samples: Vec<Vec<SkillChoice>> =
@@ -275,34 +286,69 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
                 samples[0][k] = *c;
             }
         }
-        let scored: Vec<Result<(Vec<f64>, Timing)>> = samples
-            .par_iter()
-            .zip(assignments.par_iter_mut())
-            .map_init(P::Scratch::default, |scratch, (choices, warm_assignments)| {
-                let mut t = Timing::default();
-                let placements: Vec<S::Placement> = choices.iter().map(|c| space.decode(c, &observed)).collect();
-                let mut js = Vec::with_capacity(members.len());
-                for (member, warm_assignment) in members.iter().zip(warm_assignments.iter_mut()) {
-                    let Some(prediction) = member.predict(&placements, space.steps(), scratch, &mut t)? else {
-                        return Ok((vec![f64::INFINITY; members.len()], t));
-                    };
-                    let c0 = Instant::now();
-                    let (j, a) = cost(&prediction, target, warm_assignment.as_ref())?;
-                    t.cost += c0.elapsed();
-                    *warm_assignment = Some(a);
-                    js.push(j);
-                }
-                Ok((js, t))
+        let mut candidates: Vec<Candidate<S::Placement, P::State>> = samples
+            .iter()
+            .map(|choices| Candidate {
+                placements: choices.iter().map(|c| space.decode(c, &observed)).collect(),
+                states: None,
+                costs: Vec::new(),
+                alive: true,
             })
             .collect();
-        let mut costs = Vec::with_capacity(config.samples);
-        let mut member_costs = Vec::with_capacity(config.samples);
-        for s in scored {
-            let (js, t) = s?;
-            timing += t;
-            costs.push(js.iter().sum::<f64>() / js.len() as f64);
-            member_costs.push(js);
+        // Candidates are scored where the scores decide which go on: after every
+        // skill when halving, else once at the end (then each candidate's states
+        // live only while its thread predicts it: a simulator's are whole scenes).
+        let segments: Vec<std::ops::Range<usize>> =
+            if config.keep < 1.0 { (0..h).map(|k| k..k + 1).collect() } else { std::iter::once(0..h).collect() };
+        for (k, skills) in segments.iter().enumerate() {
+            let last = skills.end == h;
+            let steps: Vec<Result<Timing>> = candidates
+                .par_iter_mut()
+                .zip(assignments.par_iter_mut())
+                .filter(|(c, _)| c.alive)
+                .map_init(P::Scratch::default, |scratch, (candidate, warm_assignments)| {
+                    let mut t = Timing::default();
+                    let Candidate { placements, states: slot, costs, alive } = candidate;
+                    let states = slot.get_or_insert_with(|| members.iter().map(|m| m.start()).collect());
+                    costs.clear();
+                    'members: for ((member, state), warm_assignment) in
+                        members.iter().zip(states).zip(&mut warm_assignments[k])
+                    {
+                        for placement in &placements[skills.clone()] {
+                            if !member.advance(state, placement, space.steps(), scratch, &mut t)? {
+                                *alive = false;
+                                break 'members;
+                            }
+                        }
+                        let c0 = Instant::now();
+                        let (j, a) = cost(&member.particles(state), target, warm_assignment.as_ref())?;
+                        t.cost += c0.elapsed();
+                        *warm_assignment = Some(a);
+                        costs.push(j);
+                    }
+                    if last || !*alive {
+                        *slot = None;
+                    }
+                    Ok(t)
+                })
+                .collect();
+            for t in steps {
+                timing += t?;
+            }
+            if !last {
+                // Successive halving: only the best prefixes are predicted further.
+                let mut alive: Vec<usize> = (0..candidates.len()).filter(|&i| candidates[i].alive).collect();
+                let mean = |i: usize| candidates[i].mean_cost();
+                alive.sort_by(|&a, &b| mean(a).total_cmp(&mean(b)).then(a.cmp(&b)));
+                let kept = ((config.keep * alive.len() as f64).ceil() as usize).max(2);
+                for &i in alive.iter().skip(kept) {
+                    candidates[i].alive = false;
+                    candidates[i].states = None;
+                }
+            }
         }
+        let costs: Vec<f64> = candidates.iter().map(|c| if c.alive { c.mean_cost() } else { f64::INFINITY }).collect();
+        let member_costs: Vec<Vec<f64>> = candidates.into_iter().map(|c| c.costs).collect();
         let feasible: Vec<f64> = costs.iter().copied().filter(|c| c.is_finite()).collect();
         let it_best = feasible.iter().copied().fold(f64::INFINITY, f64::min);
         iterations.push(IterationStats {
@@ -363,6 +409,24 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
         seconds: started.elapsed().as_secs_f64(),
     };
     Ok((result, carry))
+}
+
+/// One candidate of an iteration on its way through its skills.
+struct Candidate<L, S> {
+    placements: Vec<L>,
+    /// Each member's predicted state after the skills so far (from the first
+    /// skill until the last is scored).
+    states: Option<Vec<S>>,
+    /// Each member's cost after the last scored skill.
+    costs: Vec<f64>,
+    /// Not yet infeasible or dropped.
+    alive: bool,
+}
+
+impl<L, S> Candidate<L, S> {
+    fn mean_cost(&self) -> f64 {
+        self.costs.iter().sum::<f64>() / self.costs.len() as f64
+    }
 }
 
 /// Each member's cost of `placements` carried out from its state.

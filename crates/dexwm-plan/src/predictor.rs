@@ -7,6 +7,7 @@
 use crate::error::Result;
 use dexwm_graph::{DpiNet, ObjectCache, Workspace};
 use dexwm_kin::{Hand, ParticleSet};
+use std::borrow::Cow;
 use std::time::{Duration, Instant};
 
 /// CPU time spent per stage, summed over threads.
@@ -39,7 +40,9 @@ impl std::ops::AddAssign for Timing {
     }
 }
 
-/// A dynamics model the planner can query, from one current state.
+/// A dynamics model the planner can query, from one current state, one skill
+/// at a time: the planner scores candidates after their first skills and
+/// drops the worst before predicting the rest ([`crate::PlannerConfig::keep`]).
 pub trait Predictor: Sync {
     /// Per-thread buffers.
     type Scratch: Default + Send;
@@ -47,8 +50,29 @@ pub trait Predictor: Sync {
     /// What one skill is (see [`crate::ActionSpace`]).
     type Placement;
 
+    /// What a prediction carries from one skill to the next: the object
+    /// particles for a learned model, the whole scene for a simulator.
+    type State: Send;
+
     /// The current object particles.
     fn object(&self) -> &[[f32; 3]];
+
+    /// The state before any skill.
+    fn start(&self) -> Self::State;
+
+    /// The object particles of `state`.
+    fn particles<'s>(&self, state: &'s Self::State) -> Cow<'s, [[f32; 3]]>;
+
+    /// Moves `state` through one skill of `steps` model steps; `false` where
+    /// the skill cannot be carried out (the state is then unspecified).
+    fn advance(
+        &self,
+        state: &mut Self::State,
+        skill: &Self::Placement,
+        steps: usize,
+        scratch: &mut Self::Scratch,
+        timing: &mut Timing,
+    ) -> Result<bool>;
 
     /// The object particles after `skills` run one after another (each over
     /// `steps` model steps); `None` where a skill cannot be carried out.
@@ -58,7 +82,15 @@ pub trait Predictor: Sync {
         steps: usize,
         scratch: &mut Self::Scratch,
         timing: &mut Timing,
-    ) -> Result<Option<Vec<[f32; 3]>>>;
+    ) -> Result<Option<Vec<[f32; 3]>>> {
+        let mut state = self.start();
+        for skill in skills {
+            if !self.advance(&mut state, skill, steps, scratch, timing)? {
+                return Ok(None);
+            }
+        }
+        Ok(Some(self.particles(&state).into_owned()))
+    }
 }
 
 /// The joint motion of one placed skill: where the hand starts and the
@@ -95,7 +127,7 @@ pub struct ModelPredictor<'a, T> {
     model: &'a DpiNet,
     object: Vec<[f32; 3]>,
     /// The observed object's part of every candidate's first step, computed once.
-    shared: Option<ObjectCache>,
+    shared: ObjectCache,
 }
 
 impl<'a, T: Placer> ModelPredictor<'a, T> {
@@ -117,26 +149,33 @@ pub struct ModelScratch {
 impl<T: Placer> Predictor for ModelPredictor<'_, T> {
     type Scratch = ModelScratch;
     type Placement = T::Placement;
+    type State = Vec<[f32; 3]>;
 
     fn object(&self) -> &[[f32; 3]] {
         &self.object
     }
 
-    fn predict(
+    fn start(&self) -> Vec<[f32; 3]> {
+        self.object.clone()
+    }
+
+    fn particles<'s>(&self, state: &'s Vec<[f32; 3]>) -> Cow<'s, [[f32; 3]]> {
+        Cow::Borrowed(state)
+    }
+
+    fn advance(
         &self,
-        skills: &[T::Placement],
+        object: &mut Vec<[f32; 3]>,
+        placement: &T::Placement,
         steps: usize,
         scratch: &mut ModelScratch,
         timing: &mut Timing,
-    ) -> Result<Option<Vec<[f32; 3]>>> {
-        let mut object = self.object.clone();
-        for placement in skills {
-            let t = Instant::now();
-            let motion = self.placer.place(&object, placement, steps)?;
-            timing.placement += t.elapsed();
-            self.roll_out(&motion, &mut object, scratch, timing)?;
-        }
-        Ok(Some(object))
+    ) -> Result<bool> {
+        let t = Instant::now();
+        let motion = self.placer.place(object, placement, steps)?;
+        timing.placement += t.elapsed();
+        self.roll_out(&motion, object, scratch, timing)?;
+        Ok(true)
     }
 }
 
@@ -165,7 +204,7 @@ impl<T: Placer> ModelPredictor<'_, T> {
         let t = Instant::now();
         let (n, no) = (motion.targets.len(), object.len());
         scratch.out.resize(n * no, [0.0; 3]);
-        let shared = self.shared.as_ref().filter(|c| c.object() == object);
+        let shared = Some(&self.shared).filter(|c| c.object() == object);
         self.model.rollout_in(object, &start, &scratch.actions, n, shared, &mut scratch.ws, &mut scratch.out)?;
         object.copy_from_slice(&scratch.out[(n - 1) * no..]);
         timing.model += t.elapsed();

@@ -11,6 +11,7 @@ use dexwm_data::Task;
 use dexwm_kin::{Hand, ParticleSet};
 use dexwm_sim::{EpisodeData, PushPlacement, PushPlan, PushingScene, PushingSetup, place_push};
 use serde::Serialize;
+use std::borrow::Cow;
 use std::time::Instant;
 
 /// A box pose in the table plane.
@@ -110,33 +111,40 @@ impl<'a> PushingSimPredictor<'a> {
 impl Predictor for PushingSimPredictor<'_> {
     type Scratch = ();
     type Placement = PushPlacement;
+    type State = Vec<[f32; 3]>;
 
     fn object(&self) -> &[[f32; 3]] {
         &self.object
     }
 
-    fn predict(
+    fn start(&self) -> Vec<[f32; 3]> {
+        self.object.clone()
+    }
+
+    fn particles<'s>(&self, object: &'s Vec<[f32; 3]>) -> Cow<'s, [[f32; 3]]> {
+        Cow::Borrowed(object)
+    }
+
+    fn advance(
         &self,
-        pushes: &[PushPlacement],
+        object: &mut Vec<[f32; 3]>,
+        push: &PushPlacement,
         steps: usize,
         _: &mut (),
         timing: &mut Timing,
-    ) -> Result<Option<Vec<[f32; 3]>>> {
-        let mut object = self.object.clone();
-        for push in pushes {
-            let t = Instant::now();
-            let (pose, plan) = placed(self.setup, &object, push, steps)?;
-            timing.placement += t.elapsed();
-            let t = Instant::now();
-            // The box at rest at its fitted pose: pushes end with it nearly still.
-            let mut scene = self.setup.scene(&plan.q0, pose.xy, pose.yaw)?;
-            for target in &plan.targets {
-                scene.step_to(target);
-            }
-            object = scene.object_particles();
-            timing.model += t.elapsed();
+    ) -> Result<bool> {
+        let t = Instant::now();
+        let (pose, plan) = placed(self.setup, object, push, steps)?;
+        timing.placement += t.elapsed();
+        let t = Instant::now();
+        // The box at rest at its fitted pose: pushes end with it nearly still.
+        let mut scene = self.setup.scene(&plan.q0, pose.xy, pose.yaw)?;
+        for target in &plan.targets {
+            scene.step_to(target);
         }
-        Ok(Some(object))
+        *object = scene.object_particles();
+        timing.model += t.elapsed();
+        Ok(true)
     }
 }
 

@@ -12,6 +12,7 @@ use dexwm_data::Task;
 use dexwm_kin::{Hand, ParticleSet, SkillParams};
 use dexwm_sim::{EpisodeData, Obstacle, ReshapingScene, ReshapingSetup, SkillPlacement, peak_speed, place_skill};
 use serde::Serialize;
+use std::borrow::Cow;
 use std::time::Instant;
 
 impl Placer for ReshapingSetup {
@@ -140,34 +141,38 @@ impl<'s, 'a> ReshapingSimPredictor<'s, 'a> {
     }
 }
 
-impl Predictor for ReshapingSimPredictor<'_, '_> {
+impl<'a> Predictor for ReshapingSimPredictor<'_, 'a> {
     type Scratch = ();
     type Placement = SkillPlacement;
+    type State = ReshapingScene<'a>;
 
     fn object(&self) -> &[[f32; 3]] {
         &self.object
     }
 
-    fn predict(
+    fn start(&self) -> ReshapingScene<'a> {
+        self.scene.clone()
+    }
+
+    fn particles<'s>(&self, scene: &'s ReshapingScene<'a>) -> Cow<'s, [[f32; 3]]> {
+        Cow::Owned(scene.object_particles())
+    }
+
+    fn advance(
         &self,
-        skills: &[SkillPlacement],
+        scene: &mut ReshapingScene<'a>,
+        placement: &SkillPlacement,
         steps: usize,
         _: &mut (),
         timing: &mut Timing,
-    ) -> Result<Option<Vec<[f32; 3]>>> {
-        let mut scene = self.scene.clone();
-        for placement in skills {
-            let t = Instant::now();
-            let plan = place_skill(scene.setup(), &Obstacle::Cloud(&scene.object_particles()), placement, steps)?;
-            timing.placement += t.elapsed();
-            let t = Instant::now();
-            let done = scene.execute_skill::<PlanError>(&plan, &mut |_, _| Ok(()))?;
-            timing.model += t.elapsed();
-            if done.is_none() {
-                return Ok(None);
-            }
-        }
-        Ok(Some(scene.object_particles()))
+    ) -> Result<bool> {
+        let t = Instant::now();
+        let plan = place_skill(scene.setup(), &Obstacle::Cloud(&scene.object_particles()), placement, steps)?;
+        timing.placement += t.elapsed();
+        let t = Instant::now();
+        let done = scene.execute_skill::<PlanError>(&plan, &mut |_, _| Ok(()))?;
+        timing.model += t.elapsed();
+        Ok(done.is_some())
     }
 }
 

@@ -122,9 +122,16 @@ enum Member<'s, 'a> {
     Still(Vec<[f32; 3]>),
 }
 
-impl Predictor for Member<'_, '_> {
+/// The state of a [`Member`]'s prediction.
+enum MemberState<'a> {
+    Scene(Box<dexwm_sim::ReshapingScene<'a>>),
+    Still(Vec<[f32; 3]>),
+}
+
+impl<'a> Predictor for Member<'_, 'a> {
     type Scratch = ();
     type Placement = dexwm_sim::SkillPlacement;
+    type State = MemberState<'a>;
 
     fn object(&self) -> &[[f32; 3]] {
         match self {
@@ -133,16 +140,32 @@ impl Predictor for Member<'_, '_> {
         }
     }
 
-    fn predict(
+    fn start(&self) -> MemberState<'a> {
+        match self {
+            Self::Simulator(p) => MemberState::Scene(Box::new(p.start())),
+            Self::Still(object) => MemberState::Still(object.clone()),
+        }
+    }
+
+    fn particles<'s>(&self, state: &'s MemberState<'a>) -> std::borrow::Cow<'s, [[f32; 3]]> {
+        match (self, state) {
+            (Self::Simulator(p), MemberState::Scene(scene)) => p.particles(scene),
+            (_, MemberState::Still(object)) => object.into(),
+            (Self::Still(_), MemberState::Scene(scene)) => scene.object_particles().into(),
+        }
+    }
+
+    fn advance(
         &self,
-        skills: &[Self::Placement],
+        state: &mut MemberState<'a>,
+        skill: &Self::Placement,
         steps: usize,
         scratch: &mut (),
         timing: &mut Timing,
-    ) -> dexwm_plan::Result<Option<Vec<[f32; 3]>>> {
-        match self {
-            Self::Simulator(p) => p.predict(skills, steps, scratch, timing),
-            Self::Still(object) => Ok(Some(object.clone())),
+    ) -> dexwm_plan::Result<bool> {
+        match (self, state) {
+            (Self::Simulator(p), MemberState::Scene(scene)) => p.advance(scene, skill, steps, scratch, timing),
+            _ => Ok(true),
         }
     }
 }

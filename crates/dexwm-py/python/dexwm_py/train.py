@@ -22,7 +22,7 @@ import math
 import random
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -221,6 +221,8 @@ class TrainConfig:
     lr: float = 1e-4
     hidden: int = 150
     length_scale: float = 1.0
+    max_neighbors: int | None = None
+    """DPI-Net: keep at most this many nearest incoming edges per particle (None: every edge in the radii)."""
     val_fraction: float = 0.1
     max_windows: int | None = None
     max_val_windows: int | None = None
@@ -275,11 +277,15 @@ def train(config: TrainConfig) -> TrainResult:
     net: torch.nn.Module
     if c.init:
         net = dm.load(c.init)
+        if c.max_neighbors is not None and isinstance(net, dm.DPINet):
+            # The cap changes the graph, not the weights: an uncapped model can be fine-tuned capped.
+            net.config = replace(net.config, max_neighbors=c.max_neighbors)
     elif c.arch == "pt":
         net = PointTransformer(PtConfig(hidden=c.hidden, k=c.k, length_scale=c.length_scale))
     else:
         base = dm.DpiConfig.pushing() if c.task == "pushing" else dm.DpiConfig()
-        net = dm.DPINet(dm.DpiConfig(**{**asdict(base), "hidden": c.hidden, "length_scale": c.length_scale}))
+        sizes = {"hidden": c.hidden, "length_scale": c.length_scale, "max_neighbors": c.max_neighbors}
+        net = dm.DPINet(dm.DpiConfig(**{**asdict(base), **sizes}))
     arch = "pt" if isinstance(net, PointTransformer) else "dpi"  # init keeps the file's
     if isinstance(net, dm.DPINet):
         net.kernels = c.kernels
@@ -361,6 +367,13 @@ def parser() -> argparse.ArgumentParser:
         type=float,
         default=d.length_scale,
         help="network length units per metre (1: the authors' metres; 100: cm)",
+    )
+    p.add_argument(
+        "--max-neighbors",
+        type=int,
+        default=d.max_neighbors,
+        help="dpi: keep at most this many nearest incoming edges per particle from its own group; "
+        "with --init, the loaded model's cap (default: every edge in the radii, or the loaded model's cap)",
     )
     p.add_argument("--val-fraction", type=float, default=d.val_fraction)
     p.add_argument(
