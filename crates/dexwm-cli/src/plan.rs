@@ -51,8 +51,9 @@ pub struct PlanArgs {
     #[arg(long, default_value = "reshaping")]
     pub task: Task,
     /// Planner preset: quick (24 samples, horizon 1, 3 iterations: seconds per update on two cores; pushing: 96
-    /// samples, pairs of pushes, 5 iterations, both pushes carried out), middle (120 samples, horizon 2, 6
-    /// iterations: about a minute per update; pushing: 192 samples, 8 iterations) or paper (500 samples,
+    /// samples, pairs of pushes, 5 iterations, both pushes carried out), middle (160 samples, horizon 2, 6
+    /// iterations, the better half predicted to the second skill: about a minute per update with one model;
+    /// pushing: 192 samples, 8 iterations) or paper (500 samples,
     /// horizon 4, 10 iterations, execute 2).
     #[arg(long, default_value = "quick")]
     pub preset: String,

@@ -488,14 +488,18 @@ mod tests {
             let work = |name: &str| {
                 let c = ClosedLoopConfig::preset(name, task).unwrap();
                 c.validate().unwrap();
-                c.planner.samples * c.planner.horizon * c.planner.iterations
+                c.planner.predicted_skills()
             };
             let [quick, middle, paper] = PlannerConfig::PRESETS.map(work);
             assert!(quick < middle && middle < paper, "{task:?}: {quick} {middle} {paper}");
             assert!(ClosedLoopConfig::preset("fast", task).is_none());
         }
         let middle = ClosedLoopConfig::preset("middle", Task::Reshaping).unwrap();
-        assert_eq!((middle.planner.samples, middle.planner.horizon, middle.planner.iterations), (120, 2, 6));
+        let p = &middle.planner;
+        assert_eq!((p.samples, p.horizon, p.iterations, p.keep), (160, 2, 6, 0.5));
+        // As many skill rollouts as 120 samples without halving: 160 first skills and 80 second ones.
+        assert_eq!(p.predicted_skills(), PlannerConfig { samples: 120, keep: 1.0, ..p.clone() }.predicted_skills());
+        assert_eq!(p.predicted_skills(), (160 + 80) * 6);
         assert_eq!(middle.max_skills, 6);
     }
 

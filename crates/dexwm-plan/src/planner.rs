@@ -82,13 +82,17 @@ impl PlannerConfig {
         Self { samples: 96, horizon: 2, iterations: 5, execute: 2, ..Self::default() }
     }
 
-    /// Between quick and paper, about a minute per update on two cores with the
-    /// embedded model: reshaping 120 samples, horizon 2, 6 iterations, execute 1
-    /// (1,440 skill rollouts, 1/14 of the paper's; 59 s per update); pushing 192
-    /// samples, pairs of pushes, 8 iterations, both carried out (14 s).
+    /// Between quick and paper, about a minute per update on two cores with one
+    /// model: reshaping 160 samples, horizon 2, 6 iterations, execute 1, the
+    /// better half of the candidates predicted to their second skill (1,440
+    /// skill rollouts, as many as 120 samples without halving and better plans
+    /// toward T: `benches/plan_halving.py`; 75 s per update on the Ice Lake
+    /// Xeon); pushing 192 samples, pairs of pushes, 8 iterations, both carried out.
     pub fn middle(task: Task) -> Self {
         match task {
-            Task::Reshaping => Self { samples: 120, horizon: 2, iterations: 6, execute: 1, ..Self::default() },
+            Task::Reshaping => {
+                Self { samples: 160, horizon: 2, iterations: 6, execute: 1, keep: 0.5, ..Self::default() }
+            }
             Task::Pushing => Self { samples: 192, iterations: 8, ..Self::pushing() },
         }
     }
@@ -107,6 +111,19 @@ impl PlannerConfig {
             ("paper", _) => Some(Self::paper()),
             _ => None,
         }
+    }
+
+    /// Skills each model predicts in one update: every candidate's first, then
+    /// those of the candidates [`Self::keep`] keeps.
+    pub fn predicted_skills(&self) -> usize {
+        let (mut alive, mut total) = (self.samples, 0);
+        for k in 0..self.horizon {
+            total += alive;
+            if k + 1 < self.horizon && self.keep < 1.0 {
+                alive = kept(self.keep, alive);
+            }
+        }
+        total * self.iterations
     }
 
     /// Refuses settings that cannot plan.
@@ -340,8 +357,7 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
                 let mut alive: Vec<usize> = (0..candidates.len()).filter(|&i| candidates[i].alive).collect();
                 let mean = |i: usize| candidates[i].mean_cost();
                 alive.sort_by(|&a, &b| mean(a).total_cmp(&mean(b)).then(a.cmp(&b)));
-                let kept = ((config.keep * alive.len() as f64).ceil() as usize).max(2);
-                for &i in alive.iter().skip(kept) {
+                for &i in alive.iter().skip(kept(config.keep, alive.len())) {
                     candidates[i].alive = false;
                     candidates[i].states = None;
                 }
@@ -409,6 +425,11 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
         seconds: started.elapsed().as_secs_f64(),
     };
     Ok((result, carry))
+}
+
+/// How many of `alive` candidates halving keeps: the best `keep` of them, at least two.
+fn kept(keep: f64, alive: usize) -> usize {
+    ((keep * alive as f64).ceil() as usize).max(2).min(alive)
 }
 
 /// One candidate of an iteration on its way through its skills.
