@@ -15,7 +15,6 @@ clay after the plan's first `execute` skills carried out in the simulator.
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import time
 
@@ -25,13 +24,9 @@ from tqdm import tqdm
 
 
 def predicted_skills(samples: int, horizon: int, iterations: int, keep: float) -> int:
-    """Skills one member predicts in an update: every candidate's first, then the kept ones'."""
-    per_iteration, alive = 0, samples
-    for k in range(horizon):
-        per_iteration += alive
-        if k + 1 < horizon and keep < 1.0:
-            alive = max(2, math.ceil(keep * alive))
-    return per_iteration * iterations
+    """Skills one member predicts in an update, as the planner counts them."""
+    config = {"samples": samples, "horizon": horizon, "iterations": iterations, "keep": keep, "execute": 1}
+    return dexwm_py.Planner(dynamics="simulator", config=config).predicted_skills
 
 
 def main() -> None:

@@ -136,6 +136,7 @@ def test_one_planning_update_from_python_matches_the_cost_functions_and_carries_
     halved = dexwm_py.Planner(samples=8, iterations=1, seed=3, config={"horizon": 2, "execute": 1, "keep": 0.5})
     plan = halved.plan(scene, target)
     assert halved.config["keep"] == 0.5 and plan["iterations"][0]["feasible"] == 4
+    assert halved.predicted_skills == 8 + 4 and planner.predicted_skills == 8 * 2
     assert len(plan["placements"]) == 2 and np.isfinite(plan["cost"])
 
 

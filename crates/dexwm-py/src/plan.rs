@@ -280,6 +280,13 @@ impl Planner {
         crate::convert::from_json(py, &v)
     }
 
+    /// Skills each model predicts in one update: every candidate's first, then
+    /// those of the candidates `keep` (successive halving) lets go on.
+    #[getter]
+    fn predicted_skills(&self) -> usize {
+        self.config.predicted_skills()
+    }
+
     /// Planning updates made since the last reset.
     #[getter]
     fn updates(&self) -> u64 {

@@ -222,7 +222,8 @@ class TrainConfig:
     hidden: int = 150
     length_scale: float = 1.0
     max_neighbors: int | None = None
-    """DPI-Net: keep at most this many nearest incoming edges per particle (None: every edge in the radii)."""
+    """DPI-Net: keep at most this many nearest incoming edges per particle from its own group (None: every edge
+    in the radii); with `init`, replaces the loaded model's cap."""
     val_fraction: float = 0.1
     max_windows: int | None = None
     max_val_windows: int | None = None
