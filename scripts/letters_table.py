@@ -1,7 +1,11 @@
 """The paper's Table I layout for `dexwm plan`: closed loops toward the letters
 X, R, T and A, five seeds each, on the Ability Hand and the XHand, and the
 markdown table of docs/planning.md (start -> mean end, range, trials that end
-farther from the letter than they started, successes below 0.0125).
+farther from the letter than they started, successes below 0.0125), and beside
+it how far each letter's trials got toward its same-shape floor (what clay of
+exactly the letter's shape scores, `dexwm_py.letter_floor`): the share of the
+gap from the start to the floor closed, and the trials that end within
+NEAR of the floor.
 
     python scripts/letters_table.py --out runs/letters                 # the embedded defaults
     python scripts/letters_table.py --out runs/known -- --dynamics simulator \\
@@ -23,6 +27,8 @@ from tqdm import tqdm
 
 ROOT = Path(__file__).resolve().parent.parent
 SUCCESS = 0.0125
+# Success at the floor plus a margin: twice the floor's spread between samplings of one letter (about 0.001).
+NEAR = 0.002
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,17 +53,25 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{' '.join(cmd)} failed:\n{done.stderr}", file=sys.stderr)
             return 1
     print(table(a.out, a.hands, a.letters, a.seeds))
+    print()
+    print(floor_table(a.out, a.hands, a.letters, a.seeds))
     return 0
+
+
+NAMES = {"ability": "Ability", "xhand": "XHand"}
+
+
+def runs_of(out: Path, hand: str, letter: str, seeds: int) -> list[dict]:
+    return [json.loads((out / f"{hand}_{letter}_{s}" / "summary.json").read_text()) for s in range(seeds)]
 
 
 def table(out: Path, hands: list[str], letters: str, seeds: int) -> str:
     """The markdown table of the runs in `out`."""
-    names = {"ability": "Ability", "xhand": "XHand"}
     lines = [f"| hand | {' | '.join(letters)} | all {len(letters) * seeds} |", "|---" * (len(letters) + 2) + "|"]
     for h in hands:
         cells, reached, worse_all = [], 0, 0
         for letter in letters:
-            runs = [json.loads((out / f"{h}_{letter}_{s}" / "summary.json").read_text()) for s in range(seeds)]
+            runs = runs_of(out, h, letter, seeds)
             end = [r["end"]["total"] for r in runs]
             # Farther than the start at the precision the summary line prints.
             worse = sum(round(r["end"]["total"], 4) > round(r["start"]["total"], 4) for r in runs)
@@ -68,7 +82,29 @@ def table(out: Path, hands: list[str], letters: str, seeds: int) -> str:
                 f"{worse} worse, {ok}/{seeds}"
             )
         cells.append(f"{reached}/{len(letters) * seeds} reached, {worse_all} worse")
-        lines.append(f"| {names.get(h, h)} | {' | '.join(cells)} |")
+        lines.append(f"| {NAMES.get(h, h)} | {' | '.join(cells)} |")
+    return "\n".join(lines)
+
+
+def floor_table(out: Path, hands: list[str], letters: str, seeds: int) -> str:
+    """Per letter: its same-shape floor, the mean share of the gap from the start
+    to the floor that the trials closed, and the trials within NEAR of the floor."""
+    import dexwm_py  # only here: the table of successes needs nothing but the summaries
+
+    floors = {letter: statistics.mean(dexwm_py.letter_floor(letter)) for letter in letters}
+    head = " | ".join(f"{letter} (floor {floors[letter]:.4f})" for letter in letters)
+    lines = [f"| hand | {head} | all {len(letters) * seeds} |", "|---" * (len(letters) + 2) + "|"]
+    for h in hands:
+        cells, near_all = [], 0
+        for letter in letters:
+            runs = runs_of(out, h, letter, seeds)
+            floor = floors[letter]
+            closed = [(r["start"]["total"] - r["end"]["total"]) / (r["start"]["total"] - floor) for r in runs]
+            near = sum(r["end"]["total"] < floor + NEAR for r in runs)
+            near_all += near
+            cells.append(f"{100 * statistics.mean(closed):.0f} % of the gap; {near}/{seeds} within {NEAR}")
+        cells.append(f"{near_all}/{len(letters) * seeds} within {NEAR} of the floor")
+        lines.append(f"| {NAMES.get(h, h)} | {' | '.join(cells)} |")
     return "\n".join(lines)
 
 

@@ -54,6 +54,12 @@ def test_letter_targets_and_a_closed_loop_summary() -> None:
     assert x.shape == (300, 3) and x.dtype == np.float32
     with pytest.raises(ValueError, match="known letters"):
         dexwm_py.letter_target("7")
+    # Clay of exactly the letter's shape scores about the success threshold; denser clouds score less.
+    floor = dexwm_py.letter_floor("X")
+    assert len(floor) == 3 and all(0.010 < f < 0.015 for f in floor)
+    assert max(dexwm_py.letter_floor("X", points=1000)) < min(floor)
+    with pytest.raises(ValueError, match="known letters"):
+        dexwm_py.letter_floor("7")
     with pytest.raises(ValueError, match=r"\(300, 3\)"):
         dexwm_py.plan_reshaping(x[:10])
     # The embedded model plans one update with few samples; the result is a summary dict.
@@ -63,6 +69,16 @@ def test_letter_targets_and_a_closed_loop_summary() -> None:
     assert out["start"]["total"] == pytest.approx(out["start"]["cd"] + out["start"]["emd"])
     with pytest.raises(ValueError, match="preset"):
         dexwm_py.plan_reshaping(x, preset="huge")  # type: ignore[arg-type]
+    # A dense target scores the whole clay too, at its own number of points.
+    dense = dexwm_py.letter_target("X", points=1000)
+    out = dexwm_py.plan_reshaping(x, max_skills=1, samples=4, iterations=1, dense_target=dense)
+    assert out["dense"]["points"] == 1000
+    assert out["dense"]["start"]["total"] < out["start"]["total"]
+    if out["skills"] == 0:
+        assert out["dense"]["end"] == out["dense"]["start"]
+    assert "dense" not in dexwm_py.plan_reshaping(x, max_skills=0)
+    with pytest.raises(ValueError, match="dense target"):
+        dexwm_py.plan_reshaping(x, max_skills=0, dense_target=np.zeros((20000, 3), np.float32))
 
 
 def test_the_cli_and_python_summarise_the_same_run_alike(tmp_path: Path, dexwm_exe: str) -> None:

@@ -18,6 +18,16 @@ def load_script() -> ModuleType:
     return module
 
 
+def write_runs(out: Path, ends: dict[tuple[str, str], list[float]]) -> None:
+    """A summary.json per trial with the given ends (X starts at 0.0224, the others at 0.0215)."""
+    for (hand, letter), values in ends.items():
+        for seed, end in enumerate(values):
+            run = out / f"{hand}_{letter}_{seed}"
+            run.mkdir()
+            start = 0.0224 if letter == "X" else 0.0215
+            (run / "summary.json").write_text(json.dumps({"start": {"total": start}, "end": {"total": end}}))
+
+
 def test_the_table_counts_worse_trials_at_four_decimals_and_successes(tmp_path: Path) -> None:
     ends = {
         ("ability", "X"): [0.0223, 0.02244],  # the second rounds to the start: not worse
@@ -25,12 +35,7 @@ def test_the_table_counts_worse_trials_at_four_decimals_and_successes(tmp_path: 
         ("xhand", "X"): [0.0250, 0.0224],
         ("xhand", "R"): [0.0200, 0.0124],
     }
-    for (hand, letter), values in ends.items():
-        for seed, end in enumerate(values):
-            run = tmp_path / f"{hand}_{letter}_{seed}"
-            run.mkdir()
-            start = 0.0224 if letter == "X" else 0.0215
-            (run / "summary.json").write_text(json.dumps({"start": {"total": start}, "end": {"total": end}}))
+    write_runs(tmp_path, ends)
     table = load_script().table(tmp_path, ["ability", "xhand"], "XR", 2).splitlines()
     assert table[0] == "| hand | X | R | all 4 |"
     assert table[2] == (
@@ -38,3 +43,22 @@ def test_the_table_counts_worse_trials_at_four_decimals_and_successes(tmp_path: 
         "| 1/4 reached, 0 worse |"
     )
     assert table[3].endswith("| 1/4 reached, 1 worse |") and "0.0224 → 0.0237 (0.0224–0.0250); 1 worse, 0/2" in table[3]
+
+
+def test_the_floor_table_measures_progress_toward_each_letters_own_floor(tmp_path: Path) -> None:
+    import statistics
+
+    import dexwm_py
+
+    ends = {("ability", "R"): [0.0120, 0.0190], ("ability", "X"): [0.0224, 0.0150]}
+    write_runs(tmp_path, ends)
+    table = load_script().floor_table(tmp_path, ["ability"], "RX", 2).splitlines()
+    floor_r, floor_x = (statistics.mean(dexwm_py.letter_floor(c)) for c in "RX")
+    assert table[0] == f"| hand | R (floor {floor_r:.4f}) | X (floor {floor_x:.4f}) | all 4 |"
+    closed_r = 100 * ((0.0215 - 0.0120) + (0.0215 - 0.0190)) / 2 / (0.0215 - floor_r)
+    closed_x = 100 * (0.0224 - 0.0150) / 2 / (0.0224 - floor_x)
+    # R's first trial ends within 0.002 of its floor, X's second does not (0.0150 > 0.0125 + 0.002).
+    assert table[2] == (
+        f"| Ability | {closed_r:.0f} % of the gap; 1/2 within 0.002 | {closed_x:.0f} % of the gap; 0/2 within 0.002 "
+        "| 1/4 within 0.002 of the floor |"
+    )

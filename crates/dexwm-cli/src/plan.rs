@@ -36,6 +36,12 @@ pub struct PlanArgs {
     /// Pushing also takes --target-yaw instead.
     #[arg(long, required_unless_present = "target_yaw")]
     pub target: Option<PathBuf>,
+    /// Reshaping: also score the start and end with this many particles of the
+    /// whole clay against as many points of the target (`dense` in summary.json),
+    /// where the target file has that many: less noisy than the model's 300.
+    /// 0: off.
+    #[arg(long, default_value_t = 1000)]
+    pub dense_points: usize,
     /// Pushing: the target yaw of the box (rad), at --target-xy.
     #[arg(long, allow_negative_numbers = true)]
     pub target_yaw: Option<f64>,
@@ -141,8 +147,17 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
                 ));
             };
             let target = load_target(target_path, setup.config().n_object)?;
+            let dense = dense_target(target_path, args.dense_points)?;
             let mut scene = setup.start_scene()?;
-            let plan_run = PlanRun { args, hand: &hand, dynamics, target: &target, config: &config, fallback: "plan" };
+            let plan_run = PlanRun {
+                args,
+                hand: &hand,
+                dynamics,
+                target: &target,
+                dense_target: dense.as_deref(),
+                config: &config,
+                fallback: "plan",
+            };
             run(&plan_run, &mut scene, |u| {
                 format!("CD+EMD {:.4} (CD {:.4}, EMD {:.4})", u.after.total, u.after.cd, u.after.emd)
             })
@@ -152,14 +167,29 @@ pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
             let target = pushing_target(args, &setup)?;
             let mut scene = setup.start_scene()?;
             let fallback = format!("push_yaw{}", args.target_yaw.unwrap_or(0.0));
-            let plan_run =
-                PlanRun { args, hand: &hand, dynamics, target: &target, config: &config, fallback: &fallback };
+            let plan_run = PlanRun {
+                args,
+                hand: &hand,
+                dynamics,
+                target: &target,
+                dense_target: None,
+                config: &config,
+                fallback: &fallback,
+            };
             run(&plan_run, &mut scene, |u| {
                 let p = u.pose;
                 format!("CD+EMD {:.4}; box at ({:.3}, {:.3}) yaw {:.2}", u.after.total, p.xy[0], p.xy[1], p.yaw)
             })
         }
     }
+}
+
+/// The target with `n` points for the dense score, where the file has that many (and `n` is not 0).
+fn dense_target(path: &Path, n: usize) -> Result<Option<Vec<[f32; 3]>>, CliError> {
+    if n == 0 || dexwm_data::read_ply(path)?.points.len() < n {
+        return Ok(None);
+    }
+    load_target(path, n).map(Some)
 }
 
 /// The box particles at the target pose: `--target PLY` or `--target-yaw` at `--target-xy`.
@@ -226,6 +256,8 @@ struct PlanRun<'a> {
     hand: &'a Hand,
     dynamics: Dynamics<'a>,
     target: &'a [[f32; 3]],
+    /// The target at more points, for the dense score.
+    dense_target: Option<&'a [[f32; 3]]>,
     config: &'a ClosedLoopConfig,
     /// The output folder's name where neither --out nor --target gives one.
     fallback: &'a str,
@@ -239,7 +271,7 @@ fn run<P: Plant + Send>(
     plant: &mut P,
     state: impl Fn(&UpdateOf<P>) -> String + Sync,
 ) -> Result<(), CliError> {
-    let &PlanRun { args, hand, dynamics, target, config, fallback } = run;
+    let &PlanRun { args, hand, dynamics, target, dense_target, config, fallback } = run;
     let out = output_dir(args, fallback)?;
     let pool = thread_pool(args)?;
     let what = match P::TASK {
@@ -247,6 +279,7 @@ fn run<P: Plant + Send>(
         Task::Pushing => "pushes",
     };
     let start = plant.observe();
+    let dense_start = dense_target.and(plant.dense_object());
     let stop = stop_flag();
     let bar = progress(args, config.max_skills, what);
     let t0 = Instant::now();
@@ -265,7 +298,10 @@ fn run<P: Plant + Send>(
         seconds: t0.elapsed().as_secs_f64(),
         threads: pool.current_num_threads(),
     };
-    let summary = RunSummary::of(plant, &report, target, config, &info)?;
+    let mut summary = RunSummary::of(plant, &report, target, config, &info)?;
+    if let (Some(dense), Some(start), Some(end)) = (dense_target, &dense_start, plant.dense_object()) {
+        summary = summary.with_dense(start, &end, dense)?;
+    }
     let end = plant.observe();
     let files = RunFiles { hand, target, start: &start, end: &end, episodes: &report.episodes };
     write_run(&out, &files, &summary)?;

@@ -5,7 +5,7 @@
 use crate::error::CliError;
 use dexwm_data::{Cloud, PlyEncoding, write_ply};
 use dexwm_kin::{Hand, MeshResolver, builtin_hand};
-use dexwm_plan::{LETTERS, LetterConfig, ReachableTarget, letter, reachable};
+use dexwm_plan::{LETTERS, LetterConfig, ReachableTarget, SUCCESS_THRESHOLD, letter, letter_floor, reachable};
 use dexwm_sim::{ReshapingConfig, ReshapingSetup};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -27,7 +27,7 @@ pub enum TargetCommand {
     },
     /// Every letter (or those of --only), as `<DIR>/<letter>.ply`.
     #[command(
-        after_help = "Examples:\n  dexwm target letters --out-dir targets/\n  dexwm target letters --only XRTA --out-dir examples/targets"
+        after_help = "Examples:\n  dexwm target letters --out-dir targets/\n  dexwm target letters --only XRTA --points 1000 --out-dir examples/targets"
     )]
     Letters {
         /// Output folder.
@@ -36,6 +36,9 @@ pub enum TargetCommand {
         /// Only these letters (default: A to Z).
         #[arg(long)]
         only: Option<String>,
+        /// Points of each cloud (the planner samples the object's 300 from them; more give `dexwm plan` a dense score).
+        #[arg(long, default_value_t = 300)]
+        points: usize,
     },
     /// Reachable targets: the skills of each `[[target]]` of a TOML script carried
     /// out in the simulator from the initial block, as `<DIR>/<name>.ply`.
@@ -68,18 +71,34 @@ fn write(path: &Path, points: Vec<[f32; 3]>) -> Result<(), CliError> {
     Ok(())
 }
 
+/// Prints what clay of exactly the letter's shape scores against the target
+/// (`letter_floor`): the closest a closed loop can end.
+fn print_floor(c: char, config: &LetterConfig) -> Result<(), CliError> {
+    let totals: Vec<f64> = letter_floor(c, config)?.iter().map(|d| d.total).collect();
+    let (lo, hi) = totals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), t| (l.min(*t), h.max(*t)));
+    println!(
+        "  same-shape floor of {c} at {} points: CD+EMD {lo:.4}-{hi:.4} (the letter sampled again from other lattices; the success threshold, at the model's 300 particles, is {SUCCESS_THRESHOLD})",
+        config.points
+    );
+    Ok(())
+}
+
 pub fn run(command: &TargetCommand) -> Result<(), CliError> {
     match command {
         TargetCommand::Letter { letter: c, points, out } => {
-            write(out, letter(*c, &LetterConfig { points: *points, ..Default::default() })?)
+            let config = LetterConfig { points: *points, ..Default::default() };
+            write(out, letter(*c, &config)?)?;
+            print_floor(*c, &config)
         }
-        TargetCommand::Letters { out_dir, only } => {
+        TargetCommand::Letters { out_dir, only, points } => {
+            let config = LetterConfig { points: *points, ..Default::default() };
             let chosen: Vec<char> = match only {
                 Some(s) => s.chars().map(|c| c.to_ascii_uppercase()).collect(),
                 None => LETTERS.to_vec(),
             };
             for c in chosen {
-                write(&out_dir.join(format!("{c}.ply")), letter(c, &LetterConfig::default())?)?;
+                write(&out_dir.join(format!("{c}.ply")), letter(c, &config)?)?;
+                print_floor(c, &config)?;
             }
             Ok(())
         }

@@ -39,6 +39,36 @@ fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
     assert_eq!(r.episodes().len() as u64, summary["skills"].as_u64().unwrap());
     assert_eq!(read_ply(out.join("final.ply")).unwrap().points.len(), 300);
     assert!(std::fs::metadata(out.join("final.png")).unwrap().len() > 1000);
+    assert!(summary.get("dense").is_none(), "press.ply has only the model's 300 points");
+}
+
+/// A target file with 1,000 points (the example letters) also scores the whole
+/// clay at 1,000 points; `--dense-points 0` turns that off.
+#[test]
+fn plan_scores_the_whole_clay_against_a_dense_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = repo().join("examples/targets/X.ply");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec!["plan", "--target", target.to_str().unwrap(), "--max-skills", "0", "--quiet"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        let o = dexwm(&args);
+        assert!(o.status.success(), "{}", text(&o));
+        (read_summary(&out), text(&o))
+    };
+    let (summary, line) = run("dense", &[]);
+    let dense = &summary["dense"];
+    assert_eq!(dense["points"], 1000);
+    assert_eq!(dense["start"], dense["end"], "no skill was carried out");
+    let (sparse, dense_total) =
+        (summary["start"]["total"].as_f64().unwrap(), dense["start"]["total"].as_f64().unwrap());
+    // The block against the X: the same shapes, with less of the sampling's floor in the figure.
+    assert!(dense_total < sparse && dense_total > 0.5 * sparse, "{dense_total} against {sparse}");
+    assert!(line.contains("at 1000 particles"), "{line}");
+    let (off, _) = run("off", &["--dense-points", "0"]);
+    assert!(off.get("dense").is_none());
+    assert_eq!(off["start"], summary["start"]);
 }
 
 /// `--model` given twice plans with an ensemble of the two: every plan carries
@@ -176,12 +206,22 @@ fn plan_and_target_refuse_bad_input_with_a_message() {
 #[test]
 fn the_committed_targets_are_what_the_generator_makes() {
     let dir = tempfile::tempdir().unwrap();
+    let dense = dir.path().join("dense");
+    let o = dexwm(&["target", "letters", "--only", "XRTA", "--points", "1000", "--out-dir", dense.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("same-shape floor of X at 1000 points"), "{}", text(&o));
     let o = dexwm(&["target", "letters", "--out-dir", dir.path().to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
     for l in ["X", "R", "T", "A"] {
-        let made = read_ply(dir.path().join(format!("{l}.ply"))).unwrap();
+        let made = read_ply(dense.join(format!("{l}.ply"))).unwrap();
         let committed = read_ply(repo().join(format!("examples/targets/{l}.ply"))).unwrap();
         assert_eq!(made.points, committed.points, "{l}");
+        // Farthest-point sampling keeps its first picks: the 300-point letter
+        // is the dense one's first 300, and so is what the planner reads of it.
+        let sparse = read_ply(dir.path().join(format!("{l}.ply"))).unwrap();
+        assert_eq!(sparse.points[..], committed.points[..300], "{l}");
+        let planned = dexwm_plan::read_target(&repo().join(format!("examples/targets/{l}.ply")), 300).unwrap();
+        assert_eq!(planned, sparse.points, "{l}");
     }
 }
 

@@ -221,6 +221,43 @@ impl Distances {
     }
 }
 
+/// A run scored with more particles than the model tracks: the start and
+/// the end of the object's whole cloud, each reduced by farthest-point
+/// sampling to the dense target's points, against that target. Two samplings
+/// of one shape differ less at more points (a letter's floor is about 0.0125
+/// at 300 points and 0.008 at 1,000), so this tells shapes apart that the
+/// 300-particle cost cannot; the success threshold stays on the latter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DenseScore {
+    /// Points of each cloud.
+    pub points: usize,
+    /// At the start.
+    pub start: Distances,
+    /// At the end.
+    pub end: Distances,
+}
+
+impl DenseScore {
+    /// `start` and `end` (whole clouds, at least as many points as `target`) against `target`.
+    pub fn between(start: &[[f32; 3]], end: &[[f32; 3]], target: &[[f32; 3]]) -> Result<Self> {
+        let n = target.len();
+        let reduce = |cloud: &[[f32; 3]], what: &str| -> Result<Vec<[f32; 3]>> {
+            if cloud.len() < n {
+                return Err(PlanError::Input(format!(
+                    "dense score: the {what} object has {} particles, the dense target {n}",
+                    cloud.len()
+                )));
+            }
+            Ok(dexwm_kin::farthest_point_sampling(cloud, n, 0).into_iter().map(|i| cloud[i]).collect())
+        };
+        Ok(Self {
+            points: n,
+            start: Distances::between(&reduce(start, "start")?, target)?,
+            end: Distances::between(&reduce(end, "end")?, target)?,
+        })
+    }
+}
+
 /// Why a closed-loop run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -279,6 +316,12 @@ pub trait Plant {
 
     /// The object particles as observed now.
     fn observe(&self) -> Vec<[f32; 3]>;
+
+    /// Every particle of the object, where the plant has more than it observes
+    /// for the model (the simulator's whole clay), for [`DenseScore`].
+    fn dense_object(&self) -> Option<Vec<[f32; 3]>> {
+        None
+    }
 
     /// Where `object` (observed, predicted or a target) is.
     fn pose(&self, object: &[[f32; 3]]) -> Result<Self::Pose>;

@@ -19,8 +19,9 @@ mod targets;
 
 pub use assignment::{Assignment, solve};
 pub use closed_loop::{
-    Acceptance, Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, Execution, ExecutionContext,
-    MIN_IMPROVEMENT, PlacementOf, Plant, ReportOf, SUCCESS_THRESHOLD, UpdateOf, UpdateRecord, closed_loop, plan_on,
+    Acceptance, Carried, ClosedLoopConfig, ClosedLoopReport, DenseScore, Distances, Dynamics, Ending, Execution,
+    ExecutionContext, MIN_IMPROVEMENT, PlacementOf, Plant, ReportOf, SUCCESS_THRESHOLD, UpdateOf, UpdateRecord,
+    closed_loop, plan_on,
 };
 pub use cost::{cd_emd_batch, chamfer, closest_distance, cost_matrix, emd, hausdorff};
 pub use default_model::{
@@ -49,4 +50,6 @@ pub type PushingUpdate = UpdateRecord<dexwm_sim::PushPlacement, dexwm_sim::PushP
 pub use run_files::{RUN_FILES, RunFiles, write_run};
 pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, wrap_unit};
 pub use summary::{RunInfo, RunSummary};
-pub use targets::{LETTERS, LetterConfig, ReachableTarget, letter, reachable, read_target};
+pub use targets::{
+    FLOOR_SPACINGS, LETTERS, LetterConfig, ReachableTarget, letter, letter_floor, reachable, read_target,
+};

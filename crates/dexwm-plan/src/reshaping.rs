@@ -200,6 +200,10 @@ impl<'a> Plant for ReshapingScene<'a> {
         self.object_particles()
     }
 
+    fn dense_object(&self) -> Option<Vec<[f32; 3]>> {
+        Some(self.clay_world())
+    }
+
     fn pose(&self, object: &[[f32; 3]]) -> Result<ClayPose> {
         ClayPose::of(object)
     }

@@ -3,7 +3,7 @@
 //! reports the same run the same way.
 
 use crate::closed_loop::{
-    Carried, ClosedLoopConfig, ClosedLoopReport, Distances, Dynamics, Ending, Plant, UpdateRecord,
+    Carried, ClosedLoopConfig, ClosedLoopReport, DenseScore, Distances, Dynamics, Ending, Plant, UpdateRecord,
 };
 use crate::error::{PlanError, Result};
 use dexwm_data::Task;
@@ -49,6 +49,9 @@ pub struct RunSummary<'r, Pl, Ex, Po> {
     pub start: Distances,
     /// Distances to the target at the end.
     pub end: Distances,
+    /// The start and end scored with more particles ([`RunSummary::with_dense`]), where the front end has a dense target.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dense: Option<DenseScore>,
     /// Chamfer distance at the end (m).
     pub cd: f64,
     /// EMD at the end (m).
@@ -110,6 +113,7 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
             dynamics: info.dynamics.name(),
             start: report.start,
             end: report.end,
+            dense: None,
             cd: report.end.cd,
             emd: report.end.emd,
             start_pose: report.poses[0],
@@ -127,6 +131,13 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
             space,
             updates: &report.updates,
         })
+    }
+
+    /// With the run scored at more particles too (`start` and `end`: the
+    /// object's whole cloud before and after the run, [`Plant::dense_object`]).
+    pub fn with_dense(mut self, start: &[[f32; 3]], end: &[[f32; 3]], target: &[[f32; 3]]) -> Result<Self> {
+        self.dense = Some(DenseScore::between(start, end, target)?);
+        Ok(self)
     }
 
     /// One line for a terminal: the distances, skills, time and why the run ended.
@@ -150,8 +161,11 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
             },
             Ending::Stopped => "stopped".to_string(),
         };
+        let dense = self.dense.map_or(String::new(), |d| {
+            format!(" (at {} particles {:.4} -> {:.4})", d.points, d.start.total, d.end.total)
+        });
         format!(
-            "CD+EMD {:.4} -> {:.4} (CD {:.4}, EMD {:.4}) in {} {what}, {:.0} s; {ending}",
+            "CD+EMD {:.4} -> {:.4} (CD {:.4}, EMD {:.4}){dense} in {} {what}, {:.0} s; {ending}",
             self.start.total, self.end.total, self.end.cd, self.end.emd, self.skills, self.seconds
         )
     }

@@ -2,6 +2,7 @@
 //! the initial block (the paper uses X, R, T, A), and reachable targets made by
 //! carrying out scripted skills in the simulator.
 
+use crate::closed_loop::Distances;
 use crate::error::{PlanError, Result};
 use dexwm_kin::farthest_point_sampling;
 use dexwm_sim::{Obstacle, ReshapingScene, SkillPlacement, place_skill};
@@ -189,6 +190,24 @@ pub fn letter(c: char, config: &LetterConfig) -> Result<Vec<[f32; 3]>> {
     }
     let chosen = farthest_point_sampling(&dense, points, 0);
     Ok(chosen.into_iter().map(|i| dense[i]).collect())
+}
+
+/// Lattice spacings (m) at which [`letter_floor`] samples a letter again:
+/// finer and coarser than the target's 1.5 mm, and the simulator's own clay
+/// lattice (2.5 mm), from which it chooses its tracked particles.
+pub const FLOOR_SPACINGS: [f64; 3] = [0.0013, 0.0017, 0.0025];
+
+/// The same-shape floor of a letter target: CD + EMD between the letter of
+/// `config` and the same letter filled with the lattices of [`FLOOR_SPACINGS`]
+/// and reduced to as many points by the same sampling. Clay of exactly the
+/// letter's shape scores about this much against the target, so a closed loop
+/// cannot be asked to end below it.
+pub fn letter_floor(c: char, config: &LetterConfig) -> Result<Vec<Distances>> {
+    let target = letter(c, config)?;
+    FLOOR_SPACINGS
+        .iter()
+        .map(|&spacing| Distances::between(&letter(c, &LetterConfig { spacing, ..*config })?, &target))
+        .collect()
 }
 
 /// A scripted reachable target: skills carried out one after another on the initial block.

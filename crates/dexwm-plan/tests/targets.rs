@@ -8,8 +8,8 @@ use common::small_setup;
 use dexwm_data::{DatasetReader, DatasetWriter};
 use dexwm_kin::Skill;
 use dexwm_plan::{
-    ClosedLoopConfig, Dynamics, LETTERS, LetterConfig, PlannerConfig, ReachableTarget, SkillSpace, closed_loop, letter,
-    reachable,
+    ClosedLoopConfig, Dynamics, FLOOR_SPACINGS, LETTERS, LetterConfig, PlannerConfig, ReachableTarget, SkillSpace,
+    closed_loop, letter, letter_floor, reachable,
 };
 use dexwm_sim::SkillPlacement;
 use std::sync::atomic::AtomicBool;
@@ -133,6 +133,34 @@ fn same_shape_floor_of_the_block_is_just_under_the_success_threshold() {
     for f in floors {
         assert!(f > 0.008 && f < dexwm_plan::SUCCESS_THRESHOLD, "{f}");
     }
+}
+
+/// A letter's own floor sits at the success threshold: the paper's letters
+/// sampled again from other lattices (`letter_floor`) score 0.0115 to 0.0129
+/// against themselves, so clay of exactly the letter's shape passes or fails
+/// 0.0125 by how its 300 particles fall.
+/// `cargo test --release -p dexwm-plan --test targets letter_floor -- --nocapture`
+#[test]
+fn letter_floor_straddles_the_success_threshold() {
+    let config = LetterConfig::default();
+    let mut all = Vec::new();
+    for l in ['X', 'R', 'T', 'A'] {
+        let floors = letter_floor(l, &config).unwrap();
+        assert_eq!(floors.len(), FLOOR_SPACINGS.len());
+        let line: Vec<String> = FLOOR_SPACINGS
+            .iter()
+            .zip(&floors)
+            .map(|(s, d)| format!("{:.1} mm: CD {:.4} + EMD {:.4} = {:.4}", s * 1e3, d.cd, d.emd, d.total))
+            .collect();
+        println!("{l}: {}", line.join(", "));
+        all.extend(floors.iter().map(|d| d.total));
+    }
+    let mean = all.iter().sum::<f64>() / all.len() as f64;
+    // Above the block's floor (thin strokes have more surface per particle) and
+    // within a millimetre of the threshold on either side.
+    assert!(all.iter().all(|f| *f > 0.010 && *f < 0.015), "{all:?}");
+    assert!((mean - dexwm_plan::SUCCESS_THRESHOLD).abs() < 0.001, "mean floor {mean:.4}");
+    assert!(letter_floor('7', &config).is_err());
 }
 
 /// With the contact point over the whole footprint (`footprint_margin`), the

@@ -16,6 +16,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(emd, m)?)?;
     m.add_function(wrap_pyfunction!(linear_sum_assignment, m)?)?;
     m.add_function(wrap_pyfunction!(letter_target, m)?)?;
+    m.add_function(wrap_pyfunction!(letter_floor, m)?)?;
     m.add_function(wrap_pyfunction!(read_target, m)?)?;
     m.add_function(wrap_pyfunction!(plan_reshaping, m)?)?;
     m.add_class::<Planner>()?;
@@ -46,6 +47,16 @@ fn letter_target(py: Python<'_>, letter: char, points: usize) -> PyResult<Py<PyA
     crate::convert::points_array(py, cloud)
 }
 
+/// The same-shape floor of a letter target: CD + EMD (a float per lattice
+/// spacing of `FLOOR_SPACINGS`, 1.3, 1.7 and 2.5 mm) between the letter target
+/// and the same letter sampled again, what clay of exactly its shape scores.
+#[pyfunction]
+#[pyo3(signature = (letter, points = 300))]
+fn letter_floor(letter: char, points: usize) -> PyResult<Vec<f64>> {
+    let floors = plan::letter_floor(letter, &plan::LetterConfig { points, ..Default::default() }).map_err(plan_err)?;
+    Ok(floors.iter().map(|d| d.total).collect())
+}
+
 /// The target cloud of a PLY file with `n` points, as `dexwm plan --target`
 /// reads it: farthest-point sampled where the file has more, refused where it
 /// has fewer. `(n, 3)` float32.
@@ -60,9 +71,11 @@ fn read_target(py: Python<'_>, path: std::path::PathBuf, n: usize) -> PyResult<P
 /// world model (`model`: a path, a list of paths for an ensemble, or the embedded default) or the simulator
 /// (`dynamics="simulator"`) plans, the simulator carries out. Runs with the GIL released on
 /// dexwm_py's thread pool. Returns a dict: `start`, `end` (cd, emd, total), `success`,
-/// `ending`, `skills`, `steps`, `final` (the object particles), `updates` (every plan).
+/// `ending`, `skills`, `steps`, `final` (the object particles), `updates` (every plan),
+/// and with `dense_target` (`(M, 3)`, M at most the clay's particle count) `dense`: the
+/// start and end of the whole clay, reduced to M points, against it.
 #[pyfunction]
-#[pyo3(signature = (target, *, hand = "ability", model = None, preset = "quick", max_skills = None, samples = None, iterations = None, optimizer = None, seed = 0, dynamics = "model"))]
+#[pyo3(signature = (target, *, hand = "ability", model = None, preset = "quick", max_skills = None, samples = None, iterations = None, optimizer = None, seed = 0, dynamics = "model", dense_target = None))]
 #[allow(clippy::too_many_arguments)]
 fn plan_reshaping(
     py: Python<'_>,
@@ -76,11 +89,13 @@ fn plan_reshaping(
     optimizer: Option<&str>,
     seed: u64,
     dynamics: &str,
+    dense_target: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let kin = dexwm_kin::builtin_hand(hand).map_err(crate::errors::kin_err)?;
     let setup =
         dexwm_sim::ReshapingSetup::new(&kin, dexwm_sim::ReshapingConfig::default()).map_err(crate::errors::sim_err)?;
     let target = points(target, "target", Some(setup.config().n_object))?;
+    let dense_target = dense_target.map(|d| points(d, "dense_target", None)).transpose()?;
     let base = self::preset(preset, dexwm_data::Task::Reshaping)?;
     let planner = planner_config(py, base.planner.clone(), None, samples, iterations, optimizer, Some(seed))?;
     let config = plan::ClosedLoopConfig { planner, max_skills: max_skills.unwrap_or(base.max_skills), ..base };
@@ -89,6 +104,7 @@ fn plan_reshaping(
     let started = std::time::Instant::now();
     let run = crate::threads::run_stoppable(py, |stop| -> plan::Result<(serde_json::Value, Vec<[f32; 3]>)> {
         let mut scene = setup.start_scene()?;
+        let dense_start = scene.clay_world();
         let dynamics = dynamics_of(net.as_deref().map(Vec::as_slice));
         let report = plan::closed_loop(&mut scene, dynamics, &target, &config, stop, &mut |_| {})?;
         let info = plan::RunInfo {
@@ -99,7 +115,10 @@ fn plan_reshaping(
             seconds: started.elapsed().as_secs_f64(),
             threads: rayon::current_num_threads(),
         };
-        let summary = plan::RunSummary::of(&scene, &report, &target, &config, &info)?;
+        let mut summary = plan::RunSummary::of(&scene, &report, &target, &config, &info)?;
+        if let Some(dense) = &dense_target {
+            summary = summary.with_dense(&dense_start, &scene.clay_world(), dense)?;
+        }
         let value = serde_json::to_value(&summary).map_err(|e| plan::PlanError::Input(e.to_string()))?;
         Ok((value, scene.object_particles()))
     })?;

@@ -220,6 +220,7 @@ def collect(
     resume: bool = False,
 ) -> int: ...
 def letter_target(letter: str, points: int = 300) -> npt.NDArray[np.float32]: ...
+def letter_floor(letter: str, points: int = 300) -> list[float]: ...
 def mpm_substeps(
     x: FloatArray,
     substeps: int,
@@ -246,6 +247,7 @@ def plan_reshaping(
     optimizer: Literal["mppi", "cem"] | None = None,
     seed: int = 0,
     dynamics: Literal["model", "simulator"] = "model",
+    dense_target: FloatArray | None = None,
 ) -> dict[str, Any]: ...
 
 class _Devices(Protocol):
