@@ -113,6 +113,8 @@ def test_the_cotraining_study_writes_its_table_figure_and_report(tmp_path: Path)
     results = rows(out / "results.csv")
     assert [r["kind"] for r in results] == ["real_only", "cotrain", "sim_only"] * 2 + ["do_nothing"]
     assert all(float(r["cd_emd_1"]) > 0 and float(r["cd_emd_2"]) > 0 for r in results)
+    # Near the hand the perceived clouds are scored too (the hand touches the clay in every episode).
+    assert all(float(r["cd_near_1"]) > 0 and float(r["cd_near_2"]) > 0 for r in results)
     summary = rows(out / "summary.csv")
     assert {r["kind"] for r in summary} == {"real_only", "cotrain", "sim_only", "do_nothing"}
     assert all(int(r["n"]) == 2 for r in summary if r["kind"] != "do_nothing")
@@ -152,3 +154,15 @@ def test_the_control_study_plans_with_both_models_and_the_simulator_and_writes_i
     assert "| simulator (known dynamics) | ability | R | 1 |" in report and "known dynamics) on ability" in report
     with pytest.raises(ValueError, match="multiple of 0.5"):
         studies.control_model_specs(studies.ControlConfig(sim_ratio=0.3))
+
+
+def test_near_hand_keeps_the_points_within_reach_of_the_hand() -> None:
+    from dexwm_py.studies.cotrain import near_hand
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(3)
+    cloud = rng.uniform(-0.05, 0.05, (300, 3)).astype(np.float32)
+    path = rng.uniform(-0.05, 0.05, (40, 3)).astype(np.float32)
+    d, _ = cKDTree(path).query(cloud)
+    np.testing.assert_array_equal(near_hand(cloud, path, 0.02), cloud[d < 0.02])
+    assert len(near_hand(cloud, path + 1.0, 0.02)) == 0

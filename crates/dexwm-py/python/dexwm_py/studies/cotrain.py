@@ -140,14 +140,36 @@ def cotrain_data(out: Path, c: CotrainConfig) -> dict[str, str]:
     return files
 
 
+# Clay within this distance (m) of the hand's particles over a window is what the window can
+# move; the rest of a perceived cloud changes only by the perception's noise.
+REACH = 0.02
+# Fewest points near the hand, in each cloud, for a window to be scored there.
+MIN_NEAR = 8
+
+
+def near_hand(cloud: np.ndarray, hand_path: np.ndarray, reach: float = REACH) -> np.ndarray:
+    """The points of `cloud` within `reach` of any point of `hand_path`."""
+    d2 = ((cloud[:, None, :] - hand_path[None, :, :]) ** 2).sum(-1).min(axis=1)
+    return cloud[d2 < reach * reach]
+
+
 def cloud_errors(model_path: Path | None, test: Path, horizon: int) -> dict[str, float]:
     """CD, EMD and their sum of one-step and `horizon`-step predictions against the
-    perceived clouds (`model_path` None: predicting no motion)."""
+    perceived clouds (`model_path` None: predicting no motion), and the CD of the
+    clay near the hand (`cd_near_*`: the points of both clouds within REACH of the
+    hand's particles over the window), where the motion is and the noise is not all."""
     import dexwm_py
 
     model: Any = StillModel() if model_path is None else dexwm_py.WorldModel(model_path)
     ds = dexwm_py.Dataset(test)
-    acc: dict[str, list[float]] = {k: [] for k in ("cd_1", "emd_1", f"cd_{horizon}", f"emd_{horizon}")}
+    keys = ("cd_1", "emd_1", "cd_near_1", f"cd_{horizon}", f"emd_{horizon}", f"cd_near_{horizon}")
+    acc: dict[str, list[float]] = {k: [] for k in keys}
+
+    def near(pred: np.ndarray, seen: np.ndarray, path: np.ndarray, key: str) -> None:
+        a, b = near_hand(pred, path), near_hand(seen, path)
+        if len(a) >= MIN_NEAR and len(b) >= MIN_NEAR:
+            acc[key].append(dexwm_py.chamfer(a, b))
+
     for i in range(len(ds)):
         e = ds.episode(i)
         obj, hand = e["object"], e["hand"]
@@ -156,10 +178,12 @@ def cloud_errors(model_path: Path | None, test: Path, horizon: int) -> dict[str,
             pred = model.step(obj[t], hand[t], act[t])
             acc["cd_1"].append(dexwm_py.chamfer(pred, obj[t + 1]))
             acc["emd_1"].append(dexwm_py.emd(pred, obj[t + 1])[0])
+            near(pred, obj[t + 1], hand[t : t + 2].reshape(-1, 3), "cd_near_1")
         for t in range(0, len(obj) - horizon, horizon):
             pred = model.rollout(obj[t], hand[t], act[t : t + horizon])[-1]
             acc[f"cd_{horizon}"].append(dexwm_py.chamfer(pred, obj[t + horizon]))
             acc[f"emd_{horizon}"].append(dexwm_py.emd(pred, obj[t + horizon])[0])
+            near(pred, obj[t + horizon], hand[t : t + horizon + 1].reshape(-1, 3), f"cd_near_{horizon}")
     out = {k: float(np.mean(v)) if v else math.nan for k, v in acc.items()}
     out["cd_emd_1"] = out["cd_1"] + out["emd_1"]
     out[f"cd_emd_{horizon}"] = out[f"cd_{horizon}"] + out[f"emd_{horizon}"]
@@ -190,6 +214,7 @@ def cotrain_job(spec: CotrainRun, c: dict[str, Any], files: dict[str, str], out:
 def cotrain_summary(results: list[dict[str, Any]], horizon: int) -> list[dict[str, Any]]:
     keys = list(dict.fromkeys((r["kind"], float(r["ratio"])) for r in results))
     metrics = ["cd_1", "emd_1", "cd_emd_1", f"cd_{horizon}", f"emd_{horizon}", f"cd_emd_{horizon}"]
+    metrics += ["cd_near_1", f"cd_near_{horizon}"]
     return [
         with_intervals(
             {"kind": kind, "ratio": ratio},
@@ -242,14 +267,22 @@ def cotrain_report(
         "",
         "![cotrain](cotrain.png)",
         "",
-        f"| training data | runs | CD + EMD, one step | CD + EMD, {h} steps | CD, one step | EMD, one step |",
-        "|---|---|---|---|---|---|",
+        f"| training data | runs | CD + EMD, one step | CD + EMD, {h} steps | CD, one step | EMD, one step "
+        f"| CD near the hand, one step | CD near the hand, {h} steps |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in summary:
         lines.append(
             f"| {cotrain_label(r)} | {r['n']} | {r['cd_emd_1_mean']:.4f} ± {r['cd_emd_1_ci95']:.4f} | "
-            f"{r[f'cd_emd_{h}_mean']:.4f} ± {r[f'cd_emd_{h}_ci95']:.4f} | {r['cd_1_mean']:.4f} | {r['emd_1_mean']:.4f} |"
+            f"{r[f'cd_emd_{h}_mean']:.4f} ± {r[f'cd_emd_{h}_ci95']:.4f} | {r['cd_1_mean']:.4f} | {r['emd_1_mean']:.4f} "
+            f"| {r['cd_near_1_mean']:.4f} ± {r['cd_near_1_ci95']:.4f} "
+            f"| {r[f'cd_near_{h}_mean']:.4f} ± {r[f'cd_near_{h}_ci95']:.4f} |"
         )
+    lines += [
+        "",
+        f"CD near the hand: both clouds cut to their points within {REACH} m of the hand's particles over the "
+        "window, where the clay moves; far from the hand a perceived cloud changes only by the perception's noise.",
+    ]
     path.write_text("\n".join(lines) + "\n")
 
 
