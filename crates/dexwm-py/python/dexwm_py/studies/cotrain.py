@@ -150,7 +150,8 @@ MIN_NEAR = 8
 def near_hand(cloud: np.ndarray, hand_path: np.ndarray, reach: float = REACH) -> np.ndarray:
     """The points of `cloud` within `reach` of any point of `hand_path`."""
     d2 = ((cloud[:, None, :] - hand_path[None, :, :]) ** 2).sum(-1).min(axis=1)
-    return cloud[d2 < reach * reach]
+    near: np.ndarray = cloud[d2 < reach * reach]
+    return near
 
 
 def cloud_errors(model_path: Path | None, test: Path, horizon: int) -> dict[str, float]:
