@@ -15,11 +15,9 @@ clay after the plan's first `execute` skills carried out in the simulator.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import dexwm_py
-from timing import cpu
+from timing import cpu, planned_update, update_cells
 from tqdm import tqdm
 
 
@@ -54,18 +52,9 @@ def main() -> None:
     rows = {name: [] for name, _, _ in settings}
     runs = [(seed, s) for seed in args.seeds for s in settings]
     for seed, (name, samples, keep) in tqdm(runs, desc="updates"):
-        scene = dexwm_py.ReshapingScene(args.hand)
         config = {"samples": samples, "horizon": args.horizon, "iterations": args.iterations}
         config |= {"execute": args.execute, "keep": keep}
-        planner = dexwm_py.Planner(model=model, config=config, seed=seed)
-        t = time.perf_counter()
-        update = planner.plan(scene, target)
-        seconds = time.perf_counter() - t
-        for placement in update["placements"][: args.execute]:
-            scene.execute_skill(placement)
-        clay = scene.object_particles()
-        done = dexwm_py.chamfer(clay, target) + dexwm_py.emd(clay, target)[0]
-        rows[name].append((seconds, update["cost"], done, update["current_cost"]))
+        rows[name].append(planned_update(args.hand, model, config, seed, target, args.execute))
     print(
         f"{args.hand} toward {args.letter}, horizon {args.horizon}, {args.iterations} iterations, "
         f"execute {args.execute}, seeds {args.seeds}; {cpu()}, 2 threads"
@@ -73,12 +62,8 @@ def main() -> None:
     print("| setting | samples | keep | skills predicted | s per update | best predicted | after the executed skills |")
     print("|---|---|---|---|---|---|---|")
     for name, samples, keep in settings:
-        r = rows[name]
         skills = predicted_skills(samples, args.horizon, args.iterations, keep)
-        secs = statistics.mean(x[0] for x in r)
-        best = ", ".join(f"{x[1]:.4f}" for x in r)
-        done = ", ".join(f"{x[2]:.4f}" for x in r)
-        print(f"| {name} | {samples} | {keep} | {skills} | {secs:.1f} | {best} | {done} |")
+        print(f"| {name} | {samples} | {keep} | {skills} | {update_cells(rows[name])} |")
     print(f"doing nothing: {rows[settings[0][0]][0][3]:.4f}")
 
 

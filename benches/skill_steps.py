@@ -17,11 +17,9 @@ simulator at the setting's steps: the plans are only as good as what they do.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import dexwm_py
-from timing import cpu
+from timing import cpu, planned_update, update_cells
 from tqdm import tqdm
 
 
@@ -44,18 +42,9 @@ def main() -> None:
     rows: dict[str, list[tuple[float, float, float, float]]] = {name: [] for name, _, _ in settings}
     runs = [(seed, s) for seed in args.seeds for s in settings]
     for seed, (name, model, steps) in tqdm(runs, desc="updates"):
-        scene = dexwm_py.ReshapingScene(args.hand)
         config = {"samples": args.samples, "horizon": args.horizon, "iterations": args.iterations}
         config |= {"execute": args.execute, "keep": args.keep, "space": {"steps": steps}}
-        planner = dexwm_py.Planner(model=model, config=config, seed=seed)
-        t = time.perf_counter()
-        update = planner.plan(scene, target)
-        seconds = time.perf_counter() - t
-        for placement in update["placements"][: args.execute]:
-            scene.execute_skill(placement, steps=steps)
-        clay = scene.object_particles()
-        done = dexwm_py.chamfer(clay, target) + dexwm_py.emd(clay, target)[0]
-        rows[name].append((seconds, update["cost"], done, update["current_cost"]))
+        rows[name].append(planned_update(args.hand, model, config, seed, target, args.execute, steps))
     print(
         f"{args.hand} toward {args.letter}, {args.samples} samples x horizon {args.horizon} x "
         f"{args.iterations} iterations, keep {args.keep}, execute {args.execute}, seeds {args.seeds}; "
@@ -64,11 +53,7 @@ def main() -> None:
     print("| setting | model | s per update | best predicted | after the executed skills |")
     print("|---|---|---|---|---|")
     for name, model, _ in settings:
-        r = rows[name]
-        secs = statistics.mean(x[0] for x in r)
-        best = ", ".join(f"{x[1]:.4f}" for x in r)
-        done = ", ".join(f"{x[2]:.4f}" for x in r)
-        print(f"| {name} | `{model}` | {secs:.1f} | {best} | {done} |")
+        print(f"| {name} | `{model}` | {update_cells(rows[name])} |")
     print(f"doing nothing: {rows[settings[0][0]][0][3]:.4f}")
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import platform
+import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -37,3 +38,31 @@ def cpu() -> str:
     flags = next((line for line in text.splitlines() if line.startswith("flags")), "")
     isa = "AVX-512" if " avx512f" in flags else "AVX2" if " avx2" in flags else "no AVX2"
     return f"{name}, {isa}"
+
+
+def planned_update(
+    hand: str, model: object, config: dict[str, object], seed: int, target: object, execute: int, steps: int = 8
+) -> tuple[float, float, float, float]:
+    """One reshaping planning update from the start scene, then its first `execute` skills carried
+    out in the simulator: (seconds of the update, best predicted cost, CD + EMD of the clay after
+    the executed skills, CD + EMD of the clay before)."""
+    import dexwm_py
+
+    scene = dexwm_py.ReshapingScene(hand)
+    planner = dexwm_py.Planner(model=model, config=config, seed=seed)
+    t = time.perf_counter()
+    update = planner.plan(scene, target)
+    seconds = time.perf_counter() - t
+    for placement in update["placements"][:execute]:
+        scene.execute_skill(placement, steps=steps)
+    clay = scene.object_particles()
+    done = dexwm_py.chamfer(clay, target) + dexwm_py.emd(clay, target)[0]
+    return seconds, update["cost"], done, update["current_cost"]
+
+
+def update_cells(updates: list[tuple[float, float, float, float]]) -> str:
+    """Table cells of `planned_update` results over seeds: mean seconds, the best predicted costs, the costs after."""
+    secs = statistics.mean(u[0] for u in updates)
+    best = ", ".join(f"{u[1]:.4f}" for u in updates)
+    done = ", ".join(f"{u[2]:.4f}" for u in updates)
+    return f"{secs:.1f} | {best} | {done}"

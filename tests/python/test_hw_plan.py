@@ -71,11 +71,10 @@ def test_letter_targets_and_a_closed_loop_summary() -> None:
         dexwm_py.plan_reshaping(x, preset="huge")  # type: ignore[arg-type]
     # A dense target scores the whole clay too, at its own number of points.
     dense = dexwm_py.letter_target("X", points=1000)
-    out = dexwm_py.plan_reshaping(x, max_skills=1, samples=4, iterations=1, dense_target=dense)
+    out = dexwm_py.plan_reshaping(x, max_skills=0, dense_target=dense)
     assert out["dense"]["points"] == 1000
     assert out["dense"]["start"]["total"] < out["start"]["total"]
-    if out["skills"] == 0:
-        assert out["dense"]["end"] == out["dense"]["start"]
+    assert out["dense"]["end"] == out["dense"]["start"], "no skill was carried out"
     assert "dense" not in dexwm_py.plan_reshaping(x, max_skills=0)
     with pytest.raises(ValueError, match="dense target"):
         dexwm_py.plan_reshaping(x, max_skills=0, dense_target=np.zeros((20000, 3), np.float32))

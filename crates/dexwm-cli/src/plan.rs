@@ -279,7 +279,7 @@ fn run<P: Plant + Send>(
         Task::Pushing => "pushes",
     };
     let start = plant.observe();
-    let dense_start = dense_target.and(plant.dense_object());
+    let dense_start = dense_target.and_then(|_| plant.dense_object());
     let stop = stop_flag();
     let bar = progress(args, config.max_skills, what);
     let t0 = Instant::now();

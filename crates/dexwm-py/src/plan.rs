@@ -104,7 +104,7 @@ fn plan_reshaping(
     let started = std::time::Instant::now();
     let run = crate::threads::run_stoppable(py, |stop| -> plan::Result<(serde_json::Value, Vec<[f32; 3]>)> {
         let mut scene = setup.start_scene()?;
-        let dense_start = scene.clay_world();
+        let dense_start = dense_target.as_ref().and_then(|_| plan::Plant::dense_object(&scene));
         let dynamics = dynamics_of(net.as_deref().map(Vec::as_slice));
         let report = plan::closed_loop(&mut scene, dynamics, &target, &config, stop, &mut |_| {})?;
         let info = plan::RunInfo {
@@ -116,8 +116,9 @@ fn plan_reshaping(
             threads: rayon::current_num_threads(),
         };
         let mut summary = plan::RunSummary::of(&scene, &report, &target, &config, &info)?;
-        if let Some(dense) = &dense_target {
-            summary = summary.with_dense(&dense_start, &scene.clay_world(), dense)?;
+        if let (Some(dense), Some(start), Some(end)) = (&dense_target, &dense_start, plan::Plant::dense_object(&scene))
+        {
+            summary = summary.with_dense(start, &end, dense)?;
         }
         let value = serde_json::to_value(&summary).map_err(|e| plan::PlanError::Input(e.to_string()))?;
         Ok((value, scene.object_particles()))
