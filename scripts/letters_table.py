@@ -10,6 +10,11 @@ NEAR of the floor.
     python scripts/letters_table.py --out runs/letters                 # the embedded defaults
     python scripts/letters_table.py --out runs/known -- --dynamics simulator \\
         --config examples/configs/known_dynamics_ceiling.toml          # extra dexwm plan arguments
+    python scripts/letters_table.py --out runs/reach --targets press pinch press_pinch my/target.ply
+
+`--targets` takes other targets than letters: names of examples/targets/NAME.ply or
+paths of .ply files. Only letters have a same-shape floor table: a reachable target
+made by the simulator shares the clay's particles, and its floor is 0.
 
 Runs already in --out (a summary.json) are kept, so an interrupted table resumes.
 """
@@ -21,7 +26,9 @@ import json
 import statistics
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -37,36 +44,57 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dexwm", default=str(ROOT / "target" / "release" / "dexwm"), help="the dexwm binary")
     p.add_argument("--hands", nargs="+", default=["ability", "xhand"])
     p.add_argument("--letters", default="XRTA")
+    p.add_argument("--targets", nargs="+", help="other targets: names in examples/targets or .ply paths")
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("plan_args", nargs=argparse.REMAINDER, help="after --: more dexwm plan arguments")
     a = p.parse_args(argv)
     extra = [x for x in a.plan_args if x != "--"]
-    trials = [(h, letter, s) for h in a.hands for letter in a.letters for s in range(a.seeds)]
-    for h, letter, s in tqdm(trials, desc="trials"):
-        run = a.out / f"{h}_{letter}_{s}"
+    paths = {target_name(t): target_path(t) for t in (a.targets or list(a.letters))}
+    names = list(paths)
+    trials = [(h, name, s) for h in a.hands for name in names for s in range(a.seeds)]
+    for h, name, s in tqdm(trials, desc="trials"):
+        run = a.out / f"{h}_{name}_{s}"
         if (run / "summary.json").exists():
             continue
-        target = ROOT / "examples" / "targets" / f"{letter}.ply"
+        target = paths[name]
         cmd = [a.dexwm, "plan", "--hand", h, "--target", str(target), "--seed", str(s), "--out", str(run), *extra]
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
             print(f"{' '.join(cmd)} failed:\n{done.stderr}", file=sys.stderr)
             return 1
-    print(table(a.out, a.hands, a.letters, a.seeds))
-    print()
-    print(floor_table(a.out, a.hands, a.letters, a.seeds))
+    print(table(a.out, a.hands, names, a.seeds))
+    letters = [n for n in names if is_letter(n)]
+    if letters:
+        print()
+        print(floor_table(a.out, a.hands, letters, a.seeds))
     return 0
+
+
+def target_name(target: str) -> str:
+    """The name a target's runs are filed under: its file's stem."""
+    return Path(target).stem if target.endswith(".ply") else target
+
+
+def target_path(target: str) -> Path:
+    """A .ply path as given, or a name's file in examples/targets."""
+    return Path(target) if target.endswith(".ply") else ROOT / "examples" / "targets" / f"{target}.ply"
+
+
+def is_letter(name: str) -> bool:
+    """Whether `name` is one of `dexwm target letter`'s letters (A to Z), which have a floor."""
+    return len(name) == 1 and "A" <= name <= "Z"
 
 
 NAMES = {"ability": "Ability", "xhand": "XHand"}
 
 
-def runs_of(out: Path, hand: str, letter: str, seeds: int) -> list[dict]:
+def runs_of(out: Path, hand: str, letter: str, seeds: int) -> list[dict[str, Any]]:
+    """The summaries of a cell's trials."""
     return [json.loads((out / f"{hand}_{letter}_{s}" / "summary.json").read_text()) for s in range(seeds)]
 
 
-def table(out: Path, hands: list[str], letters: str, seeds: int) -> str:
-    """The markdown table of the runs in `out`."""
+def table(out: Path, hands: list[str], letters: Sequence[str], seeds: int) -> str:
+    """The markdown table of the runs in `out`, a column per target (letters or other names)."""
     lines = [f"| hand | {' | '.join(letters)} | all {len(letters) * seeds} |", "|---" * (len(letters) + 2) + "|"]
     for h in hands:
         cells, reached, worse_all = [], 0, 0
@@ -86,7 +114,7 @@ def table(out: Path, hands: list[str], letters: str, seeds: int) -> str:
     return "\n".join(lines)
 
 
-def floor_table(out: Path, hands: list[str], letters: str, seeds: int) -> str:
+def floor_table(out: Path, hands: list[str], letters: Sequence[str], seeds: int) -> str:
     """Per letter: its same-shape floor, the mean share of the gap from the start
     to the floor that the trials closed, and the trials within NEAR of the floor."""
     import dexwm_py  # only here: the table of successes needs nothing but the summaries

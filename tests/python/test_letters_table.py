@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from types import ModuleType
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -62,3 +64,28 @@ def test_the_floor_table_measures_progress_toward_each_letters_own_floor(tmp_pat
         f"| Ability | {closed_r:.0f} % of the gap; 1/2 within 0.002 | {closed_x:.0f} % of the gap; 0/2 within 0.002 "
         "| 1/4 within 0.002 of the floor |"
     )
+
+
+def test_other_targets_run_under_their_names_and_have_no_floor_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A stand-in for the dexwm binary: records the target it was given and writes a summary.
+    fake = tmp_path / "dexwm"
+    fake.write_text(
+        "#!/usr/bin/env python3\n"
+        "import json, sys\nfrom pathlib import Path\n"
+        "a = sys.argv\nout = Path(a[a.index('--out') + 1])\nout.mkdir(parents=True)\n"
+        "(out / 'target.txt').write_text(a[a.index('--target') + 1])\n"
+        "(out / 'summary.json').write_text(json.dumps({'start': {'total': 0.03}, 'end': {'total': 0.01}}))\n"
+    )
+    fake.chmod(0o755)
+    own = tmp_path / "mine" / "blob.ply"
+    script = load_script()
+    runs = tmp_path / "runs"
+    argv = ["--out", str(runs), "--dexwm", str(fake), "--hands", "ability", "--seeds", "1"]
+    assert script.main([*argv, "--targets", "press", str(own)]) == 0
+    assert (runs / "ability_press_0" / "target.txt").read_text() == str(ROOT / "examples" / "targets" / "press.ply")
+    assert (runs / "ability_blob_0" / "target.txt").read_text() == str(own)
+    printed = capsys.readouterr().out
+    assert "| hand | press | blob | all 2 |" in printed
+    assert "0.0300 → 0.0100 (0.0100–0.0100); 0 worse, 1/1" in printed and "floor" not in printed
