@@ -5,9 +5,12 @@
 use crate::error::CliError;
 use dexwm_data::{Cloud, PlyEncoding, write_ply};
 use dexwm_kin::{Hand, MeshResolver, builtin_hand};
-use dexwm_plan::{LETTERS, LetterConfig, ReachableTarget, SUCCESS_THRESHOLD, letter, letter_floor, reachable};
+use dexwm_plan::{
+    Distances, LETTERS, LetterConfig, RandomTargets, ReachableTarget, SUCCESS_THRESHOLD, letter, letter_floor,
+    random_reachable, reachable,
+};
 use dexwm_sim::{ReshapingConfig, ReshapingSetup};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, clap::Subcommand)]
@@ -53,9 +56,36 @@ pub enum TargetCommand {
         #[arg(long)]
         out_dir: PathBuf,
     },
+    /// Random reachable targets: `--skills` skills drawn from the random data's
+    /// distribution (contact over the clay's footprint and 1 cm beyond) carried
+    /// out by `--hand` from the initial block, as `<DIR>/<hand>_<i>.ply`, and the
+    /// script that regenerates them as `<DIR>/<hand>_random.toml`.
+    #[command(
+        after_help = "Example:\n  dexwm target random --hand xhand --count 8 --skills 2 --seed 3 --out-dir targets/"
+    )]
+    Random {
+        /// The hand that carries out the skills.
+        #[arg(long, default_value = "ability")]
+        hand: String,
+        /// Targets to make.
+        #[arg(long, default_value_t = 8)]
+        count: usize,
+        /// Skills per target.
+        #[arg(long, default_value_t = 2)]
+        skills: usize,
+        /// Least CD+EMD from the start: nearer draws are redrawn.
+        #[arg(long, default_value_t = 0.015)]
+        min_start: f64,
+        /// Seed of the draws.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out_dir: PathBuf,
+    },
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct Script {
     target: Vec<ReachableTarget>,
@@ -121,6 +151,37 @@ pub fn run(command: &TargetCommand) -> Result<(), CliError> {
                 let points = reachable(&mut scene, t)?;
                 write(&out_dir.join(format!("{}.ply", t.name)), points)?;
             }
+            Ok(())
+        }
+        TargetCommand::Random { hand, count, skills, min_start, seed, out_dir } => {
+            let config = RandomTargets {
+                count: *count,
+                skills: *skills,
+                min_start: *min_start,
+                seed: *seed,
+                ..Default::default()
+            };
+            let setup = ReshapingSetup::new(&builtin_hand(hand)?, ReshapingConfig::default())?;
+            let start = setup.start_scene()?.object_particles();
+            let made = random_reachable(&setup, hand, &config)?;
+            std::fs::create_dir_all(out_dir)
+                .map_err(|e| CliError::Output { path: out_dir.clone(), reason: e.to_string() })?;
+            let script = out_dir.join(format!("{hand}_random.toml"));
+            let mut text = format!(
+                "# {count} random reachable targets of the {hand} hand, {skills} skills each (seed {seed}, at least {min_start} from the start).\n# Regenerate with: dexwm target reachable --script {} --out-dir DIR\n\n",
+                script.display()
+            );
+            let targets: Vec<ReachableTarget> = made.iter().map(|(t, _)| t.clone()).collect();
+            text += &toml::to_string(&Script { target: targets })
+                .map_err(|e| CliError::Output { path: script.clone(), reason: e.to_string() })?;
+            for (t, points) in made {
+                let from_start = Distances::between(&points, &start)?.total;
+                write(&out_dir.join(format!("{}.ply", t.name)), points)?;
+                println!("  CD+EMD from the start: {from_start:.4}");
+            }
+            std::fs::write(&script, text)
+                .map_err(|e| CliError::Output { path: script.clone(), reason: e.to_string() })?;
+            println!("{}: the script", script.display());
             Ok(())
         }
     }

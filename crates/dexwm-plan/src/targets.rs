@@ -1,11 +1,13 @@
 //! Target shapes for reshaping: letters A to Z of clay with the volume of
 //! the initial block (the paper uses X, R, T, A), and reachable targets made by
-//! carrying out scripted skills in the simulator.
+//! carrying out scripted skills in the simulator, or skills drawn at random
+//! from the data collection's distribution ([`random_reachable`]).
 
 use crate::closed_loop::Distances;
 use crate::error::{PlanError, Result};
 use dexwm_kin::farthest_point_sampling;
-use dexwm_sim::{Obstacle, ReshapingScene, SkillPlacement, place_skill};
+use dexwm_sim::{Obstacle, ReshapeSampler, ReshapingScene, ReshapingSetup, SkillPlacement, place_skill};
+use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 /// Letters [`letter`] knows: A to Z (the paper uses X, R, T and A).
@@ -219,10 +221,10 @@ pub struct ReachableTarget {
     /// Built-in hand that carries out the skills, or the name of the hand of `urdf`.
     pub hand: String,
     /// A hand's URDF instead of a built-in one (relative paths from the script's folder).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub urdf: Option<std::path::PathBuf>,
     /// The hand spec of `urdf`.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hand_spec: Option<std::path::PathBuf>,
     /// The skills, placed relative to the observed clay as the planner places them.
     pub skills: Vec<SkillPlacement>,
@@ -233,6 +235,86 @@ pub struct ReachableTarget {
 
 fn default_steps() -> usize {
     8
+}
+
+/// How [`random_reachable`] draws targets.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RandomTargets {
+    /// Targets to make.
+    pub count: usize,
+    /// Skills per target.
+    pub skills: usize,
+    /// Least CD + EMD of a target from the start (the settled block's tracked
+    /// particles): nearer draws are redrawn, so that no target is reached by
+    /// doing nothing (a skill that misses the clay leaves the block as it was).
+    pub min_start: f64,
+    /// Draws at most this many targets in all before giving up.
+    pub max_draws: usize,
+    /// Seed of the draws.
+    pub seed: u64,
+    /// The distribution of each skill: by default the random data's.
+    pub sampler: ReshapeSampler,
+}
+
+impl Default for RandomTargets {
+    fn default() -> Self {
+        Self { count: 8, skills: 2, min_start: 0.015, max_draws: 200, seed: 0, sampler: ReshapeSampler::default() }
+    }
+}
+
+/// Reachable targets of `setup`'s hand made from skills drawn at random
+/// (`config.sampler`'s distribution, the random data's by default; each skill
+/// placed relative to the clay as observed then, as the planner places it),
+/// named `{prefix}_{i}`, with their tracked particles. Draws whose hand cannot
+/// be placed, or whose clay ends within `min_start` of the start, are redrawn.
+/// The same seed gives the same targets; the scripts returned regenerate them
+/// with [`reachable`].
+pub fn random_reachable(
+    setup: &ReshapingSetup,
+    prefix: &str,
+    config: &RandomTargets,
+) -> Result<Vec<(ReachableTarget, Vec<[f32; 3]>)>> {
+    if config.skills == 0 || !(config.min_start.is_finite() && config.min_start >= 0.0) {
+        return Err(PlanError::Config(format!(
+            "random targets need at least one skill and a finite, non-negative min_start: {config:?}"
+        )));
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
+    let start = setup.start_scene()?.object_particles();
+    let block = setup.config().block_size;
+    let mut out = Vec::with_capacity(config.count);
+    let mut draws = 0;
+    while out.len() < config.count {
+        if draws == config.max_draws {
+            return Err(PlanError::Infeasible(format!(
+                "{prefix}: {} of {} targets after {draws} draws: the others could not be placed or ended within {} of the start",
+                out.len(),
+                config.count,
+                config.min_start
+            )));
+        }
+        draws += 1;
+        let skills = (0..config.skills)
+            .map(|_| config.sampler.placement(block, &mut rng))
+            .collect::<std::result::Result<_, _>>()?;
+        let target = ReachableTarget {
+            name: format!("{prefix}_{}", out.len()),
+            hand: prefix.to_string(),
+            urdf: None,
+            hand_spec: None,
+            skills,
+            steps: config.sampler.steps,
+        };
+        let points = match reachable(&mut setup.start_scene()?, &target) {
+            Ok(points) => points,
+            Err(PlanError::Infeasible(_)) => continue,
+            Err(e) => return Err(e),
+        };
+        if Distances::between(&points, &start)?.total >= config.min_start {
+            out.push((target, points));
+        }
+    }
+    Ok(out)
 }
 
 /// Carries out `target`'s skills in `scene`; returns the tracked object particles at the end.

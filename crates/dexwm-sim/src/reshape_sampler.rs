@@ -76,8 +76,19 @@ impl ReshapeSampler {
         Ok(())
     }
 
-    /// Samples one episode.
+    /// Samples one episode: a [`placement`](Self::placement) next to the initial block.
     pub fn plan(&self, setup: &ReshapingSetup, rng: &mut impl rand::Rng) -> Result<ReshapePlan> {
+        let block = setup.config().block_size;
+        let placement = self.placement(block, rng)?;
+        place_skill(setup, &Obstacle::Block(block), &placement, self.steps)
+    }
+
+    /// Draws one skill placement: the skill, start yaw, twist, amount and
+    /// contact offset, the offset over a footprint of `block`'s size (x, y)
+    /// and `footprint_margin` beyond it (or within `offset` of the centre).
+    /// Random reachable targets draw their skills here too, so that they are
+    /// what the random data and the planner can do.
+    pub fn placement(&self, block: [f64; 3], rng: &mut impl rand::Rng) -> Result<SkillPlacement> {
         self.validate()?;
         let uniform =
             |rng: &mut dyn rand::Rng, r: [f64; 2]| if r[1] > r[0] { rng.random_range(r[0]..r[1]) } else { r[0] };
@@ -85,7 +96,6 @@ impl ReshapeSampler {
         let yaw0 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
         let yaw = uniform(rng, [-self.yaw, self.yaw]);
         let close = uniform(rng, self.close);
-        let block = setup.config().block_size;
         let reach = |k: usize| self.footprint_margin.map_or(self.offset, |m| block[k] / 2.0 + m);
         let offset = [uniform(rng, [-reach(0), reach(0)]), uniform(rng, [-reach(1), reach(1)])];
         let clearance = uniform(rng, self.clearance);
@@ -93,7 +103,6 @@ impl ReshapeSampler {
             Skill::PalmPress => (0.0, clearance + uniform(rng, self.depth)),
             _ => (close, 0.0),
         };
-        let placement = SkillPlacement { skill, yaw0, yaw, close, depth, offset, clearance };
-        place_skill(setup, &Obstacle::Block(setup.config().block_size), &placement, self.steps)
+        Ok(SkillPlacement { skill, yaw0, yaw, close, depth, offset, clearance })
     }
 }
