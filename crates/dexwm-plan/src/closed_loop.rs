@@ -72,6 +72,13 @@ impl Default for ClosedLoopConfig {
 /// the plans carried out in full), the predicted gain discounted, where
 /// enabled, by the share of predicted gains the run has realised. With known
 /// dynamics the error is zero and the share one.
+///
+/// The error counts both ways: a model that predicted a pinch to end at 0.031
+/// where it ended at 0.015 is as unreliable for the next, smaller gain as one
+/// that over-promised. Counting only over-promises let the embedded ensemble
+/// act on such gains toward targets the skills can reach, and its second
+/// skills took two of three trials from 0.0154 to 0.0167 and from 0.0159 to
+/// 0.0224 (docs/planning.md, "Targets the skills can reach").
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Acceptance {
     /// The configured least improvement (m).
@@ -387,6 +394,8 @@ pub struct UpdateRecord<Pl, Ex, Po> {
     /// The predicted improvement the next plan needs ([`Acceptance::margin`], m;
     /// `None` where the run's plans realised no gain and none is trusted).
     pub margin: Option<f64>,
+    /// What the loop has learnt of its predictions so far, the margin's inputs.
+    pub acceptance: Acceptance,
 }
 
 /// What a closed-loop run did.
@@ -512,7 +521,7 @@ pub fn closed_loop<P: Plant>(
             acceptance.observe(plan.current_cost, plan.worst_executed_cost(), after.total);
         }
         let margin = acceptance.margin();
-        let record = UpdateRecord { update, plan, executed, after, pose, margin };
+        let record = UpdateRecord { update, plan, executed, after, pose, margin, acceptance };
         on_update(&record);
         report.updates.push(record);
         warm = Some(carry);

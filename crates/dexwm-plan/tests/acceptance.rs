@@ -52,7 +52,14 @@ fn the_loop_learns_from_the_skills_it_carried_out_not_from_the_whole_plan() {
         u.plan.current_cost
     );
     assert_eq!(report.skills(), 1);
-    let error = (u.plan.worst_executed_cost() - u.after.total).abs();
+    // The loop learnt from the carried-out skill's prediction, not from the whole plan's (two
+    // skills predicted, one carried out), which predicted another gain.
+    let (current, skill) = (u.plan.current_cost, u.plan.worst_executed_cost());
+    assert!((u.plan.worst_cost() - skill).abs() > 1e-4, "the plan's prediction tells nothing apart here");
+    assert!((u.acceptance.predicted_gain - (current - skill)).abs() < 1e-12, "{:?}", u.acceptance);
+    assert!((u.acceptance.realised_gain - (current - u.after.total)).abs() < 1e-12);
+    let error = (u.after.total - skill).abs();
     assert!(error > 0.0);
+    assert_eq!(u.acceptance.model_error, error);
     assert_eq!(u.margin, Some(error), "the margin is the error of the carried-out skill's prediction");
 }
