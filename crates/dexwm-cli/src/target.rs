@@ -6,8 +6,8 @@ use crate::error::CliError;
 use dexwm_data::{Cloud, PlyEncoding, write_ply};
 use dexwm_kin::{Hand, MeshResolver, builtin_hand};
 use dexwm_plan::{
-    Distances, LETTERS, LetterConfig, RandomTargets, ReachableTarget, SUCCESS_THRESHOLD, letter, letter_floor,
-    random_reachable, reachable,
+    LETTERS, LetterConfig, RandomTargets, ReachableTarget, SUCCESS_THRESHOLD, letter, letter_floor, random_reachable,
+    reachable,
 };
 use dexwm_sim::{ReshapingConfig, ReshapingSetup};
 use serde::{Deserialize, Serialize};
@@ -162,7 +162,6 @@ pub fn run(command: &TargetCommand) -> Result<(), CliError> {
                 ..Default::default()
             };
             let setup = ReshapingSetup::new(&builtin_hand(hand)?, ReshapingConfig::default())?;
-            let start = setup.start_scene()?.object_particles();
             let made = random_reachable(&setup, hand, &config)?;
             std::fs::create_dir_all(out_dir)
                 .map_err(|e| CliError::Output { path: out_dir.clone(), reason: e.to_string() })?;
@@ -171,13 +170,12 @@ pub fn run(command: &TargetCommand) -> Result<(), CliError> {
                 "# {count} random reachable targets of the {hand} hand, {skills} skills each (seed {seed}, at least {min_start} from the start).\n# Regenerate with: dexwm target reachable --script {} --out-dir DIR\n\n",
                 script.display()
             );
-            let targets: Vec<ReachableTarget> = made.iter().map(|(t, _)| t.clone()).collect();
+            let targets: Vec<ReachableTarget> = made.iter().map(|m| m.target.clone()).collect();
             text += &toml::to_string(&Script { target: targets })
                 .map_err(|e| CliError::Output { path: script.clone(), reason: e.to_string() })?;
-            for (t, points) in made {
-                let from_start = Distances::between(&points, &start)?.total;
-                write(&out_dir.join(format!("{}.ply", t.name)), points)?;
-                println!("  CD+EMD from the start: {from_start:.4}");
+            for m in made {
+                write(&out_dir.join(format!("{}.ply", m.target.name)), m.points)?;
+                println!("  CD+EMD from the start: {:.4}", m.from_start);
             }
             std::fs::write(&script, text)
                 .map_err(|e| CliError::Output { path: script.clone(), reason: e.to_string() })?;

@@ -51,6 +51,6 @@ pub use run_files::{RUN_FILES, RunFiles, write_run};
 pub use space::{ActionSpace, PARAMS_PER_SKILL, PushSpace, SkillChoice, SkillSpace, YAW0, wrap_unit};
 pub use summary::{RunInfo, RunSummary};
 pub use targets::{
-    FLOOR_SPACINGS, LETTERS, LetterConfig, RandomTargets, ReachableTarget, letter, letter_floor, random_reachable,
-    reachable, read_target,
+    FLOOR_SPACINGS, LETTERS, LetterConfig, RandomTarget, RandomTargets, ReachableTarget, letter, letter_floor,
+    random_reachable, reachable, read_target,
 };

@@ -262,29 +262,39 @@ impl Default for RandomTargets {
     }
 }
 
+/// One target of [`random_reachable`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RandomTarget {
+    /// The skills that make it, as a script entry for [`reachable`].
+    pub target: ReachableTarget,
+    /// Its tracked particles.
+    pub points: Vec<[f32; 3]>,
+    /// CD + EMD from the start (the settled block's tracked particles).
+    pub from_start: f64,
+}
+
 /// Reachable targets of `setup`'s hand made from skills drawn at random
 /// (`config.sampler`'s distribution, the random data's by default; each skill
 /// placed relative to the clay as observed then, as the planner places it),
-/// named `{prefix}_{i}`, with their tracked particles. Draws whose hand cannot
-/// be placed, or whose clay ends within `min_start` of the start, are redrawn.
-/// The same seed gives the same targets; the scripts returned regenerate them
-/// with [`reachable`].
-pub fn random_reachable(
-    setup: &ReshapingSetup,
-    prefix: &str,
-    config: &RandomTargets,
-) -> Result<Vec<(ReachableTarget, Vec<[f32; 3]>)>> {
+/// named `{prefix}_{i}`. Draws whose hand cannot be placed, or whose clay ends
+/// within `min_start` of the start, are redrawn. The same seed gives the same
+/// targets; their scripts regenerate them with [`reachable`].
+pub fn random_reachable(setup: &ReshapingSetup, prefix: &str, config: &RandomTargets) -> Result<Vec<RandomTarget>> {
     if config.skills == 0 || !(config.min_start.is_finite() && config.min_start >= 0.0) {
         return Err(PlanError::Config(format!(
             "random targets need at least one skill and a finite, non-negative min_start: {config:?}"
         )));
     }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
-    let start = setup.start_scene()?.object_particles();
+    // Every draw starts from the same settled block, settled once.
+    let start_scene = setup.start_scene()?;
+    let start = start_scene.object_particles();
     let block = setup.config().block_size;
     let mut out = Vec::with_capacity(config.count);
-    let mut draws = 0;
-    while out.len() < config.count {
+    for draws in 0.. {
+        if out.len() == config.count {
+            break;
+        }
         if draws == config.max_draws {
             return Err(PlanError::Infeasible(format!(
                 "{prefix}: {} of {} targets after {draws} draws: the others could not be placed or ended within {} of the start",
@@ -293,7 +303,6 @@ pub fn random_reachable(
                 config.min_start
             )));
         }
-        draws += 1;
         let skills = (0..config.skills)
             .map(|_| config.sampler.placement(block, &mut rng))
             .collect::<std::result::Result<_, _>>()?;
@@ -305,13 +314,14 @@ pub fn random_reachable(
             skills,
             steps: config.sampler.steps,
         };
-        let points = match reachable(&mut setup.start_scene()?, &target) {
+        let points = match reachable(&mut start_scene.clone(), &target) {
             Ok(points) => points,
             Err(PlanError::Infeasible(_)) => continue,
             Err(e) => return Err(e),
         };
-        if Distances::between(&points, &start)?.total >= config.min_start {
-            out.push((target, points));
+        let from_start = Distances::between(&points, &start)?.total;
+        if from_start >= config.min_start {
+            out.push(RandomTarget { target, points, from_start });
         }
     }
     Ok(out)
