@@ -49,7 +49,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("plan_args", nargs=argparse.REMAINDER, help="after --: more dexwm plan arguments")
     a = p.parse_args(argv)
     extra = [x for x in a.plan_args if x != "--"]
-    paths = {target_name(t): target_path(t) for t in (a.targets or list(a.letters))}
+    targets = a.targets or list(a.letters)
+    paths = {target_name(t): target_path(t) for t in targets}
+    if len(paths) < len(targets):
+        p.error(f"two targets share a name (their runs would be filed together): {targets}")
     names = list(paths)
     trials = [(h, name, s) for h in a.hands for name in names for s in range(a.seeds)]
     for h, name, s in tqdm(trials, desc="trials"):

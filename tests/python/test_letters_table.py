@@ -89,3 +89,10 @@ def test_other_targets_run_under_their_names_and_have_no_floor_table(
     printed = capsys.readouterr().out
     assert "| hand | press | blob | all 2 |" in printed
     assert "0.0300 → 0.0100 (0.0100–0.0100); 0 worse, 1/1" in printed and "floor" not in printed
+
+
+def test_targets_that_share_a_name_are_refused(tmp_path: Path) -> None:
+    argv = ["--out", str(tmp_path), "--targets", "a/blob.ply", "b/blob.ply"]
+    with pytest.raises(SystemExit):
+        load_script().main(argv)
+    assert not any(tmp_path.iterdir()), "nothing was run"
