@@ -25,6 +25,11 @@ pub struct DpiConfig {
     /// way in and displacements divided by it on the way out (1: raw metres, as the authors; 100:
     /// centimetres, which trains faster from scratch). Graph radii stay in metres.
     pub length_scale: f32,
+    /// The object is one rigid body upright on the table (the pushing box): each step's
+    /// predicted particles are replaced by the planar rigid motion that fits them best
+    /// ([`crate::project_planar_rigid`]). Off for clay. A departure from the authors, whose
+    /// rigid head predicts the motion from the mean object effect.
+    pub rigid_planar: bool,
 }
 
 impl Default for DpiConfig {
@@ -45,6 +50,7 @@ impl DpiConfig {
             max_neighbors: None,
             residual: false,
             length_scale: 1.0,
+            rigid_planar: false,
         }
     }
 

@@ -5,6 +5,7 @@ mod error;
 mod graph;
 mod model;
 pub mod nn;
+mod rigid;
 pub mod simd;
 pub mod train;
 
@@ -12,3 +13,4 @@ pub use config::DpiConfig;
 pub use error::{GraphError, Result};
 pub use graph::{Edges, GraphScratch, radius_graph};
 pub use model::{DpiNet, EDGE_BLOCK, EDGE_INPUTS, NODE_INPUTS, ObjectCache, Workspace, node_inputs};
+pub use rigid::project_planar_rigid;

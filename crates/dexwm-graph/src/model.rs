@@ -572,6 +572,9 @@ impl DpiNet {
                 object[i][2] + delta[i * 3 + 2] * inv,
             ];
         }
+        if self.config.rigid_planar {
+            crate::rigid::project_planar_rigid(object, &mut out[..no]);
+        }
     }
 
     /// Rolls out `steps` model steps from (object, hand) with one hand

@@ -219,3 +219,54 @@ fn every_supported_simd_level_agrees_with_the_scalar_path() {
         assert!(worst <= 1e-6, "{level:?}: the step differs from the scalar path's by {worst} m");
     }
 }
+
+/// With `rigid_planar` every step moves the object as one body upright on the
+/// table (pairwise distances and heights above the lowest particle kept), and
+/// it is the best such motion: no nearby turn fits the unprojected step better.
+#[test]
+fn rigid_planar_steps_are_the_best_fitting_planar_rigid_motion() {
+    let (o, h) = scene(3, 100, 50);
+    let free = DpiNet::random(DpiConfig { hidden: 16, length_scale: 100.0, ..DpiConfig::pushing() }, 5);
+    let rigid =
+        DpiNet::random(DpiConfig { hidden: 16, length_scale: 100.0, rigid_planar: true, ..DpiConfig::pushing() }, 5);
+    let action: Vec<[f32; 3]> = (0..h.len()).map(|i| [0.004, -0.002 + 1e-4 * i as f32, -0.001]).collect();
+    let raw = free.step(&o, &h, &action).unwrap();
+    let out = rigid.step(&o, &h, &action).unwrap();
+    let moved = raw.iter().zip(&o).map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>()).sum::<f32>();
+    assert!(moved > 1e-8, "the unprojected step moves the object ({moved})");
+    for i in (0..o.len()).step_by(7) {
+        for j in (0..o.len()).step_by(11) {
+            let d = |p: &[[f32; 3]]| (0..3).map(|k| (p[i][k] - p[j][k]).powi(2)).sum::<f32>().sqrt();
+            assert!((d(&out) - d(&o)).abs() < 1e-5, "distance {i}-{j}: {} vs {}", d(&out), d(&o));
+        }
+        let dz = out[i][2] - o[i][2];
+        assert!((dz - (out[0][2] - o[0][2])).abs() < 1e-6, "one vertical move for all particles");
+    }
+    // The projection's turn and shift against turns 0.01 rad to either side (shift refitted).
+    let sse = |turn: f32| {
+        let c: [f32; 2] = [0, 1].map(|k| o.iter().map(|p| p[k]).sum::<f32>() / o.len() as f32);
+        let m: [f32; 2] = [0, 1].map(|k| raw.iter().map(|p| p[k]).sum::<f32>() / raw.len() as f32);
+        let (s, co) = turn.sin_cos();
+        o.iter()
+            .zip(&raw)
+            .map(|(p, q)| {
+                let (x, y) = (p[0] - c[0], p[1] - c[1]);
+                (m[0] + co * x - s * y - q[0]).powi(2) + (m[1] + s * x + co * y - q[1]).powi(2)
+            })
+            .sum::<f32>()
+    };
+    let (c, m) = (
+        [0, 1].map(|k| o.iter().map(|p| p[k]).sum::<f32>() / 100.0),
+        [0, 1].map(|k| out.iter().map(|p| p[k]).sum::<f32>() / 100.0),
+    );
+    let turn = ((out[0][1] - m[1]).atan2(out[0][0] - m[0])) - ((o[0][1] - c[1]).atan2(o[0][0] - c[0]));
+    for delta in [-0.01f32, 0.01] {
+        assert!(sse(turn) <= sse(turn + delta), "turn {turn} is no least-squares fit");
+    }
+    // A rollout of the rigid model stays rigid over many steps.
+    let actions: Vec<[f32; 3]> = (0..5).flat_map(|_| action.iter().copied()).collect();
+    let roll = rigid.rollout(&o, &h, &actions, 5).unwrap();
+    let last = &roll[4 * o.len()..];
+    let d = |p: &[[f32; 3]], i: usize, j: usize| (0..3).map(|k| (p[i][k] - p[j][k]).powi(2)).sum::<f32>().sqrt();
+    assert!((d(last, 0, 99) - d(&o, 0, 99)).abs() < 1e-5);
+}

@@ -32,6 +32,7 @@ class DpiConfig:
     max_neighbors: int | None = None
     residual: bool = False
     length_scale: float = 1.0  # network length units per metre (1: the authors' raw metres)
+    rigid_planar: bool = False  # the object is one rigid body upright on the table: see `planar_rigid`
 
     @staticmethod
     def pushing() -> DpiConfig:
@@ -63,6 +64,21 @@ def node_inputs(obj: torch.Tensor, hand: torch.Tensor, action: torch.Tensor, sca
     act = torch.cat([torch.zeros_like(obj), action]) * scale
     offset = torch.cat([obj - obj.mean(0, keepdim=True), hand - hand.mean(0, keepdim=True)]) * scale
     return torch.cat([types, act, offset], dim=1)
+
+
+def planar_rigid(prev: torch.Tensor, pred: torch.Tensor) -> torch.Tensor:
+    """The motion of `prev` `(No, 3)` as one rigid body upright on the table that fits the
+    predicted `pred` best in least squares: a turn about the vertical through the centroid
+    (the 2-D Kabsch angle), the centroid's move, the mean vertical move. Differentiable
+    (no SVD: a box's isotropic moments would make a 3-D Kabsch's gradient blow up); the
+    same function as the Rust `dexwm_graph::project_planar_rigid`."""
+    a = prev[:, :2] - prev[:, :2].mean(0)
+    b = pred[:, :2] - pred[:, :2].mean(0)
+    turn = torch.atan2((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum(), (a * b).sum())
+    c, s = torch.cos(turn), torch.sin(turn)
+    xy = torch.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1]], dim=1) + pred[:, :2].mean(0)
+    z = prev[:, 2:] + (pred[:, 2:] - prev[:, 2:]).mean(0)
+    return torch.cat([xy, z], dim=1)
 
 
 def rollout(step: nn.Module, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -182,7 +198,13 @@ class DPINet(nn.Module):
             update = self.node_propagator(torch.cat([node_code, agg], dim=1))
             effect = torch.relu(update + effect) if self.config.residual else torch.relu(update)
         motion: torch.Tensor = self.predictor(effect[:no])
-        return obj + motion / s
+        return self.finish(obj, obj + motion / s)
+
+    def finish(self, obj: torch.Tensor, pred: torch.Tensor) -> torch.Tensor:
+        """The step's output from the per-particle prediction: projected onto a planar
+        rigid motion of `obj` with `rigid_planar` (the Rust kernels return the motion
+        before it, as the Rust inference computes it before its projection)."""
+        return planar_rigid(obj, pred) if self.config.rigid_planar else pred
 
     def rollout(self, obj: torch.Tensor, hand: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Object positions after each of `actions` `(H, Nh, 3)`: `(H, No, 3)`; edges rebuilt every step."""
@@ -220,7 +242,8 @@ class DPINet(nn.Module):
             *weights,
         )
         assert isinstance(motion, torch.Tensor)
-        return [o + m / s for o, m in zip(objs, torch.split(motion, [len(o) for o in objs]), strict=True)]
+        moved = torch.split(motion, [len(o) for o in objs])
+        return [self.finish(o, o + m / s) for o, m in zip(objs, moved, strict=True)]
 
 
 def save(model: nn.Module, path: str | Path, extra: dict[str, Any] | None = None) -> None:

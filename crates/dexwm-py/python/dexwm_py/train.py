@@ -224,6 +224,9 @@ class TrainConfig:
     max_neighbors: int | None = None
     """DPI-Net: keep at most this many nearest incoming edges per particle from its own group (None: every edge
     in the radii); with `init`, replaces the loaded model's cap."""
+    rigid_planar: bool | None = None
+    """DPI-Net: project each predicted step onto a planar rigid motion of the object (`DpiConfig.rigid_planar`).
+    None: on for pushing and off for reshaping from scratch, the loaded model's with `init`."""
     val_fraction: float = 0.1
     max_windows: int | None = None
     max_val_windows: int | None = None
@@ -281,11 +284,20 @@ def train(config: TrainConfig) -> TrainResult:
         if c.max_neighbors is not None and isinstance(net, dm.DPINet):
             # The cap changes the graph, not the weights: an uncapped model can be fine-tuned capped.
             net.config = replace(net.config, max_neighbors=c.max_neighbors)
+        if c.rigid_planar is not None and isinstance(net, dm.DPINet):
+            # Likewise the projection: a per-particle model can be fine-tuned through it.
+            net.config = replace(net.config, rigid_planar=c.rigid_planar)
     elif c.arch == "pt":
         net = PointTransformer(PtConfig(hidden=c.hidden, k=c.k, length_scale=c.length_scale))
     else:
         base = dm.DpiConfig.pushing() if c.task == "pushing" else dm.DpiConfig()
-        sizes = {"hidden": c.hidden, "length_scale": c.length_scale, "max_neighbors": c.max_neighbors}
+        rigid = c.task == "pushing" if c.rigid_planar is None else c.rigid_planar
+        sizes = {
+            "hidden": c.hidden,
+            "length_scale": c.length_scale,
+            "max_neighbors": c.max_neighbors,
+            "rigid_planar": rigid,
+        }
         net = dm.DPINet(dm.DpiConfig(**{**asdict(base), **sizes}))
     arch = "pt" if isinstance(net, PointTransformer) else "dpi"  # init keeps the file's
     if isinstance(net, dm.DPINet):
@@ -375,6 +387,13 @@ def parser() -> argparse.ArgumentParser:
         default=d.max_neighbors,
         help="dpi: keep at most this many nearest incoming edges per particle from its own group; "
         "with --init, the loaded model's cap (default: every edge in the radii, or the loaded model's cap)",
+    )
+    p.add_argument(
+        "--rigid-planar",
+        action=argparse.BooleanOptionalAction,
+        default=d.rigid_planar,
+        help="dpi: project each predicted step onto a planar rigid motion of the object (the pushing box); "
+        "default: on for pushing, off for reshaping, the loaded model's with --init",
     )
     p.add_argument("--val-fraction", type=float, default=d.val_fraction)
     p.add_argument(
