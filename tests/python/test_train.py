@@ -87,6 +87,7 @@ def test_train_cli_writes_a_model_rust_loads(tmp_path: Path) -> None:
     assert all(np.isfinite(r["train_loss"]) and np.isfinite(r["val_loss"]) for r in log)
     rust = dexwm_py.WorldModel.load(out)
     assert (rust.config["hidden"], rust.config["max_neighbors"]) == (16, 8)
+    assert rust.config["rigid_planar"], "a pushing model from scratch moves the box as one rigid body"
     torch_model = dm.load(out)
     ds = dexwm_py.Dataset(data)
     e = ds.episode(0)
@@ -95,6 +96,15 @@ def test_train_cli_writes_a_model_rust_loads(tmp_path: Path) -> None:
             torch.from_numpy(e["object"][0]), torch.from_numpy(e["hand"][0]), torch.from_numpy(e["particle_action"][0])
         ).numpy()
     np.testing.assert_allclose(rust.step(e["object"][0], e["hand"][0], e["particle_action"][0]), ours, atol=1e-5)
+    before = np.linalg.norm(e["object"][0][:, None] - e["object"][0][None], axis=-1)
+    np.testing.assert_allclose(np.linalg.norm(ours[:, None] - ours[None], axis=-1), before, atol=1e-5)
+    # --init keeps the loaded model's projection unless told otherwise.
+    plain = tmp_path / "plain.safetensors"
+    argv = ["--data", str(data), "--task", "pushing", "--epochs", "1", "--batch", "4", "--seq", "2", "--quiet"]
+    assert tr.main([*argv, "--init", str(out), "--out", str(plain), "--no-rigid-planar"]) == 0
+    assert not dexwm_py.WorldModel.load(plain).config["rigid_planar"]
+    assert tr.main([*argv, "--init", str(plain), "--out", str(plain)]) == 0
+    assert not dm.load(plain).config.rigid_planar
     with pytest.raises(SystemExit, match="no reshaping episodes"):
         tr.main(["--data", str(data), "--task", "reshaping", "--out", str(out), "--quiet"])
 
