@@ -2,22 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 from types import ModuleType
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("acceptance_review", ROOT / "scripts" / "acceptance_review.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclass looks its module up there
-    spec.loader.exec_module(module)
-    return module
 
 
 def update(current: float, members: list[float], after: float, executed: bool = True) -> dict[str, object]:
@@ -28,7 +15,7 @@ def update(current: float, members: list[float], after: float, executed: bool = 
     }
 
 
-def test_the_review_counts_losses_and_what_a_spread_margin_would_keep(tmp_path: Path) -> None:
+def test_the_review_counts_losses_and_what_a_spread_margin_would_keep(script: ModuleType, tmp_path: Path) -> None:
     runs = {
         # Predicted gain 0.0010 (least optimistic member 0.0190), spread 0.0020, got worse by 0.0005.
         "a_0": [update(0.0200, [0.0170, 0.0190], 0.0205), update(0.0205, [0.0100], 0.0205, executed=False)],
@@ -40,7 +27,6 @@ def test_the_review_counts_losses_and_what_a_spread_margin_would_keep(tmp_path: 
     for name, updates in runs.items():
         (tmp_path / name).mkdir()
         (tmp_path / name / "summary.json").write_text(json.dumps({"updates": updates}))
-    script = load_script()
     skills = script.skills_of([tmp_path])
     assert [s.run for s in skills] == ["a_0", "b_0", "c_0"], "the update that carried nothing out is skipped"
     lines = script.review(skills).splitlines()

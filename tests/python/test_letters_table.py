@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 from types import ModuleType
@@ -10,14 +9,6 @@ from types import ModuleType
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("letters_table", ROOT / "scripts" / "letters_table.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def write_runs(out: Path, ends: dict[tuple[str, str], list[float]]) -> None:
@@ -30,7 +21,7 @@ def write_runs(out: Path, ends: dict[tuple[str, str], list[float]]) -> None:
             (run / "summary.json").write_text(json.dumps({"start": {"total": start}, "end": {"total": end}}))
 
 
-def test_the_table_counts_worse_trials_at_four_decimals_and_successes(tmp_path: Path) -> None:
+def test_the_table_counts_worse_trials_at_four_decimals_and_successes(script: ModuleType, tmp_path: Path) -> None:
     ends = {
         ("ability", "X"): [0.0223, 0.02244],  # the second rounds to the start: not worse
         ("ability", "R"): [0.0120, 0.0190],
@@ -38,7 +29,7 @@ def test_the_table_counts_worse_trials_at_four_decimals_and_successes(tmp_path: 
         ("xhand", "R"): [0.0200, 0.0124],
     }
     write_runs(tmp_path, ends)
-    table = load_script().table(tmp_path, ["ability", "xhand"], "XR", 2).splitlines()
+    table = script.table(tmp_path, ["ability", "xhand"], "XR", 2).splitlines()
     assert table[0] == "| hand | X | R | all 4 |"
     assert table[2] == (
         "| Ability | 0.0224 → 0.0224 (0.0223–0.0224); 0 worse, 0/2 | 0.0215 → 0.0155 (0.0120–0.0190); 0 worse, 1/2 "
@@ -47,14 +38,14 @@ def test_the_table_counts_worse_trials_at_four_decimals_and_successes(tmp_path: 
     assert table[3].endswith("| 1/4 reached, 1 worse |") and "0.0224 → 0.0237 (0.0224–0.0250); 1 worse, 0/2" in table[3]
 
 
-def test_the_floor_table_measures_progress_toward_each_letters_own_floor(tmp_path: Path) -> None:
+def test_the_floor_table_measures_progress_toward_each_letters_own_floor(script: ModuleType, tmp_path: Path) -> None:
     import statistics
 
     import dexwm_py
 
     ends = {("ability", "R"): [0.0120, 0.0190], ("ability", "X"): [0.0224, 0.0150]}
     write_runs(tmp_path, ends)
-    table = load_script().floor_table(tmp_path, ["ability"], "RX", 2).splitlines()
+    table = script.floor_table(tmp_path, ["ability"], "RX", 2).splitlines()
     floor_r, floor_x = (statistics.mean(dexwm_py.letter_floor(c)) for c in "RX")
     assert table[0] == f"| hand | R (floor {floor_r:.4f}) | X (floor {floor_x:.4f}) | all 4 |"
     closed_r = 100 * ((0.0215 - 0.0120) + (0.0215 - 0.0190)) / 2 / (0.0215 - floor_r)
@@ -67,7 +58,7 @@ def test_the_floor_table_measures_progress_toward_each_letters_own_floor(tmp_pat
 
 
 def test_other_targets_run_under_their_names_and_have_no_floor_table(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # A stand-in for the dexwm binary: records the target it was given and writes a summary.
     fake = tmp_path / "dexwm"
@@ -80,7 +71,6 @@ def test_other_targets_run_under_their_names_and_have_no_floor_table(
     )
     fake.chmod(0o755)
     own = tmp_path / "mine" / "blob.ply"
-    script = load_script()
     runs = tmp_path / "runs"
     argv = ["--out", str(runs), "--dexwm", str(fake), "--hands", "ability", "--seeds", "1"]
     assert script.main([*argv, "--targets", "press", str(own)]) == 0
@@ -91,8 +81,8 @@ def test_other_targets_run_under_their_names_and_have_no_floor_table(
     assert "0.0300 → 0.0100 (0.0100–0.0100); 0 worse, 1/1" in printed and "floor" not in printed
 
 
-def test_targets_that_share_a_name_are_refused(tmp_path: Path) -> None:
+def test_targets_that_share_a_name_are_refused(script: ModuleType, tmp_path: Path) -> None:
     argv = ["--out", str(tmp_path), "--targets", "a/blob.ply", "b/blob.ply"]
     with pytest.raises(SystemExit):
-        load_script().main(argv)
+        script.main(argv)
     assert not any(tmp_path.iterdir()), "nothing was run"

@@ -2,25 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from types import ModuleType
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
 
-
-def load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("pushing_table", ROOT / "scripts" / "pushing_table.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_poses_are_seeded_and_within_their_ranges() -> None:
-    script = load_script()
+def test_poses_are_seeded_and_within_their_ranges(script: ModuleType) -> None:
     poses = script.draw_poses(20, 3, 0.7, 0.06)
     assert poses == script.draw_poses(20, 3, 0.7, 0.06)
     assert poses != script.draw_poses(20, 4, 0.7, 0.06)
@@ -29,7 +17,7 @@ def test_poses_are_seeded_and_within_their_ranges() -> None:
 
 
 def test_each_setting_plans_toward_every_pose_and_the_table_counts_successes(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # A stand-in for the dexwm binary: records its arguments; reaches the target only with --dynamics.
     fake = tmp_path / "dexwm"
@@ -44,7 +32,6 @@ def test_each_setting_plans_toward_every_pose_and_the_table_counts_successes(
         "(out / 'summary.json').write_text(json.dumps(s))\n"
     )
     fake.chmod(0o755)
-    script = load_script()
     runs = tmp_path / "runs"
     argv = ["--out", str(runs), "--dexwm", str(fake), "--poses", "2", "--seed", "5"]
     settings = ["--setting", "known=--dynamics simulator", "--setting", "mine=--model m.safetensors"]
