@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -58,18 +59,14 @@ def test_the_floor_table_measures_progress_toward_each_letters_own_floor(script:
 
 
 def test_other_targets_run_under_their_names_and_have_no_floor_table(
-    script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str], stand_in: Callable[[Path, str], Path]
 ) -> None:
     # A stand-in for the dexwm binary: records the target it was given and writes a summary.
-    fake = tmp_path / "dexwm"
-    fake.write_text(
-        "#!/usr/bin/env python3\n"
-        "import json, sys\nfrom pathlib import Path\n"
-        "a = sys.argv\nout = Path(a[a.index('--out') + 1])\nout.mkdir(parents=True)\n"
+    fake = stand_in(
+        tmp_path,
         "(out / 'target.txt').write_text(a[a.index('--target') + 1])\n"
-        "(out / 'summary.json').write_text(json.dumps({'start': {'total': 0.03}, 'end': {'total': 0.01}}))\n"
+        "(out / 'summary.json').write_text(json.dumps({'start': {'total': 0.03}, 'end': {'total': 0.01}}))\n",
     )
-    fake.chmod(0o755)
     own = tmp_path / "mine" / "blob.ply"
     runs = tmp_path / "runs"
     argv = ["--out", str(runs), "--dexwm", str(fake), "--hands", "ability", "--seeds", "1"]

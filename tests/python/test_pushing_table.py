@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -17,21 +18,17 @@ def test_poses_are_seeded_and_within_their_ranges(script: ModuleType) -> None:
 
 
 def test_each_setting_plans_toward_every_pose_and_the_table_counts_successes(
-    script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str], stand_in: Callable[[Path, str], Path]
 ) -> None:
     # A stand-in for the dexwm binary: records its arguments; reaches the target only with --dynamics.
-    fake = tmp_path / "dexwm"
-    fake.write_text(
-        "#!/usr/bin/env python3\n"
-        "import json, sys\nfrom pathlib import Path\n"
-        "a = sys.argv\nout = Path(a[a.index('--out') + 1])\nout.mkdir(parents=True)\n"
+    fake = stand_in(
+        tmp_path,
         "(out / 'args.txt').write_text(' '.join(a[1:]))\n"
         "ok = '--dynamics' in a\n"
         "s = {'start': {'total': 0.05}, 'end': {'total': 0.01 if ok else 0.06}, 'success': ok, 'skills': 2,\n"
         "     'end_pose': {'yaw': 0.25, 'xy': [0.01, -0.02]}}\n"
-        "(out / 'summary.json').write_text(json.dumps(s))\n"
+        "(out / 'summary.json').write_text(json.dumps(s))\n",
     )
-    fake.chmod(0o755)
     runs = tmp_path / "runs"
     argv = ["--out", str(runs), "--dexwm", str(fake), "--poses", "2", "--seed", "5"]
     settings = ["--setting", "known=--dynamics simulator", "--setting", "mine=--model m.safetensors"]
