@@ -29,9 +29,9 @@ def clay_and_hand(rng: np.random.Generator, config: dm.DpiConfig) -> tuple[np.nd
         dm.DpiConfig(),
         dm.DpiConfig.pushing(),
         dm.DpiConfig(hidden=64, length_scale=100.0),
-        dm.DpiConfig(radius_inner=0.04, hidden=32, length_scale=100.0, rigid_planar=True),
+        dm.DpiConfig(radius_inner=0.04, hidden=32, length_scale=100.0),
     ],
-    ids=["reshaping", "pushing", "centimetres", "rigid_planar"],
+    ids=["reshaping", "pushing", "centimetres", "pushing_per_particle"],
 )
 def test_rust_matches_pytorch(tmp_path: Path, config: dm.DpiConfig) -> None:
     torch.manual_seed(0)

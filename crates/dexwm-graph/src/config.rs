@@ -54,9 +54,9 @@ impl DpiConfig {
         }
     }
 
-    /// Object pushing: 0.04 m for both graphs.
+    /// Object pushing: 0.04 m for both graphs, the box moved as one rigid body ([`Self::rigid_planar`]).
     pub fn pushing() -> Self {
-        Self { radius_inner: 0.04, ..Self::reshaping() }
+        Self { radius_inner: 0.04, rigid_planar: true, ..Self::reshaping() }
     }
 
     /// Refuses sizes that make no model.

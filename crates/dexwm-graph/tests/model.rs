@@ -226,7 +226,8 @@ fn every_supported_simd_level_agrees_with_the_scalar_path() {
 #[test]
 fn rigid_planar_steps_are_the_best_fitting_planar_rigid_motion() {
     let (o, h) = scene(3, 100, 50);
-    let free = DpiNet::random(DpiConfig { hidden: 16, length_scale: 100.0, ..DpiConfig::pushing() }, 5);
+    let free =
+        DpiNet::random(DpiConfig { hidden: 16, length_scale: 100.0, rigid_planar: false, ..DpiConfig::pushing() }, 5);
     let rigid =
         DpiNet::random(DpiConfig { hidden: 16, length_scale: 100.0, rigid_planar: true, ..DpiConfig::pushing() }, 5);
     let action: Vec<[f32; 3]> = (0..h.len()).map(|i| [0.004, -0.002 + 1e-4 * i as f32, -0.001]).collect();

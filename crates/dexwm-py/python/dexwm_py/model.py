@@ -36,7 +36,7 @@ class DpiConfig:
 
     @staticmethod
     def pushing() -> DpiConfig:
-        return DpiConfig(radius_inner=0.04)
+        return DpiConfig(radius_inner=0.04, rigid_planar=True)
 
 
 class Mlp(nn.Module):

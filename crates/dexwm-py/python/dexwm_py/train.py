@@ -226,7 +226,7 @@ class TrainConfig:
     in the radii); with `init`, replaces the loaded model's cap."""
     rigid_planar: bool | None = None
     """DPI-Net: project each predicted step onto a planar rigid motion of the object (`DpiConfig.rigid_planar`).
-    None: on for pushing and off for reshaping from scratch, the loaded model's with `init`."""
+    None: the task's `DpiConfig` (on for pushing) from scratch, the loaded model's with `init`."""
     val_fraction: float = 0.1
     max_windows: int | None = None
     max_val_windows: int | None = None
@@ -291,13 +291,9 @@ def train(config: TrainConfig) -> TrainResult:
         net = PointTransformer(PtConfig(hidden=c.hidden, k=c.k, length_scale=c.length_scale))
     else:
         base = dm.DpiConfig.pushing() if c.task == "pushing" else dm.DpiConfig()
-        rigid = c.task == "pushing" if c.rigid_planar is None else c.rigid_planar
-        sizes = {
-            "hidden": c.hidden,
-            "length_scale": c.length_scale,
-            "max_neighbors": c.max_neighbors,
-            "rigid_planar": rigid,
-        }
+        sizes: dict[str, Any] = {"hidden": c.hidden, "length_scale": c.length_scale, "max_neighbors": c.max_neighbors}
+        if c.rigid_planar is not None:
+            sizes["rigid_planar"] = c.rigid_planar
         net = dm.DPINet(dm.DpiConfig(**{**asdict(base), **sizes}))
     arch = "pt" if isinstance(net, PointTransformer) else "dpi"  # init keeps the file's
     if isinstance(net, dm.DPINet):
