@@ -29,21 +29,21 @@ def script(request: pytest.FixtureRequest) -> ModuleType:
     return module
 
 
-def fake_dexwm(folder: Path, body: str) -> Path:
-    """A stand-in for the dexwm binary in `folder`: Python that has `a` (its argv), `json` and
-    `out` (the `--out` folder, created) at hand, then runs `body`."""
-    fake = folder / "dexwm"
-    header = "#!/usr/bin/env python3\nimport json, sys\nfrom pathlib import Path\n"
-    header += "a = sys.argv\nout = Path(a[a.index('--out') + 1])\nout.mkdir(parents=True)\n"
-    fake.write_text(header + body)
-    fake.chmod(0o755)
-    return fake
-
-
 @pytest.fixture
 def stand_in() -> Callable[[Path, str], Path]:
-    """`fake_dexwm`, for tests of the scripts that drive the dexwm binary."""
-    return fake_dexwm
+    """Writes a stand-in for the dexwm binary, for tests of the scripts that drive it:
+    `stand_in(folder, body)` is Python that has `a` (its argv), `json` and `out` (the
+    `--out` folder, created) at hand, then runs `body`."""
+
+    def write(folder: Path, body: str) -> Path:
+        fake = folder / "dexwm"
+        header = "#!/usr/bin/env python3\nimport json, sys\nfrom pathlib import Path\n"
+        header += "a = sys.argv\nout = Path(a[a.index('--out') + 1])\nout.mkdir(parents=True)\n"
+        fake.write_text(header + body)
+        fake.chmod(0o755)
+        return fake
+
+    return write
 
 
 @pytest.fixture

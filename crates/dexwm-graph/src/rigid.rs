@@ -10,7 +10,7 @@
 ///
 /// Per-particle predictions of a rigid box carry non-rigid noise that a
 /// rollout accumulates; a model trained through this projection spends none of
-/// its capacity on it (`docs/models.md`, "The pushing model").
+/// its capacity on it (`docs/models.md`, "A rigid output").
 pub fn project_planar_rigid(prev: &[[f32; 3]], next: &mut [[f32; 3]]) {
     let n = prev.len().min(next.len());
     if n == 0 {

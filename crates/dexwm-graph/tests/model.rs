@@ -243,10 +243,11 @@ fn rigid_planar_steps_are_the_best_fitting_planar_rigid_motion() {
         let dz = out[i][2] - o[i][2];
         assert!((dz - (out[0][2] - o[0][2])).abs() < 1e-6, "one vertical move for all particles");
     }
-    // The projection's turn and shift against turns 0.01 rad to either side (shift refitted).
+    // The projection's turn against turns 0.01 rad to either side (each with its best shift,
+    // which moves the centroid onto the prediction's).
+    let centroid = |p: &[[f32; 3]]| [0, 1].map(|k| p.iter().map(|q| q[k]).sum::<f32>() / p.len() as f32);
+    let (c, m) = (centroid(&o), centroid(&raw));
     let sse = |turn: f32| {
-        let c: [f32; 2] = [0, 1].map(|k| o.iter().map(|p| p[k]).sum::<f32>() / o.len() as f32);
-        let m: [f32; 2] = [0, 1].map(|k| raw.iter().map(|p| p[k]).sum::<f32>() / raw.len() as f32);
         let (s, co) = turn.sin_cos();
         o.iter()
             .zip(&raw)
@@ -256,11 +257,8 @@ fn rigid_planar_steps_are_the_best_fitting_planar_rigid_motion() {
             })
             .sum::<f32>()
     };
-    let (c, m) = (
-        [0, 1].map(|k| o.iter().map(|p| p[k]).sum::<f32>() / 100.0),
-        [0, 1].map(|k| out.iter().map(|p| p[k]).sum::<f32>() / 100.0),
-    );
-    let turn = ((out[0][1] - m[1]).atan2(out[0][0] - m[0])) - ((o[0][1] - c[1]).atan2(o[0][0] - c[0]));
+    let m_out = centroid(&out);
+    let turn = ((out[0][1] - m_out[1]).atan2(out[0][0] - m_out[0])) - ((o[0][1] - c[1]).atan2(o[0][0] - c[0]));
     for delta in [-0.01f32, 0.01] {
         assert!(sse(turn) <= sse(turn + delta), "turn {turn} is no least-squares fit");
     }
