@@ -161,11 +161,12 @@ def test_collect_from_python_matches_the_cli_format(tmp_path: Path) -> None:
 def test_a_short_training_run_beats_doing_nothing(tmp_path: Path) -> None:
     """PalmPress data on a small block: after 6 epochs the validation loss is well below
     the loss of predicting no clay motion. The presses are centred on the block (not
-    drawn over its footprint and beyond), so that every episode moves clay."""
+    drawn over its footprint and beyond), each on a fresh block, so that every episode
+    moves clay the same way."""
     data = tmp_path / "clay.mcap"
     config = {
         "reshaping": {"block_size": [0.04, 0.04, 0.03], "substeps_per_step": 30, "n_object": 100, "n_hand": 50},
-        "reshape_sampler": {"skills": ["palm_press"], "steps": 6, "footprint_margin": False},
+        "reshape_sampler": {"skills": ["palm_press"], "steps": 6, "footprint_margin": False, "skills_per_clay": 1},
     }
     dexwm_py.collect("leap", "reshaping", 24, data, config=config)
     out = tmp_path / "clay.safetensors"

@@ -246,6 +246,43 @@ fn collect_reshaping_writes_tracked_clay_particles() {
 }
 
 #[test]
+fn a_reshaping_run_resumed_in_the_middle_of_a_clay_gives_the_same_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("small.toml");
+    std::fs::write(
+        &cfg,
+        "[reshaping]\nblock_size = [0.03, 0.03, 0.02]\nsubsteps_per_step = 10\nn_object = 100\n\
+         [reshape_sampler]\nskills_per_clay = 2\n",
+    )
+    .unwrap();
+    let run = |episodes: &str, out: &std::path::Path, resume: bool| {
+        let mut v =
+            vec!["collect", "--hand", "ability", "--task", "reshaping", "--steps", "2", "--quiet", "--seed", "5"];
+        v.extend(["--config", cfg.to_str().unwrap(), "--episodes", episodes, "--out", out.to_str().unwrap()]);
+        if resume {
+            v.push("--resume");
+        }
+        let o = dexwm(&v);
+        assert!(o.status.success(), "{}", text(&o));
+    };
+    let (full, part) = (dir.path().join("full.mcap"), dir.path().join("part.mcap"));
+    run("3", &full, false);
+    run("1", &part, false);
+    run("3", &part, true);
+    let (f, p) = (DatasetReader::open(&full).unwrap(), DatasetReader::open(&part).unwrap());
+    assert_eq!(p.episodes().len(), 3);
+    for e in 0..3 {
+        assert_eq!(f.episode(e).unwrap(), p.episode(e).unwrap(), "episode {e}");
+    }
+    // The second skill on a clay starts from the clay the first left; the next clay is a fresh block.
+    let (e0, e1, e2) = (f.episode(0).unwrap(), f.episode(1).unwrap(), f.episode(2).unwrap());
+    assert_eq!(e1.object.step(0), e0.object.step(e0.object.steps() - 1));
+    assert_eq!(e2.object.step(0), e0.object.step(0));
+    assert_eq!(f.episodes()[1].info.params["episode"]["skill_on_clay"], 1);
+    assert_eq!(f.episodes()[2].info.params["episode"]["clay"], 1);
+}
+
+#[test]
 fn eval_reports_per_hand_metrics() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("d.mcap");

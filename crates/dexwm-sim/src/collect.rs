@@ -6,6 +6,7 @@ use crate::push_sampler::PushSampler;
 use crate::pushing::PushingSetup;
 use crate::reshape_sampler::ReshapeSampler;
 use crate::reshaping::ReshapingSetup;
+use crate::skill_placement::MAX_PLACEMENT_LIFT;
 use dexwm_data::{DatasetWriter, Domain, EpisodeInfo, StepRecord, Task};
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -193,33 +194,43 @@ pub struct CollectReport {
 }
 
 /// Generates `episodes` (indices, e.g. `0..100`) in parallel (on the current
-/// rayon pool) with `generate` and writes them in order, so the file is
-/// identical whatever the thread count. `stop` is checked between batches:
-/// completed episodes are kept. `on_episode(frames)` is called after each
-/// written episode.
+/// rayon pool) and writes them in order, so the file is identical whatever
+/// the thread count. Episodes come in units of `per_unit` (the skills of one
+/// clay): `generate(u)` returns episodes `u * per_unit ..` of unit `u`, and
+/// only those in `episodes` are written, so a run resumed mid-unit
+/// regenerates the unit and writes its missing episodes. `stop` is checked
+/// between batches: completed episodes are kept. `on_episode(frames)` is
+/// called after each written episode.
 pub fn collect_episodes(
     episodes: std::ops::Range<usize>,
-    generate: &(dyn Fn(usize) -> Result<EpisodeData> + Sync),
+    per_unit: usize,
+    generate: &(dyn Fn(usize) -> Result<Vec<EpisodeData>> + Sync),
     writer: &mut DatasetWriter,
     stop: &AtomicBool,
     on_episode: &(dyn Fn(u64) + Sync),
 ) -> Result<CollectReport> {
+    let per_unit = per_unit.max(1);
     let batch = (rayon::current_num_threads() * 2).max(1);
     let mut report = CollectReport { episodes: 0, frames: 0, stopped: false };
-    let mut next = episodes.start;
-    while next < episodes.end {
+    let units = episodes.start / per_unit..episodes.end.div_ceil(per_unit);
+    let mut next = units.start;
+    while next < units.end {
         if stop.load(Ordering::Relaxed) {
             report.stopped = true;
             break;
         }
-        let end = (next + batch).min(episodes.end);
-        let done: Vec<Result<EpisodeData>> = (next..end).into_par_iter().map(generate).collect();
-        for episode in done {
-            let episode = episode?;
-            episode.write(writer)?;
-            report.episodes += 1;
-            report.frames += episode.frames;
-            on_episode(episode.frames);
+        let end = (next + batch).min(units.end);
+        let done: Vec<Result<Vec<EpisodeData>>> = (next..end).into_par_iter().map(generate).collect();
+        for (unit, unit_episodes) in (next..end).zip(done) {
+            for (k, episode) in unit_episodes?.into_iter().enumerate() {
+                if !episodes.contains(&(unit * per_unit + k)) {
+                    continue;
+                }
+                episode.write(writer)?;
+                report.episodes += 1;
+                report.frames += episode.frames;
+                on_episode(episode.frames);
+            }
         }
         next = end;
     }
@@ -237,10 +248,10 @@ pub fn collect_pushing(
     on_episode: &(dyn Fn(u64) + Sync),
 ) -> Result<CollectReport> {
     check_travel(setup, sampler)?;
-    collect_episodes(episodes, &|e| pushing_episode(setup, sampler, seed, e), writer, stop, on_episode)
+    collect_episodes(episodes, 1, &|e| Ok(vec![pushing_episode(setup, sampler, seed, e)?]), writer, stop, on_episode)
 }
 
-/// [`collect_episodes`] of [`reshaping_episode`].
+/// [`collect_episodes`] of [`reshaping_clay`]: `sampler.skills_per_clay` episodes a clay.
 #[allow(clippy::too_many_arguments)]
 pub fn collect_reshaping(
     setup: &ReshapingSetup,
@@ -255,14 +266,16 @@ pub fn collect_reshaping(
     sampler.validate()?;
     collect_episodes(
         episodes,
-        &|e| reshaping_episode_observed(setup, sampler, observer, seed, e),
+        sampler.skills_per_clay,
+        &|clay| reshaping_clay(setup, sampler, observer, seed, clay),
         writer,
         stop,
         on_episode,
     )
 }
 
-/// Simulates reshaping episode `episode` of a run seeded with `seed`.
+/// Simulates reshaping episode `episode` of a run seeded with `seed`: skill
+/// `episode % skills_per_clay` of clay `episode / skills_per_clay`.
 pub fn reshaping_episode(
     setup: &ReshapingSetup,
     sampler: &ReshapeSampler,
@@ -273,8 +286,7 @@ pub fn reshaping_episode(
 }
 
 /// [`reshaping_episode`], the clay recorded through `observer`'s cameras
-/// where one is given (domain `real`, no correspondence; its noise has its
-/// own random stream, so the simulation is the same as without it).
+/// where one is given (see [`reshaping_clay`]).
 pub fn reshaping_episode_observed(
     setup: &ReshapingSetup,
     sampler: &ReshapeSampler,
@@ -282,18 +294,45 @@ pub fn reshaping_episode_observed(
     seed: u64,
     episode: usize,
 ) -> Result<EpisodeData> {
+    sampler.validate()?;
+    let k = sampler.skills_per_clay;
+    let mut chain = reshaping_clay(setup, sampler, observer, seed, episode / k)?;
+    Ok(chain.swap_remove(episode % k))
+}
+
+/// How many placements a skill on worked clay may draw before the clay is
+/// given up on: the hand cannot always be set down over clay that rose.
+const PLACEMENT_TRIES: usize = 16;
+
+/// Simulates the `sampler.skills_per_clay` episodes of clay `clay` of a run
+/// seeded with `seed`, each one skill: the first next to the block, each
+/// next one next to the clay the one before left (placed against its tracked
+/// particles; the hand moves there through the air, the clay does not see
+/// the move). Episode `clay * skills_per_clay + k` is the `k`-th. The clay is
+/// recorded through `observer`'s cameras where one is given (domain `real`,
+/// no correspondence; its noise has its own random stream, so the simulation
+/// is the same as without it).
+pub fn reshaping_clay(
+    setup: &ReshapingSetup,
+    sampler: &ReshapeSampler,
+    observer: Option<&PseudoRealConfig>,
+    seed: u64,
+    clay: usize,
+) -> Result<Vec<EpisodeData>> {
+    sampler.validate()?;
     let hand = setup.hand();
-    let mut rng = episode_rng(seed, episode);
-    let mut noise = episode_rng(seed ^ 0x5eed_0b5e, episode);
+    let per_clay = sampler.skills_per_clay;
+    let first_episode = clay * per_clay;
+    let mut rng = episode_rng(seed, clay);
+    let mut noise = episode_rng(seed ^ 0x5eed_0b5e, clay);
     // The cameras see the hand's whole surface (it occludes, and is masked out): a dense sample of it.
     let dense_hand = match observer {
         Some(o) => Some(dexwm_kin::ParticleSet::sample(hand, o.hand_points)?),
         None => None,
     };
-    let plan = sampler.plan(setup, &mut rng)?;
-    let mut scene = setup.scene(&plan.q0)?;
+    let first = sampler.plan(setup, &mut rng)?;
+    let mut scene = setup.scene(&first.q0)?;
     scene.settle(sampler.settle_steps)?;
-    let steps = plan.targets.len() + 1;
     // Observed demonstrations take their hand particles as recordings do: by FPS on the
     // first frame's vertices of the hand's surface mesh, tracked by vertex.
     let from_vertices = match observer {
@@ -305,49 +344,92 @@ pub fn reshaping_episode_observed(
     };
     let set = from_vertices.as_ref().unwrap_or(&setup.hand_particles);
     let c = setup.config();
-    let mut data =
-        EpisodeData::new(hand, set, Task::Reshaping, c.n_object, c.solver.dt * c.substeps_per_step as f64, seed, steps);
-    for t in 0..steps {
-        let q = scene.q().to_vec();
-        let next = plan.targets.get(t).cloned().unwrap_or_else(|| q.clone());
-        let object = scene.object_particles();
-        if object.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(SimError::Diverged { episode, step: t, what: "clay particles".into() });
-        }
-        let object = match (observer, &dense_hand) {
-            (Some(o), Some(dense)) => {
-                let hand_surface = hand.particles(dense, scene.q())?;
-                observe(o, &scene.clay_world(), &hand_surface, c.n_object, &mut noise)?
+    let step_dt = c.solver.dt * c.substeps_per_step as f64;
+    let mut out = Vec::with_capacity(per_clay);
+    let mut plan = first;
+    for k in 0..per_clay {
+        let episode = first_episode + k;
+        let mut lift = 0.0;
+        if k > 0 {
+            // Draw until the hand can be set down over the clay as it now is.
+            let mut placed = None;
+            for _ in 0..PLACEMENT_TRIES {
+                let (_, next) = sampler.plan_on(setup, &scene.object_particles(), &mut rng)?;
+                if let Ok(l) = scene.place_hand_above(&next.q0, MAX_PLACEMENT_LIFT) {
+                    placed = Some((next, l));
+                    break;
+                }
             }
-            _ => object,
-        };
-        data.record(hand, set, &q, &next, object)?;
-        if t + 1 < steps {
-            scene.step_to(&next)?;
+            let Some((next, l)) = placed else {
+                return Err(SimError::Config {
+                    what: format!("reshaping clay {clay}, skill {k}"),
+                    reason: format!("the hand could not be set down over the clay in {PLACEMENT_TRIES} placements"),
+                });
+            };
+            (plan, lift) = (next, l);
         }
+        let iz = hand.q_index("mount_z");
+        let targets: Vec<Vec<f64>> = plan
+            .targets
+            .iter()
+            .map(|t| {
+                let mut t = t.clone();
+                if let Some(iz) = iz {
+                    t[iz] += lift;
+                }
+                t
+            })
+            .collect();
+        // The first episode's simulated work includes the settling before it.
+        let substeps_before = if k == 0 { 0 } else { scene.substeps() };
+        let steps = targets.len() + 1;
+        let mut data = EpisodeData::new(hand, set, Task::Reshaping, c.n_object, step_dt, seed, steps);
+        for t in 0..steps {
+            let q = scene.q().to_vec();
+            let next = targets.get(t).cloned().unwrap_or_else(|| q.clone());
+            let object = scene.object_particles();
+            if object.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(SimError::Diverged { episode, step: t, what: "clay particles".into() });
+            }
+            let object = match (observer, &dense_hand) {
+                (Some(o), Some(dense)) => {
+                    let hand_surface = hand.particles(dense, scene.q())?;
+                    observe(o, &scene.clay_world(), &hand_surface, c.n_object, &mut noise)?
+                }
+                _ => object,
+            };
+            data.record(hand, set, &q, &next, object)?;
+            if t + 1 < steps {
+                scene.step_to(&next)?;
+            }
+        }
+        data.frames = scene.substeps() - substeps_before;
+        if observer.is_some() {
+            data.info.domain = Domain::Real;
+            data.info.object_correspondence = false;
+        }
+        data.info.params = serde_json::json!({
+            "pseudo_real": observer,
+            "simulator": "dexwm-sim reshaping (MLS-MPM, corotated + von Mises in Hencky strain, kinematic hand colliders)",
+            "units": "positions in metres; MPM time, material and gravity in PlasticineLab's unit-cube units (step_dt is MPM time)",
+            "reshaping": c,
+            "clay_particles": scene.clay.len(),
+            "sampler": sampler,
+            "episode": {
+                "index": episode,
+                "clay": clay,
+                "skill_on_clay": k,
+                "skill": plan.params.skill,
+                "yaw": plan.params.yaw,
+                "close": plan.params.close,
+                "depth": plan.params.depth,
+                "lift": lift,
+                "table_clamps": plan.table_clamps,
+                "substeps": data.frames,
+                "final_step_has_no_action": true,
+            },
+        });
+        out.push(data);
     }
-    data.frames = scene.substeps();
-    if observer.is_some() {
-        data.info.domain = Domain::Real;
-        data.info.object_correspondence = false;
-    }
-    data.info.params = serde_json::json!({
-        "pseudo_real": observer,
-        "simulator": "dexwm-sim reshaping (MLS-MPM, corotated + von Mises in Hencky strain, kinematic hand colliders)",
-        "units": "positions in metres; MPM time, material and gravity in PlasticineLab's unit-cube units (step_dt is MPM time)",
-        "reshaping": c,
-        "clay_particles": scene.clay.len(),
-        "sampler": sampler,
-        "episode": {
-            "index": episode,
-            "skill": plan.params.skill,
-            "yaw": plan.params.yaw,
-            "close": plan.params.close,
-            "depth": plan.params.depth,
-            "table_clamps": plan.table_clamps,
-            "substeps": data.frames,
-            "final_step_has_no_action": true,
-        },
-    });
-    Ok(data)
+    Ok(out)
 }

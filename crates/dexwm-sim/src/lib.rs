@@ -17,7 +17,7 @@ mod start;
 pub mod svd3;
 
 pub use collect::{
-    CollectReport, EpisodeData, collect_episodes, collect_pushing, collect_reshaping, pushing_episode,
+    CollectReport, EpisodeData, collect_episodes, collect_pushing, collect_reshaping, pushing_episode, reshaping_clay,
     reshaping_episode, reshaping_episode_observed,
 };
 pub use collect_file::{CollectConfig, CollectJob, FileReport, collect_file};
@@ -26,7 +26,7 @@ pub use pseudo_real::{PseudoRealConfig, default_rig, observe, render_frames};
 pub use push_placement::{PushPlacement, PushPlan, place_push};
 pub use push_sampler::{PushEpisodePlan, PushSampler};
 pub use pushing::{PushingConfig, PushingScene, PushingSetup};
-pub use reshape_sampler::{FOOTPRINT_MARGIN, ReshapeSampler};
+pub use reshape_sampler::{FOOTPRINT_MARGIN, Footprint, ReshapeSampler};
 pub use reshaping::{
     DEFAULT_MAX_HAND_SPEED, MAX_CELLS_PER_SUBSTEP, PLACE_LIFT_STEP, ReshapingConfig, ReshapingScene, ReshapingSetup,
     UnitCube,

@@ -1,5 +1,5 @@
-//! Random reshaping interactions: one of the three skills with random
-//! parameters, started from a random wrist pose over the clay.
+//! Random reshaping interactions: skills with random parameters, started
+//! from a random wrist pose over the clay, one after another on the same clay.
 
 use crate::error::{Result, check_non_negative, check_range, config_err};
 use crate::reshaping::ReshapingSetup;
@@ -34,6 +34,49 @@ pub struct ReshapeSampler {
     pub clearance: [f64; 2],
     /// Model steps the scene settles (hand still) before the first recorded state.
     pub settle_steps: usize,
+    /// Skills carried out one after the other on the same clay, each recorded
+    /// as its own episode: the first starts from the block, the others from
+    /// the clay the one before left, placed against its tracked particles as
+    /// the planner places skills against the observed clay. With 1 every
+    /// episode starts from the block, and a model trained on such data never
+    /// sees the worked clay a closed loop plans from after its first skill.
+    pub skills_per_clay: usize,
+}
+
+/// Where a skill's contact point may lie: the clay's extent in the table
+/// plane, relative to the point skills are placed from (the block's centre,
+/// or the centroid of the observed particles).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprint {
+    /// Lowest x and y of the clay, relative to the placement centre (m).
+    pub lo: [f64; 2],
+    /// Highest x and y (m).
+    pub hi: [f64; 2],
+}
+
+impl Footprint {
+    /// Of a block of edge lengths `block` centred at the origin.
+    pub fn block(block: [f64; 3]) -> Self {
+        Self { lo: [-block[0] / 2.0, -block[1] / 2.0], hi: [block[0] / 2.0, block[1] / 2.0] }
+    }
+
+    /// Of particles, relative to their centroid (where [`Obstacle::Cloud`] places skills from);
+    /// `None` where there are none or one is not finite.
+    pub fn cloud(particles: &[[f32; 3]]) -> Option<Self> {
+        if particles.is_empty() || particles.iter().flatten().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let n = particles.len() as f64;
+        let mut out = Self { lo: [f64::INFINITY; 2], hi: [f64::NEG_INFINITY; 2] };
+        for k in 0..2 {
+            let centroid = particles.iter().map(|p| p[k] as f64).sum::<f64>() / n;
+            for p in particles {
+                out.lo[k] = out.lo[k].min(p[k] as f64 - centroid);
+                out.hi[k] = out.hi[k].max(p[k] as f64 - centroid);
+            }
+        }
+        Some(out)
+    }
 }
 
 /// The sampler's default `footprint_margin` (m), for the planner's skill space
@@ -54,6 +97,7 @@ impl Default for ReshapeSampler {
             footprint_margin: Some(FOOTPRINT_MARGIN),
             clearance: [0.0, 0.005],
             settle_steps: 1,
+            skills_per_clay: 4,
         }
     }
 }
@@ -70,25 +114,45 @@ impl ReshapeSampler {
         check_non_negative("sampler.yaw", self.yaw)?;
         check_non_negative("sampler.offset", self.offset)?;
         check_non_negative("sampler.footprint_margin", self.footprint_margin.unwrap_or(0.0))?;
-        if self.steps == 0 || self.skills.is_empty() {
-            return Err(config_err("sampler", "needs at least one step and one skill"));
+        if self.steps == 0 || self.skills.is_empty() || self.skills_per_clay == 0 {
+            return Err(config_err("sampler", "needs at least one step, one skill and one skill per clay"));
         }
         Ok(())
     }
 
-    /// Samples one episode: a [`placement`](Self::placement) next to the initial block.
+    /// Samples one skill next to the initial block: a [`placement`](Self::placement).
     pub fn plan(&self, setup: &ReshapingSetup, rng: &mut impl rand::Rng) -> Result<ReshapePlan> {
         let block = setup.config().block_size;
         let placement = self.placement(block, rng)?;
         place_skill(setup, &Obstacle::Block(block), &placement, self.steps)
     }
 
-    /// Draws one skill placement: the skill, start yaw, twist, amount and
-    /// contact offset, the offset over a footprint of `block`'s size (x, y)
-    /// and `footprint_margin` beyond it (or within `offset` of the centre).
+    /// Samples one skill next to the clay as `particles` show it (world
+    /// coordinates): a [`placement_over`](Self::placement_over) their footprint.
+    pub fn plan_on(
+        &self,
+        setup: &ReshapingSetup,
+        particles: &[[f32; 3]],
+        rng: &mut impl rand::Rng,
+    ) -> Result<(SkillPlacement, ReshapePlan)> {
+        let footprint = Footprint::cloud(particles)
+            .ok_or_else(|| config_err("clay particles", "expected a non-empty finite cloud"))?;
+        let placement = self.placement_over(footprint, rng)?;
+        Ok((placement, place_skill(setup, &Obstacle::Cloud(particles), &placement, self.steps)?))
+    }
+
+    /// Draws one skill placement next to a block of edge lengths `block`
+    /// centred at the origin ([`placement_over`](Self::placement_over) its footprint).
     /// Random reachable targets draw their skills here too, so that they are
     /// what the random data and the planner can do.
     pub fn placement(&self, block: [f64; 3], rng: &mut impl rand::Rng) -> Result<SkillPlacement> {
+        self.placement_over(Footprint::block(block), rng)
+    }
+
+    /// Draws one skill placement: the skill, start yaw, twist, amount and
+    /// contact offset, the offset over `footprint` and `footprint_margin`
+    /// beyond it (or within `offset` of the centre).
+    pub fn placement_over(&self, footprint: Footprint, rng: &mut impl rand::Rng) -> Result<SkillPlacement> {
         self.validate()?;
         let uniform =
             |rng: &mut dyn rand::Rng, r: [f64; 2]| if r[1] > r[0] { rng.random_range(r[0]..r[1]) } else { r[0] };
@@ -96,8 +160,11 @@ impl ReshapeSampler {
         let yaw0 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
         let yaw = uniform(rng, [-self.yaw, self.yaw]);
         let close = uniform(rng, self.close);
-        let reach = |k: usize| self.footprint_margin.map_or(self.offset, |m| block[k] / 2.0 + m);
-        let offset = [uniform(rng, [-reach(0), reach(0)]), uniform(rng, [-reach(1), reach(1)])];
+        let reach = |k: usize| match self.footprint_margin {
+            Some(m) => [footprint.lo[k] - m, footprint.hi[k] + m],
+            None => [-self.offset, self.offset],
+        };
+        let offset = [uniform(rng, reach(0)), uniform(rng, reach(1))];
         let clearance = uniform(rng, self.clearance);
         let (close, depth) = match skill {
             Skill::PalmPress => (0.0, clearance + uniform(rng, self.depth)),

@@ -4,7 +4,7 @@
 
 use dexwm_kin::{BUILTIN_HANDS, Hand, ParticleSet, builtin_hand};
 use dexwm_sim::mpm::Material;
-use dexwm_sim::{ReshapeSampler, ReshapingConfig, ReshapingScene, ReshapingSetup, reshaping_episode};
+use dexwm_sim::{ReshapeSampler, ReshapingConfig, ReshapingScene, ReshapingSetup, reshaping_clay, reshaping_episode};
 
 /// A smaller block than the default, so the tests run in seconds.
 fn small() -> ReshapingConfig {
@@ -141,7 +141,8 @@ fn results_do_not_depend_on_the_thread_count() {
     let hand = builtin_hand("ability").unwrap();
     let config = ReshapingConfig { substeps_per_step: 10, ..small() };
     let setup = ReshapingSetup::new(&hand, config).unwrap();
-    let sampler = ReshapeSampler { steps: 3, ..ReshapeSampler::default() };
+    // Episode 2 is the third skill on its clay: the chain before it is simulated too.
+    let sampler = ReshapeSampler { steps: 3, skills_per_clay: 3, ..ReshapeSampler::default() };
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| reshaping_episode(&setup, &sampler, 9, 2).unwrap())
@@ -176,17 +177,53 @@ fn every_builtin_hand_collects_reshaping_episodes() {
         n_object: 100,
         ..ReshapingConfig::default()
     };
-    let sampler = ReshapeSampler { steps: 2, settle_steps: 0, ..ReshapeSampler::default() };
+    // Three skills on one clay each: the later ones are placed on worked clay.
+    let sampler = ReshapeSampler { steps: 2, settle_steps: 0, skills_per_clay: 3, ..ReshapeSampler::default() };
     for name in BUILTIN_HANDS {
         let hand = builtin_hand(name).unwrap();
         let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
-        for e in 0..3 {
-            let ep =
-                reshaping_episode(&setup, &sampler, 1, e).unwrap_or_else(|err| panic!("{name} episode {e}: {err}"));
+        let chain = reshaping_clay(&setup, &sampler, None, 1, 0).unwrap_or_else(|err| panic!("{name}: {err}"));
+        assert_eq!(chain.len(), 3);
+        for ep in &chain {
             assert_eq!(ep.object[0].len(), 100);
             assert_eq!(ep.hand[0].len(), 200);
         }
     }
+}
+
+/// The largest displacement of a tracked clay particle over an episode (m).
+fn clay_moved(ep: &dexwm_sim::EpisodeData) -> f32 {
+    let (first, last) = (&ep.object[0], ep.object.last().unwrap());
+    first.iter().zip(last).map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>().sqrt()).fold(0.0, f32::max)
+}
+
+#[test]
+fn skills_on_one_clay_start_where_the_one_before_left_it() {
+    let hand = builtin_hand("ability").unwrap();
+    let config = ReshapingConfig { substeps_per_step: 10, ..small() };
+    let setup = ReshapingSetup::new(&hand, config).unwrap();
+    let chained = ReshapeSampler { skills_per_clay: 3, ..ReshapeSampler::default() };
+    let chain = reshaping_clay(&setup, &chained, None, 4, 1).unwrap();
+    assert_eq!(chain.len(), 3);
+    for (k, pair) in chain.windows(2).enumerate() {
+        // Setting the hand down through the air leaves the clay as it was.
+        assert_eq!(pair[1].object[0], *pair[0].object.last().unwrap(), "skill {} starts elsewhere", k + 1);
+        assert_ne!(pair[1].object[0], chain[0].object[0], "skill {} starts from the block", k + 1);
+    }
+    // The later skills work the clay (placed against its particles, not the block);
+    // a random contact point beyond the clay's edge may miss it.
+    let moved: Vec<f32> = chain.iter().map(clay_moved).collect();
+    eprintln!("clay moved per skill (m): {moved:?}");
+    assert!(moved[1..].iter().any(|&m| m > 2e-3), "{moved:?}");
+    // Episode indices run over the clays: episode 4 is clay 1's second skill, and
+    // the first skill on a clay is what a sampler of one skill a clay draws.
+    assert_eq!(reshaping_episode(&setup, &chained, 4, 4).unwrap(), chain[1]);
+    let single = ReshapeSampler { skills_per_clay: 1, ..chained.clone() };
+    let first = reshaping_episode(&setup, &single, 4, 1).unwrap();
+    assert_eq!(first.object, chain[0].object);
+    assert_eq!(first.q, chain[0].q);
+    let zero = ReshapeSampler { skills_per_clay: 0, ..chained };
+    assert!(reshaping_clay(&setup, &zero, None, 4, 0).unwrap_err().to_string().contains("skill per clay"));
 }
 
 #[test]
