@@ -354,7 +354,7 @@ pub fn reshaping_clay(
             // Draw until the hand can be set down over the clay as it now is.
             let mut placed = None;
             for _ in 0..PLACEMENT_TRIES {
-                let (_, next) = sampler.plan_on(setup, &scene.object_particles(), &mut rng)?;
+                let next = sampler.plan_next_to(setup, &scene.object_particles(), &mut rng)?;
                 if let Ok(l) = scene.place_hand_above(&next.q0, MAX_PLACEMENT_LIFT) {
                     placed = Some((next, l));
                     break;
@@ -368,18 +368,7 @@ pub fn reshaping_clay(
             };
             (plan, lift) = (next, l);
         }
-        let iz = hand.q_index("mount_z");
-        let targets: Vec<Vec<f64>> = plan
-            .targets
-            .iter()
-            .map(|t| {
-                let mut t = t.clone();
-                if let Some(iz) = iz {
-                    t[iz] += lift;
-                }
-                t
-            })
-            .collect();
+        let targets = plan.lifted_targets(setup, lift);
         // The first episode's simulated work includes the settling before it.
         let substeps_before = if k == 0 { 0 } else { scene.substeps() };
         let steps = targets.len() + 1;

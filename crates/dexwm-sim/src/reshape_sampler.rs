@@ -129,16 +129,16 @@ impl ReshapeSampler {
 
     /// Samples one skill next to the clay as `particles` show it (world
     /// coordinates): a [`placement_over`](Self::placement_over) their footprint.
-    pub fn plan_on(
+    pub fn plan_next_to(
         &self,
         setup: &ReshapingSetup,
         particles: &[[f32; 3]],
         rng: &mut impl rand::Rng,
-    ) -> Result<(SkillPlacement, ReshapePlan)> {
+    ) -> Result<ReshapePlan> {
         let footprint = Footprint::cloud(particles)
             .ok_or_else(|| config_err("clay particles", "expected a non-empty finite cloud"))?;
         let placement = self.placement_over(footprint, rng)?;
-        Ok((placement, place_skill(setup, &Obstacle::Cloud(particles), &placement, self.steps)?))
+        place_skill(setup, &Obstacle::Cloud(particles), &placement, self.steps)
     }
 
     /// Draws one skill placement next to a block of edge lengths `block`

@@ -24,6 +24,24 @@ pub struct ReshapePlan {
     pub table_clamps: usize,
 }
 
+impl ReshapePlan {
+    /// The joint targets with the wrist raised by `lift` (m), as where the hand
+    /// was set down over clay higher than the plan saw.
+    pub fn lifted_targets(&self, setup: &ReshapingSetup, lift: f64) -> Vec<Vec<f64>> {
+        let iz = setup.hand().q_index("mount_z");
+        self.targets
+            .iter()
+            .map(|t| {
+                let mut t = t.clone();
+                if let Some(iz) = iz {
+                    t[iz] += lift;
+                }
+                t
+            })
+            .collect()
+    }
+}
+
 /// What the hand starts next to: the clay as a block at the origin (data
 /// collection) or as observed particles (planning).
 #[derive(Debug, Clone, Copy)]
@@ -256,12 +274,7 @@ impl ReshapingScene<'_> {
         let Ok(lift) = self.place_hand_above(&plan.q0, MAX_PLACEMENT_LIFT) else {
             return Ok(None);
         };
-        let iz = self.setup().hand().q_index("mount_z");
-        for target in &plan.targets {
-            let mut target = target.clone();
-            if let Some(iz) = iz {
-                target[iz] += lift;
-            }
+        for target in plan.lifted_targets(self.setup(), lift) {
             on_step(self, &target)?;
             self.step_to(&target)?;
         }
