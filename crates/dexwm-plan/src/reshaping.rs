@@ -10,7 +10,9 @@ use crate::predictor::{JointMotion, Placer, Predictor, Timing};
 use crate::space::SkillSpace;
 use dexwm_data::Task;
 use dexwm_kin::{Hand, ParticleSet, SkillParams};
-use dexwm_sim::{EpisodeData, Obstacle, ReshapingScene, ReshapingSetup, SkillPlacement, peak_speed, place_skill};
+use dexwm_sim::{
+    CloudBounds, EpisodeData, Obstacle, ReshapingScene, ReshapingSetup, SkillPlacement, peak_speed, place_skill,
+};
 use serde::Serialize;
 use std::borrow::Cow;
 use std::time::Instant;
@@ -47,26 +49,16 @@ pub struct ClayPose {
 impl ClayPose {
     /// Of `particles`; refuses an empty or non-finite cloud.
     pub fn of(particles: &[[f32; 3]]) -> Result<Self> {
-        if particles.is_empty() || particles.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(PlanError::Input(format!(
+        let b = CloudBounds::of(particles).ok_or_else(|| {
+            PlanError::Input(format!(
                 "clay particles: expected a non-empty finite cloud, got {} points",
                 particles.len()
-            )));
-        }
-        let (mut lo, mut hi, mut sum) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3], [0.0; 3]);
-        for p in particles {
-            for k in 0..3 {
-                let v = p[k] as f64;
-                lo[k] = lo[k].min(v);
-                hi[k] = hi[k].max(v);
-                sum[k] += v;
-            }
-        }
-        let n = particles.len() as f64;
+            ))
+        })?;
         Ok(Self {
-            centroid: sum.map(|s| s / n),
-            centre: [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0),
-            extent: [0, 1, 2].map(|k| hi[k] - lo[k]),
+            centroid: b.centroid,
+            centre: [0, 1, 2].map(|k| (b.lo[k] + b.hi[k]) / 2.0),
+            extent: [0, 1, 2].map(|k| b.hi[k] - b.lo[k]),
         })
     }
 

@@ -63,19 +63,48 @@ impl Footprint {
     /// Of particles, relative to their centroid (where [`Obstacle::Cloud`] places skills from);
     /// `None` where there are none or one is not finite.
     pub fn cloud(particles: &[[f32; 3]]) -> Option<Self> {
+        CloudBounds::of(particles).map(|b| b.footprint())
+    }
+}
+
+/// The centroid and the axis-aligned bounding box of a cloud of particles
+/// (m): where observed clay is, for placing skills next to it (the sampler's
+/// chained skills and the planner's alike).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CloudBounds {
+    /// Mean particle position.
+    pub centroid: [f64; 3],
+    /// Lowest coordinates.
+    pub lo: [f64; 3],
+    /// Highest coordinates.
+    pub hi: [f64; 3],
+}
+
+impl CloudBounds {
+    /// Of `particles`; `None` where there are none or one is not finite.
+    pub fn of(particles: &[[f32; 3]]) -> Option<Self> {
         if particles.is_empty() || particles.iter().flatten().any(|v| !v.is_finite()) {
             return None;
         }
-        let n = particles.len() as f64;
-        let mut out = Self { lo: [f64::INFINITY; 2], hi: [f64::NEG_INFINITY; 2] };
-        for k in 0..2 {
-            let centroid = particles.iter().map(|p| p[k] as f64).sum::<f64>() / n;
-            for p in particles {
-                out.lo[k] = out.lo[k].min(p[k] as f64 - centroid);
-                out.hi[k] = out.hi[k].max(p[k] as f64 - centroid);
+        let (mut lo, mut hi, mut sum) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3], [0.0; 3]);
+        for p in particles {
+            for k in 0..3 {
+                let v = p[k] as f64;
+                lo[k] = lo[k].min(v);
+                hi[k] = hi[k].max(v);
+                sum[k] += v;
             }
         }
-        Some(out)
+        let n = particles.len() as f64;
+        Some(Self { centroid: sum.map(|s| s / n), lo, hi })
+    }
+
+    /// The footprint in the table plane, relative to the centroid.
+    pub fn footprint(&self) -> Footprint {
+        Footprint {
+            lo: [self.lo[0] - self.centroid[0], self.lo[1] - self.centroid[1]],
+            hi: [self.hi[0] - self.centroid[0], self.hi[1] - self.centroid[1]],
+        }
     }
 }
 
