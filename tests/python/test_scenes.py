@@ -149,11 +149,12 @@ def test_an_ensemble_plans_with_the_mean_of_its_members_costs() -> None:
     twice = dexwm_py.Planner(model=[model, model], samples=8, iterations=2, seed=3).plan(scene, target)
     assert twice["choices"] == one["choices"] and twice["cost"] == one["cost"]
     assert twice["member_costs"] == [one["cost"]] * 2 and one["member_costs"] == [one["cost"]]
-    # The embedded default is an ensemble: a candidate scores the mean of its members' costs.
+    # The embedded default is an ensemble of four (dexwm_plan::DEFAULT_RESHAPING_ENSEMBLE):
+    # a candidate scores the mean of its members' costs.
     default = dexwm_py.Planner(samples=8, iterations=2, seed=3).plan(scene, target)
     members = default["member_costs"]
-    assert len(members) == 3 and len(set(members)) == 3
-    assert default["cost"] == pytest.approx(sum(members) / 3, rel=1e-12)
+    assert len(members) == 4 and len(set(members)) == 4
+    assert default["cost"] == pytest.approx(sum(members) / 4, rel=1e-12)
     assert default["executed_costs"] == members
     with pytest.raises(ValueError, match="at least one model"):
         dexwm_py.Planner(model=[])

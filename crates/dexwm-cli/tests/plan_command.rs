@@ -33,7 +33,11 @@ fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
     let (start, end) = (summary["start"]["total"].as_f64().unwrap(), summary["end"]["total"].as_f64().unwrap());
     assert!(end < start, "CD+EMD {start} -> {end}: {}", text(&o));
     assert_eq!(summary["model"], "embedded default");
-    assert_eq!(summary["members"], 3, "the embedded reshaping default is an ensemble");
+    assert_eq!(
+        summary["members"],
+        dexwm_plan::DEFAULT_RESHAPING_ENSEMBLE.len(),
+        "the embedded reshaping default is an ensemble"
+    );
     // Outputs: the trajectory as a dataset (one episode per skill), the final state, a picture.
     let r = DatasetReader::open(out.join("trajectory.mcap")).unwrap();
     assert_eq!(r.episodes().len() as u64, summary["skills"].as_u64().unwrap());
@@ -141,7 +145,10 @@ fn plan_runs_end_to_end_with_a_hand_given_as_urdf_and_spec() {
     let skill = executed[0];
     assert_eq!(skill["done"], true);
     assert!(skill["clay_moved"].as_f64().unwrap() > 1e-3, "{skill}");
-    assert!(skill["closest_approach"].as_f64().unwrap() < 3e-3 && skill["touched"] == true, "{skill}");
+    assert!(
+        skill["closest_approach"].as_f64().unwrap() < dexwm_plan::TOUCH_DISTANCE && skill["touched"] == true,
+        "{skill}"
+    );
     assert!(skill["peak_speed"].as_f64().unwrap() <= 1.0 + 1e-6, "{skill}");
     let r = DatasetReader::open(out.join("trajectory.mcap")).unwrap();
     assert_eq!(r.episodes().len(), 1);

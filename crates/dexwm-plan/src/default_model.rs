@@ -13,14 +13,17 @@ pub fn default_reshaping_model() -> Result<DpiNet> {
     Ok(DpiNet::from_safetensors(DEFAULT_RESHAPING_MODEL, Path::new("<embedded default reshaping model>"))?)
 }
 
-/// The default reshaping ensemble, by name: the first model and two trained on
+/// The default reshaping ensemble, by name: the first model, two trained on
 /// data of the simulator with the hand-speed cap (skills at up to 1 m/s,
 /// contact over the whole footprint), from scratch and by fine-tuning the
-/// first (docs/models.md).
-pub const DEFAULT_RESHAPING_ENSEMBLE: [(&str, &[u8]); 3] = [
+/// first, and `reshaping_capped` fine-tuned on skills chained four to a clay,
+/// the worked clay a closed loop plans from after its first skill
+/// (docs/models.md).
+pub const DEFAULT_RESHAPING_ENSEMBLE: [(&str, &[u8]); 4] = [
     ("reshaping", DEFAULT_RESHAPING_MODEL),
     ("reshaping_capped", include_bytes!("../../../models/reshaping_capped.safetensors")),
     ("reshaping_capped_finetuned", include_bytes!("../../../models/reshaping_capped_finetuned.safetensors")),
+    ("reshaping_chain", include_bytes!("../../../models/reshaping_chain.safetensors")),
 ];
 
 /// The embedded default reshaping ensemble, [`default_reshaping_model`] first.

@@ -25,8 +25,9 @@ fn the_loop_learns_from_the_skills_it_carried_out_not_from_the_whole_plan() {
     assert!(models.len() > 1, "the default is an ensemble");
     let config = ClosedLoopConfig {
         planner: PlannerConfig {
-            samples: 16,
-            iterations: 2,
+            // Wide enough to find a plan that every member of the default ensemble predicts to gain.
+            samples: 32,
+            iterations: 3,
             horizon: 2,
             execute: 1,
             space: SkillSpace { steps: STEPS, footprint_margin: None, ..SkillSpace::default() },
