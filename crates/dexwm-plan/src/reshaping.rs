@@ -55,11 +55,7 @@ impl ClayPose {
                 particles.len()
             ))
         })?;
-        Ok(Self {
-            centroid: b.centroid,
-            centre: [0, 1, 2].map(|k| (b.lo[k] + b.hi[k]) / 2.0),
-            extent: [0, 1, 2].map(|k| b.hi[k] - b.lo[k]),
-        })
+        Ok(Self { centroid: b.centroid, centre: b.centre(), extent: b.extent() })
     }
 
     /// The offset from the centroid (where skills are placed from) of the point

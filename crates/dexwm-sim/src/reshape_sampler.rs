@@ -99,6 +99,16 @@ impl CloudBounds {
         Some(Self { centroid: sum.map(|s| s / n), lo, hi })
     }
 
+    /// Centre of the bounding box.
+    pub fn centre(&self) -> [f64; 3] {
+        [0, 1, 2].map(|k| (self.lo[k] + self.hi[k]) / 2.0)
+    }
+
+    /// Edge lengths of the bounding box.
+    pub fn extent(&self) -> [f64; 3] {
+        [0, 1, 2].map(|k| self.hi[k] - self.lo[k])
+    }
+
     /// The footprint in the table plane, relative to the centroid.
     pub fn footprint(&self) -> Footprint {
         Footprint {
