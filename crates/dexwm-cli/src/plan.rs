@@ -76,6 +76,10 @@ pub struct PlanArgs {
     /// Iterations per planning update (overrides the preset's).
     #[arg(long)]
     pub iterations: Option<usize>,
+    /// Ensemble screening (overrides the preset's): the share of the candidates
+    /// that the members after the first predict, the first member's best (1: all).
+    #[arg(long)]
+    pub screen: Option<f64>,
     /// Most skills (pushes) carried out.
     #[arg(long)]
     pub max_skills: Option<usize>,
@@ -111,6 +115,7 @@ fn closed_loop_config(args: &PlanArgs) -> Result<ClosedLoopConfig, CliError> {
     }
     config.planner.samples = args.samples.unwrap_or(config.planner.samples);
     config.planner.iterations = args.iterations.unwrap_or(config.planner.iterations);
+    config.planner.screen = args.screen.unwrap_or(config.planner.screen);
     config.max_skills = args.max_skills.unwrap_or(config.max_skills);
     config.planner.seed = args.seed;
     config.validate()?;

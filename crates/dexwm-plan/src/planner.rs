@@ -49,10 +49,17 @@ pub struct PlannerConfig {
     /// are predicted further; the dropped ones count as infeasible in the
     /// refit. 1 predicts every candidate's whole sequence.
     pub keep: f64,
+    /// Ensemble screening: of each skill, the first member of an ensemble
+    /// predicts every candidate still in the running, and the other members only
+    /// the best `screen` share of them (at least two) by the first member's
+    /// cost; the rest count as infeasible in the refit. 1 has every member
+    /// predict every candidate. One model: no effect.
+    pub screen: f64,
 }
 
 impl Default for PlannerConfig {
-    /// The quick preset: a closed loop finishes in minutes on two cores.
+    /// The quick preset: a closed loop finishes in minutes on two cores. An
+    /// ensemble's members after the first predict the better half of its candidates.
     fn default() -> Self {
         Self {
             samples: 24,
@@ -65,14 +72,18 @@ impl Default for PlannerConfig {
             push_space: PushSpace::default(),
             seed: 0,
             keep: 1.0,
+            // With the default ensemble of four, 1.6× less model work and plans as good
+            // (docs/benchmarks.md, "Ensemble screening").
+            screen: 0.5,
         }
     }
 }
 
 impl PlannerConfig {
-    /// The paper's setting: 500 samples, horizon 4, 10 iterations, execute 2.
+    /// The paper's setting: 500 samples, horizon 4, 10 iterations, execute 2,
+    /// every candidate predicted by every model.
     pub fn paper() -> Self {
-        Self { samples: 500, horizon: 4, iterations: 10, execute: 2, ..Self::default() }
+        Self { samples: 500, horizon: 4, iterations: 10, execute: 2, screen: 1.0, ..Self::default() }
     }
 
     /// The quick preset of pushing: pairs of pushes, both carried out before
@@ -113,8 +124,9 @@ impl PlannerConfig {
         }
     }
 
-    /// Skills each model predicts in one update: every candidate's first, then
-    /// those of the candidates [`Self::keep`] keeps.
+    /// Skills the first model predicts in one update (every model's where
+    /// [`Self::screen`] is 1): every candidate's first, then those of the
+    /// candidates [`Self::keep`] keeps.
     pub fn predicted_skills(&self) -> usize {
         let (mut alive, mut total) = (self.samples, 0);
         for k in 0..self.horizon {
@@ -140,6 +152,9 @@ impl PlannerConfig {
         }
         if !(self.keep > 0.0 && self.keep <= 1.0) {
             return bad(format!("keep must be in (0, 1], got {}", self.keep));
+        }
+        if !(self.screen > 0.0 && self.screen <= 1.0) {
+            return bad(format!("screen must be in (0, 1], got {}", self.screen));
         }
         if !self.init_std.iter().all(|s| s.is_finite() && *s > 0.0) {
             return bad(format!("init_std must be positive: {:?}", self.init_std));
@@ -317,50 +332,62 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
         // live only while its thread predicts it: a simulator's are whole scenes).
         let segments: Vec<std::ops::Range<usize>> =
             if config.keep < 1.0 { (0..h).map(|k| k..k + 1).collect() } else { std::iter::once(0..h).collect() };
+        // Ensemble screening: the first member predicts first, the others only what it ranks best.
+        let passes: Vec<std::ops::Range<usize>> = if config.screen < 1.0 && members.len() > 1 {
+            vec![0..1, 1..members.len()]
+        } else {
+            std::iter::once(0..members.len()).collect()
+        };
         for (k, skills) in segments.iter().enumerate() {
             let last = skills.end == h;
-            let steps: Vec<Result<Timing>> = candidates
-                .par_iter_mut()
-                .zip(assignments.par_iter_mut())
-                .filter(|(c, _)| c.alive)
-                .map_init(P::Scratch::default, |scratch, (candidate, warm_assignments)| {
-                    let mut t = Timing::default();
-                    let Candidate { placements, states: slot, costs, alive } = candidate;
-                    let states = slot.get_or_insert_with(|| members.iter().map(|m| m.start()).collect());
-                    costs.clear();
-                    'members: for ((member, state), warm_assignment) in
-                        members.iter().zip(states).zip(&mut warm_assignments[k])
-                    {
-                        for placement in &placements[skills.clone()] {
-                            if !member.advance(state, placement, space.steps(), scratch, &mut t)? {
-                                *alive = false;
-                                break 'members;
+            // Halving keeps its share of the candidates that started the skill, screened or not.
+            let started_skill = candidates.iter().filter(|c| c.alive).count();
+            for (pass, predicting) in passes.iter().enumerate() {
+                let final_pass = pass + 1 == passes.len();
+                let steps: Vec<Result<Timing>> = candidates
+                    .par_iter_mut()
+                    .zip(assignments.par_iter_mut())
+                    .filter(|(c, _)| c.alive)
+                    .map_init(P::Scratch::default, |scratch, (candidate, warm_assignments)| {
+                        let mut t = Timing::default();
+                        let Candidate { placements, states: slot, costs, alive } = candidate;
+                        let states = slot.get_or_insert_with(|| members.iter().map(|m| m.start()).collect());
+                        costs.resize(members.len(), f64::NAN);
+                        for m in predicting.clone() {
+                            for placement in &placements[skills.clone()] {
+                                if !members[m].advance(&mut states[m], placement, space.steps(), scratch, &mut t)? {
+                                    *alive = false;
+                                    break;
+                                }
                             }
+                            if !*alive {
+                                break;
+                            }
+                            let warm_assignment = &mut warm_assignments[k][m];
+                            let c0 = Instant::now();
+                            let (j, a) = cost(&members[m].particles(&states[m]), target, warm_assignment.as_ref())?;
+                            t.cost += c0.elapsed();
+                            *warm_assignment = Some(a);
+                            costs[m] = j;
                         }
-                        let c0 = Instant::now();
-                        let (j, a) = cost(&member.particles(state), target, warm_assignment.as_ref())?;
-                        t.cost += c0.elapsed();
-                        *warm_assignment = Some(a);
-                        costs.push(j);
-                    }
-                    if last || !*alive {
-                        *slot = None;
-                    }
-                    Ok(t)
-                })
-                .collect();
-            for t in steps {
-                timing += t?;
+                        if (last && final_pass) || !*alive {
+                            *slot = None;
+                        }
+                        Ok(t)
+                    })
+                    .collect();
+                for t in steps {
+                    timing += t?;
+                }
+                if !final_pass {
+                    // Only the first member's best go on to the others.
+                    let alive = candidates.iter().filter(|c| c.alive).count();
+                    drop_all_but_best(&mut candidates, kept(config.screen, alive), |c| c.costs[0]);
+                }
             }
             if !last {
                 // Successive halving: only the best prefixes are predicted further.
-                let mut alive: Vec<usize> = (0..candidates.len()).filter(|&i| candidates[i].alive).collect();
-                let mean = |i: usize| candidates[i].mean_cost();
-                alive.sort_by(|&a, &b| mean(a).total_cmp(&mean(b)).then(a.cmp(&b)));
-                for &i in alive.iter().skip(kept(config.keep, alive.len())) {
-                    candidates[i].alive = false;
-                    candidates[i].states = None;
-                }
+                drop_all_but_best(&mut candidates, kept(config.keep, started_skill), Candidate::mean_cost);
             }
         }
         let costs: Vec<f64> = candidates.iter().map(|c| if c.alive { c.mean_cost() } else { f64::INFINITY }).collect();
@@ -430,6 +457,17 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
 /// How many of `alive` candidates halving keeps: the best `keep` of them, at least two.
 fn kept(keep: f64, alive: usize) -> usize {
     ((keep * alive as f64).ceil() as usize).max(2).min(alive)
+}
+
+/// Drops all but the best `count` of the candidates still alive, by `score`
+/// (ties by index, so the plan does not depend on the thread count).
+fn drop_all_but_best<L, S>(candidates: &mut [Candidate<L, S>], count: usize, score: impl Fn(&Candidate<L, S>) -> f64) {
+    let mut alive: Vec<usize> = (0..candidates.len()).filter(|&i| candidates[i].alive).collect();
+    alive.sort_by(|&a, &b| score(&candidates[a]).total_cmp(&score(&candidates[b])).then(a.cmp(&b)));
+    for &i in alive.iter().skip(count) {
+        candidates[i].alive = false;
+        candidates[i].states = None;
+    }
 }
 
 /// One candidate of an iteration on its way through its skills.

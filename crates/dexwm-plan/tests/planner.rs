@@ -174,7 +174,15 @@ impl<'a> Predictor for Member<'_, 'a> {
 fn an_ensemble_scores_by_the_mean_and_reports_each_members_costs() {
     let setup = small_setup();
     let (scene, target) = scene_and_press_target(&setup);
-    let c = PlannerConfig { samples: 4, iterations: 2, horizon: 2, execute: 1, ..config(Optimizer::default()) };
+    // Every member predicts every candidate (screening: tests/pruning.rs).
+    let c = PlannerConfig {
+        samples: 4,
+        iterations: 2,
+        horizon: 2,
+        execute: 1,
+        screen: 1.0,
+        ..config(Optimizer::default())
+    };
     let space = c.space.clone();
 
     // Two copies of one model plan exactly as the model alone.

@@ -133,3 +133,58 @@ fn keep_outside_its_range_is_refused() {
         assert!(e.to_string().contains("keep must be in (0, 1]"), "{e}");
     }
 }
+
+#[test]
+fn screening_lets_the_other_members_predict_only_the_first_members_best() {
+    let (first, second) = (shift_model(), shift_model());
+    let members = [first, second];
+    let c = PlannerConfig { iterations: 1, horizon: 1, screen: 0.25, ..config(1.0) };
+    let update = plan_update_ensemble(&c, &c.space, &members, &members[0].target, None, 0).unwrap().0;
+    let [first, second] = members.map(|m| m.calls.into_inner().unwrap());
+    assert_eq!((first.len(), second.len()), (16, 4), "the second member predicts a quarter of the candidates");
+    let mut firsts: Vec<f64> = first.iter().map(|c| c.2).collect();
+    let mut seconds: Vec<f64> = second.iter().map(|c| c.2).collect();
+    firsts.sort_by(f64::total_cmp);
+    seconds.sort_by(f64::total_cmp);
+    assert_eq!(seconds, firsts[..4], "the four it predicts are the first member's four best");
+    assert_eq!(update.iterations[0].feasible, 4);
+    assert_eq!(update.member_costs.len(), 2);
+    assert!((update.member_costs[0] - update.member_costs[1]).abs() < 1e-12, "{:?}", update.member_costs);
+}
+
+#[test]
+fn screening_with_halving_screens_every_skill_and_keeps_the_plan() {
+    // Screening takes nothing from the first member's work and halves the
+    // second's at every skill; the refit sees fewer candidates (the dropped
+    // ones count as infeasible), so the plan may differ, but it still plans.
+    let run = |screen: f64| {
+        let members = [shift_model(), shift_model()];
+        let c = PlannerConfig { keep: 0.5, screen, ..config(1.0) };
+        let update = plan_update_ensemble(&c, &c.space, &members, &members[0].target, None, 0).unwrap().0;
+        let calls = members.map(|m| m.calls.into_inner().unwrap().len());
+        (update.cost, calls)
+    };
+    let (full, full_calls) = run(1.0);
+    let (screened, calls) = run(0.5);
+    // Halving alone: 16 + 8 + 4 skills per iteration and member, one more for the executed prefix.
+    assert_eq!(full_calls, [3 * 28 + 1, 3 * 28 + 1]);
+    // Screening: the second member predicts half of what the first does at each skill.
+    assert_eq!(calls, [3 * 28 + 1, 3 * (8 + 4 + 2) + 1]);
+    assert!(screened < 0.5 * shift_model_cost() && full < 0.5 * shift_model_cost(), "{screened} vs {full}");
+}
+
+/// The toy's cost of doing nothing.
+fn shift_model_cost() -> f64 {
+    let m = shift_model();
+    cost(&m.object, &m.target, None).unwrap().0
+}
+
+#[test]
+fn screen_outside_its_range_is_refused() {
+    let model = shift_model();
+    for screen in [0.0, 1.5, f64::NAN] {
+        let c = PlannerConfig { screen, ..config(1.0) };
+        let e = plan_update_ensemble(&c, &c.space, std::slice::from_ref(&model), &model.target, None, 0).unwrap_err();
+        assert!(e.to_string().contains("screen must be in (0, 1]"), "{e}");
+    }
+}

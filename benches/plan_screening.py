@@ -1,0 +1,89 @@
+#!/usr/bin/env python3
+"""Ensemble screening in the planner (`screen` of `[planner]`): one planning update with the
+default ensemble where every member predicts every candidate (screen 1) against updates where
+the members after the first predict only the first member's best share of the candidates, over
+several targets and seeds, in one run.
+
+For each setting it prints the update's mean wall-clock time, the mean best predicted cost (CD +
+EMD, the mean of the members), how many updates found a plan that every member predicts to gain
+(what the closed loop needs to act), and the mean cost of the clay after the plan's first skill
+carried out in the simulator.
+
+    .venv/bin/python benches/plan_screening.py [--preset quick] [--screens 1 0.5 0.25]
+        [--targets X R T A press pinch] [--seeds 0 1 2] [--hand ability]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from typing import Any
+
+import dexwm_py
+from timing import ROOT, cpu
+from tqdm import tqdm
+
+
+def target_cloud(name: str) -> Any:
+    """A letter (one character) or a shipped example target by name."""
+    if len(name) == 1:
+        return dexwm_py.letter_target(name)
+    return dexwm_py.read_ply(str(ROOT / "examples" / "targets" / f"{name}.ply"))[0]
+
+
+def update(hand: str, preset: Any, screen: float, seed: int, target: Any) -> tuple[float, float, bool, float, float]:
+    """(seconds, best predicted cost, every member predicts a gain, cost after the first skill, cost before)."""
+    scene = dexwm_py.ReshapingScene(hand)
+    planner = dexwm_py.Planner(preset=preset, seed=seed)
+    config = planner.config | {"screen": screen}
+    planner = dexwm_py.Planner(config=config, seed=seed)
+    t = time.perf_counter()
+    u = planner.plan(scene, target)
+    seconds = time.perf_counter() - t
+    gain = all(c < u["current_cost"] for c in u["executed_costs"])
+    scene.execute_skill(u["placements"][0])
+    clay = scene.object_particles()
+    done = dexwm_py.chamfer(clay, target) + dexwm_py.emd(clay, target)[0]
+    return seconds, u["cost"], gain, done, u["current_cost"]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
+    p.add_argument("--preset", default="quick")
+    p.add_argument("--screens", type=float, nargs="+", default=[1.0, 0.5, 0.25])
+    p.add_argument("--targets", nargs="+", default=["X", "R", "T", "A", "press", "pinch", "press_pinch"])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--hand", default="ability")
+    args = p.parse_args()
+    dexwm_py.set_num_threads(2)
+    targets = {name: target_cloud(name) for name in args.targets}
+    runs = [(s, t, seed) for t in args.targets for seed in args.seeds for s in args.screens]
+    rows: dict[float, list[tuple[float, float, bool, float, float]]] = {s: [] for s in args.screens}
+    per_target: dict[tuple[float, str], list[float]] = {}
+    for screen, name, seed in tqdm(runs, desc="updates"):
+        r = update(args.hand, args.preset, screen, seed, targets[name])
+        rows[screen].append(r)
+        per_target.setdefault((screen, name), []).append(r[1])
+    print(
+        f"{args.hand}, preset {args.preset}, the default ensemble, targets {' '.join(args.targets)}, "
+        f"seeds {args.seeds}; {cpu()}, 2 threads"
+    )
+    print("| screen | s per update | mean best predicted | every member predicts a gain | mean after the first skill |")
+    print("|---|---|---|---|---|")
+    for s in args.screens:
+        got = rows[s]
+        print(
+            f"| {s} | {statistics.fmean(x[0] for x in got):.2f} | {statistics.fmean(x[1] for x in got):.5f} | "
+            f"{sum(x[2] for x in got)}/{len(got)} | {statistics.fmean(x[3] for x in got):.5f} |"
+        )
+    print("\nmean best predicted per target:")
+    print("| screen | " + " | ".join(args.targets) + " |")
+    print("|---|" + "---|" * len(args.targets))
+    for s in args.screens:
+        cells = " | ".join(f"{statistics.fmean(per_target[(s, t)]):.4f}" for t in args.targets)
+        print(f"| {s} | {cells} |")
+
+
+if __name__ == "__main__":
+    main()
