@@ -340,8 +340,9 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
         };
         for (k, skills) in segments.iter().enumerate() {
             let last = skills.end == h;
-            // Halving keeps its share of the candidates that started the skill, screened or not.
-            let started_skill = candidates.iter().filter(|c| c.alive).count();
+            // Halving keeps its share of the candidates the first member carried through
+            // the skill, screened or not.
+            let mut carried = 0;
             for (pass, predicting) in passes.iter().enumerate() {
                 let final_pass = pass + 1 == passes.len();
                 let steps: Vec<Result<Timing>> = candidates
@@ -379,15 +380,17 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
                 for t in steps {
                     timing += t?;
                 }
+                if pass == 0 {
+                    carried = candidates.iter().filter(|c| c.alive).count();
+                }
                 if !final_pass {
                     // Only the first member's best go on to the others.
-                    let alive = candidates.iter().filter(|c| c.alive).count();
-                    drop_all_but_best(&mut candidates, kept(config.screen, alive), |c| c.costs[0]);
+                    drop_all_but_best(&mut candidates, kept(config.screen, carried), |c| c.costs[0]);
                 }
             }
             if !last {
                 // Successive halving: only the best prefixes are predicted further.
-                drop_all_but_best(&mut candidates, kept(config.keep, started_skill), Candidate::mean_cost);
+                drop_all_but_best(&mut candidates, kept(config.keep, carried), Candidate::mean_cost);
             }
         }
         let costs: Vec<f64> = candidates.iter().map(|c| if c.alive { c.mean_cost() } else { f64::INFINITY }).collect();
