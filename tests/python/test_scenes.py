@@ -132,10 +132,14 @@ def test_one_planning_update_from_python_matches_the_cost_functions_and_carries_
     # Settings come back as a dict that configures an equal planner.
     assert dexwm_py.Planner(config=planner.config).config == planner.config
     # Successive halving over two skills: half the candidates' second skills, the best plan
-    # among those that went on.
-    halved = dexwm_py.Planner(samples=8, iterations=1, seed=3, config={"horizon": 2, "execute": 1, "keep": 0.5})
+    # among those that went on (every member predicting every candidate: screen 1).
+    config = {"horizon": 2, "execute": 1, "keep": 0.5, "screen": 1.0}
+    halved = dexwm_py.Planner(samples=8, iterations=1, seed=3, config=config)
     plan = halved.plan(scene, target)
     assert halved.config["keep"] == 0.5 and plan["iterations"][0]["feasible"] == 4
+    # The quick preset screens: the members after the first predict the first one's best half.
+    screened = dexwm_py.Planner(samples=8, iterations=1, seed=3)
+    assert screened.config["screen"] == 0.5 and screened.plan(scene, target)["iterations"][0]["feasible"] == 4
     assert halved.predicted_skills == 8 + 4 and planner.predicted_skills == 8 * 2
     assert len(plan["placements"]) == 2 and np.isfinite(plan["cost"])
 
