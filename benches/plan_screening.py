@@ -17,11 +17,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 from typing import Any
 
 import dexwm_py
-from timing import ROOT, cpu
+from timing import ROOT, PlannedUpdate, cpu, planned_update
 from tqdm import tqdm
 
 
@@ -30,22 +29,6 @@ def target_cloud(name: str) -> Any:
     if len(name) == 1:
         return dexwm_py.letter_target(name)
     return dexwm_py.read_ply(str(ROOT / "examples" / "targets" / f"{name}.ply"))[0]
-
-
-def update(hand: str, preset: Any, screen: float, seed: int, target: Any) -> tuple[float, float, bool, float, float]:
-    """(seconds, best predicted cost, every member predicts a gain, cost after the first skill, cost before)."""
-    scene = dexwm_py.ReshapingScene(hand)
-    planner = dexwm_py.Planner(preset=preset, seed=seed)
-    config = planner.config | {"screen": screen}
-    planner = dexwm_py.Planner(config=config, seed=seed)
-    t = time.perf_counter()
-    u = planner.plan(scene, target)
-    seconds = time.perf_counter() - t
-    gain = all(c < u["current_cost"] for c in u["executed_costs"])
-    scene.execute_skill(u["placements"][0])
-    clay = scene.object_particles()
-    done = dexwm_py.chamfer(clay, target) + dexwm_py.emd(clay, target)[0]
-    return seconds, u["cost"], gain, done, u["current_cost"]
 
 
 def main() -> None:
@@ -59,12 +42,12 @@ def main() -> None:
     dexwm_py.set_num_threads(2)
     targets = {name: target_cloud(name) for name in args.targets}
     runs = [(s, t, seed) for t in args.targets for seed in args.seeds for s in args.screens]
-    rows: dict[float, list[tuple[float, float, bool, float, float]]] = {s: [] for s in args.screens}
+    rows: dict[float, list[PlannedUpdate]] = {s: [] for s in args.screens}
     per_target: dict[tuple[float, str], list[float]] = {}
     for screen, name, seed in tqdm(runs, desc="updates"):
-        r = update(args.hand, args.preset, screen, seed, targets[name])
+        r = planned_update(args.hand, None, {"screen": screen}, seed, targets[name], 1, preset=args.preset)
         rows[screen].append(r)
-        per_target.setdefault((screen, name), []).append(r[1])
+        per_target.setdefault((screen, name), []).append(r.cost)
     print(
         f"{args.hand}, preset {args.preset}, the default ensemble, targets {' '.join(args.targets)}, "
         f"seeds {args.seeds}; {cpu()}, 2 threads"
@@ -74,8 +57,8 @@ def main() -> None:
     for s in args.screens:
         got = rows[s]
         print(
-            f"| {s} | {statistics.fmean(x[0] for x in got):.2f} | {statistics.fmean(x[1] for x in got):.5f} | "
-            f"{sum(x[2] for x in got)}/{len(got)} | {statistics.fmean(x[3] for x in got):.5f} |"
+            f"| {s} | {statistics.fmean(x.seconds for x in got):.2f} | {statistics.fmean(x.cost for x in got):.5f} | "
+            f"{sum(x.every_member_gains for x in got)}/{len(got)} | {statistics.fmean(x.done for x in got):.5f} |"
         )
     print("\nmean best predicted per target:")
     print("| screen | " + " | ".join(args.targets) + " |")

@@ -8,6 +8,7 @@ import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -40,16 +41,37 @@ def cpu() -> str:
     return f"{name}, {isa}"
 
 
+class PlannedUpdate(NamedTuple):
+    """What `planned_update` measured of one update."""
+
+    seconds: float
+    """Wall-clock seconds of the update."""
+    cost: float
+    """Best predicted cost (the mean of an ensemble's members)."""
+    done: float
+    """CD + EMD of the clay after the executed skills, carried out in the simulator."""
+    before: float
+    """CD + EMD of the clay before."""
+    every_member_gains: bool
+    """Every member predicts the executed skills to lower the cost (what the closed loop needs to act)."""
+
+
 def planned_update(
-    hand: str, model: object, config: dict[str, object], seed: int, target: object, execute: int, steps: int = 8
-) -> tuple[float, float, float, float]:
-    """One reshaping planning update from the start scene, then its first `execute` skills carried
-    out in the simulator: (seconds of the update, best predicted cost, CD + EMD of the clay after
-    the executed skills, CD + EMD of the clay before)."""
+    hand: str,
+    model: Any,
+    config: dict[str, object],
+    seed: int,
+    target: Any,
+    execute: int,
+    steps: int = 8,
+    preset: Any = "quick",
+) -> PlannedUpdate:
+    """One reshaping planning update from the start scene (`config` over `preset`), then its first
+    `execute` skills carried out in the simulator."""
     import dexwm_py
 
     scene = dexwm_py.ReshapingScene(hand)
-    planner = dexwm_py.Planner(model=model, config=config, seed=seed)
+    planner = dexwm_py.Planner(model=model, preset=preset, config=config, seed=seed)
     t = time.perf_counter()
     update = planner.plan(scene, target)
     seconds = time.perf_counter() - t
@@ -57,10 +79,11 @@ def planned_update(
         scene.execute_skill(placement, steps=steps)
     clay = scene.object_particles()
     done = dexwm_py.chamfer(clay, target) + dexwm_py.emd(clay, target)[0]
-    return seconds, update["cost"], done, update["current_cost"]
+    gains = all(c < update["current_cost"] for c in update["executed_costs"])
+    return PlannedUpdate(seconds, update["cost"], done, update["current_cost"], gains)
 
 
-def update_cells(updates: list[tuple[float, float, float, float]]) -> str:
+def update_cells(updates: list[PlannedUpdate]) -> str:
     """Table cells of `planned_update` results over seeds: mean seconds, the best predicted costs, the costs after."""
     secs = statistics.mean(u[0] for u in updates)
     best = ", ".join(f"{u[1]:.4f}" for u in updates)

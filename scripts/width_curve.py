@@ -13,7 +13,7 @@ as JSON beside the models.
 Models already in --out (cWIDTH.safetensors) are kept, so an interrupted curve
 resumes; `--epochs` and `--max-windows` set the fine-tuning budget of each.
 (Trained from scratch for the same budget, widths 32, 64 and 96 did not leave
-predicting no motion: best validation 0.83-0.89x.)
+predicting no motion: best validation 0.83-0.93x.)
 """
 
 from __future__ import annotations

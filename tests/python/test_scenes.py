@@ -150,7 +150,9 @@ def test_an_ensemble_plans_with_the_mean_of_its_members_costs() -> None:
     target = dexwm_py.letter_target("T")
     model = dexwm_py.WorldModel.load(Path(__file__).resolve().parents[2] / "models/reshaping.safetensors")
     one = dexwm_py.Planner(model=model, samples=8, iterations=2, seed=3).plan(scene, target)
-    twice = dexwm_py.Planner(model=[model, model], samples=8, iterations=2, seed=3).plan(scene, target)
+    # (Every member predicting every candidate: screening would leave the twin fewer to refit on.)
+    twins = dexwm_py.Planner(model=[model, model], samples=8, iterations=2, seed=3, config={"screen": 1.0})
+    twice = twins.plan(scene, target)
     assert twice["choices"] == one["choices"] and twice["cost"] == one["cost"]
     assert twice["member_costs"] == [one["cost"]] * 2 and one["member_costs"] == [one["cost"]]
     # The embedded default is an ensemble of four (dexwm_plan::DEFAULT_RESHAPING_ENSEMBLE):
