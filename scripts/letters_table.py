@@ -45,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hands", nargs="+", default=["ability", "xhand"])
     p.add_argument("--letters", default="XRTA")
     p.add_argument("--targets", nargs="+", help="other targets: names in examples/targets or .ply paths")
-    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--seeds", type=int, default=5, help="seeds FIRST to SEEDS - 1")
+    p.add_argument("--first-seed", type=int, default=0, help="the first seed (to extend a table run before)")
     p.add_argument("plan_args", nargs=argparse.REMAINDER, help="after --: more dexwm plan arguments")
     a = p.parse_args(argv)
     extra = [x for x in a.plan_args if x != "--"]
@@ -54,7 +55,10 @@ def main(argv: list[str] | None = None) -> int:
     if len(paths) < len(targets):
         p.error(f"two targets share a name (their runs would be filed together): {targets}")
     names = list(paths)
-    trials = [(h, name, s) for h in a.hands for name in names for s in range(a.seeds)]
+    seeds = range(a.first_seed, a.seeds)
+    if not seeds:
+        p.error(f"no seeds: --first-seed {a.first_seed} is not below --seeds {a.seeds}")
+    trials = [(h, name, s) for h in a.hands for name in names for s in seeds]
     for h, name, s in tqdm(trials, desc="trials"):
         run = a.out / f"{h}_{name}_{s}"
         if (run / "summary.json").exists():
@@ -65,11 +69,11 @@ def main(argv: list[str] | None = None) -> int:
         if done.returncode != 0:
             print(f"{' '.join(cmd)} failed:\n{done.stderr}", file=sys.stderr)
             return 1
-    print(table(a.out, a.hands, names, a.seeds))
+    print(table(a.out, a.hands, names, seeds))
     letters = [n for n in names if is_letter(n)]
     if letters:
         print()
-        print(floor_table(a.out, a.hands, letters, a.seeds))
+        print(floor_table(a.out, a.hands, letters, seeds))
     return 0
 
 
@@ -91,14 +95,14 @@ def is_letter(name: str) -> bool:
 NAMES = {"ability": "Ability", "xhand": "XHand"}
 
 
-def runs_of(out: Path, hand: str, letter: str, seeds: int) -> list[dict[str, Any]]:
+def runs_of(out: Path, hand: str, letter: str, seeds: range) -> list[dict[str, Any]]:
     """The summaries of a cell's trials."""
-    return [json.loads((out / f"{hand}_{letter}_{s}" / "summary.json").read_text()) for s in range(seeds)]
+    return [json.loads((out / f"{hand}_{letter}_{s}" / "summary.json").read_text()) for s in seeds]
 
 
-def table(out: Path, hands: list[str], letters: Sequence[str], seeds: int) -> str:
+def table(out: Path, hands: list[str], letters: Sequence[str], seeds: range) -> str:
     """The markdown table of the runs in `out`, a column per target (letters or other names)."""
-    lines = [f"| hand | {' | '.join(letters)} | all {len(letters) * seeds} |", "|---" * (len(letters) + 2) + "|"]
+    lines = [f"| hand | {' | '.join(letters)} | all {len(letters) * len(seeds)} |", "|---" * (len(letters) + 2) + "|"]
     for h in hands:
         cells, reached, worse_all = [], 0, 0
         for letter in letters:
@@ -110,21 +114,21 @@ def table(out: Path, hands: list[str], letters: Sequence[str], seeds: int) -> st
             reached, worse_all = reached + ok, worse_all + worse
             cells.append(
                 f"{runs[0]['start']['total']:.4f} → {statistics.mean(end):.4f} ({min(end):.4f}–{max(end):.4f}); "
-                f"{worse} worse, {ok}/{seeds}"
+                f"{worse} worse, {ok}/{len(seeds)}"
             )
-        cells.append(f"{reached}/{len(letters) * seeds} reached, {worse_all} worse")
+        cells.append(f"{reached}/{len(letters) * len(seeds)} reached, {worse_all} worse")
         lines.append(f"| {NAMES.get(h, h)} | {' | '.join(cells)} |")
     return "\n".join(lines)
 
 
-def floor_table(out: Path, hands: list[str], letters: Sequence[str], seeds: int) -> str:
+def floor_table(out: Path, hands: list[str], letters: Sequence[str], seeds: range) -> str:
     """Per letter: its same-shape floor, the mean share of the gap from the start
     to the floor that the trials closed, and the trials within NEAR of the floor."""
     import dexwm_py  # only here: the table of successes needs nothing but the summaries
 
     floors = {letter: statistics.mean(dexwm_py.letter_floor(letter)) for letter in letters}
     head = " | ".join(f"{letter} (floor {floors[letter]:.4f})" for letter in letters)
-    lines = [f"| hand | {head} | all {len(letters) * seeds} |", "|---" * (len(letters) + 2) + "|"]
+    lines = [f"| hand | {head} | all {len(letters) * len(seeds)} |", "|---" * (len(letters) + 2) + "|"]
     for h in hands:
         cells, near_all = [], 0
         for letter in letters:
@@ -133,8 +137,8 @@ def floor_table(out: Path, hands: list[str], letters: Sequence[str], seeds: int)
             closed = [(r["start"]["total"] - r["end"]["total"]) / (r["start"]["total"] - floor) for r in runs]
             near = sum(r["end"]["total"] < floor + NEAR for r in runs)
             near_all += near
-            cells.append(f"{100 * statistics.mean(closed):.0f} % of the gap; {near}/{seeds} within {NEAR}")
-        cells.append(f"{near_all}/{len(letters) * seeds} within {NEAR} of the floor")
+            cells.append(f"{100 * statistics.mean(closed):.0f} % of the gap; {near}/{len(seeds)} within {NEAR}")
+        cells.append(f"{near_all}/{len(letters) * len(seeds)} within {NEAR} of the floor")
         lines.append(f"| {NAMES.get(h, h)} | {' | '.join(cells)} |")
     return "\n".join(lines)
 

@@ -30,7 +30,7 @@ def test_the_table_counts_worse_trials_at_four_decimals_and_successes(script: Mo
         ("xhand", "R"): [0.0200, 0.0124],
     }
     write_runs(tmp_path, ends)
-    table = script.table(tmp_path, ["ability", "xhand"], "XR", 2).splitlines()
+    table = script.table(tmp_path, ["ability", "xhand"], "XR", range(2)).splitlines()
     assert table[0] == "| hand | X | R | all 4 |"
     assert table[2] == (
         "| Ability | 0.0224 → 0.0224 (0.0223–0.0224); 0 worse, 0/2 | 0.0215 → 0.0155 (0.0120–0.0190); 0 worse, 1/2 "
@@ -46,7 +46,7 @@ def test_the_floor_table_measures_progress_toward_each_letters_own_floor(script:
 
     ends = {("ability", "R"): [0.0120, 0.0190], ("ability", "X"): [0.0224, 0.0150]}
     write_runs(tmp_path, ends)
-    table = script.floor_table(tmp_path, ["ability"], "RX", 2).splitlines()
+    table = script.floor_table(tmp_path, ["ability"], "RX", range(2)).splitlines()
     floor_r, floor_x = (statistics.mean(dexwm_py.letter_floor(c)) for c in "RX")
     assert table[0] == f"| hand | R (floor {floor_r:.4f}) | X (floor {floor_x:.4f}) | all 4 |"
     closed_r = 100 * ((0.0215 - 0.0120) + (0.0215 - 0.0190)) / 2 / (0.0215 - floor_r)
@@ -83,3 +83,21 @@ def test_targets_that_share_a_name_are_refused(script: ModuleType, tmp_path: Pat
     with pytest.raises(SystemExit):
         script.main(argv)
     assert not any(tmp_path.iterdir()), "nothing was run"
+
+
+def test_a_first_seed_runs_and_tables_only_the_later_seeds(
+    script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str], stand_in: Callable[[Path, str], Path]
+) -> None:
+    # The stand-in ends each trial at 0.01 * (seed + 1): the table's range shows which seeds it read.
+    fake = stand_in(
+        tmp_path,
+        "seed = int(a[a.index('--seed') + 1])\n"
+        "(out / 'summary.json').write_text(json.dumps({'start': {'total': 0.05}, 'end': {'total': 0.01 * (seed + 1)}}))\n",
+    )
+    runs = tmp_path / "runs"
+    argv = ["--out", str(runs), "--dexwm", str(fake), "--hands", "ability", "--targets", "press"]
+    assert script.main([*argv, "--seeds", "4", "--first-seed", "2"]) == 0
+    assert sorted(p.name for p in runs.iterdir()) == ["ability_press_2", "ability_press_3"]
+    assert "0.0500 → 0.0350 (0.0300–0.0400); 0 worse, 0/2" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        script.main([*argv, "--seeds", "2", "--first-seed", "2"])
