@@ -8,8 +8,9 @@
 //! The scene is `benches/model_vs_torch.py`'s: a 300-particle clay block and the
 //! 200-particle LEAP hand just above it, the reshaping config at width 150.
 
+use dexwm_graph::bf16::{self, PackedBlock};
 use dexwm_graph::nn::{Linear, WeightBlock, matmul_wt};
-use dexwm_graph::{DpiConfig, DpiNet, EDGE_BLOCK, Edges, GraphScratch, Workspace, radius_graph};
+use dexwm_graph::{DpiConfig, DpiNet, EDGE_BLOCK, Edges, GraphScratch, Precision, Workspace, radius_graph};
 use std::time::Instant;
 
 fn time<F: FnMut()>(mut f: F) -> f64 {
@@ -53,20 +54,28 @@ fn main() {
     let width_max = shapes.iter().map(|s| s.1.max(s.2)).max().unwrap_or(0);
     let x = vec![0.5f32; rows_max * width_max];
     let mut y = vec![0.0f32; rows_max * width_max];
-    let layers: Vec<Linear> = shapes
-        .iter()
-        .map(|&(_, k, m)| Linear { weight: vec![0.01; k * m], bias: vec![0.0; m], inputs: k, outputs: m })
-        .collect();
+    let layers: Vec<Linear> =
+        shapes.iter().map(|&(_, k, m)| Linear::new(vec![0.01; k * m], vec![0.0; m], k, m)).collect();
     let t_dense = time(|| {
         for (&(rows, k, _), layer) in shapes.iter().zip(&layers) {
             matmul_wt(&mut y, &x, rows, WeightBlock::of(layer, 0, k), false);
         }
     });
     let dense_macs: f64 = shapes.iter().map(|&(r, k, m)| (r * k * m) as f64).sum();
+    // The same layers in bf16, where the CPU has AVX512_BF16.
+    let packed: Vec<PackedBlock> =
+        layers.iter().filter_map(|l| PackedBlock::pack(WeightBlock::of(l, 0, l.inputs))).collect();
+    let t_bf16 = bf16::supported().then(|| {
+        time(|| {
+            for (&(rows, _, _), p) in shapes.iter().zip(&packed) {
+                bf16::matmul_wt(&mut y, &x, rows, p, false);
+            }
+        })
+    });
 
     // The attainable rate: a tall matmul with a wide inner dimension.
     let (pm, pk) = (8192, 512);
-    let big = Linear { weight: vec![0.01; pk * pk], bias: vec![0.0; pk], inputs: pk, outputs: pk };
+    let big = Linear::new(vec![0.01; pk * pk], vec![0.0; pk], pk, pk);
     let px = vec![0.5f32; pm * pk];
     let mut py = vec![0.0f32; pm * pk];
     let t_peak = time(|| matmul_wt(&mut py, &px, pm, WeightBlock::of(&big, 0, pk), false));
@@ -80,6 +89,15 @@ fn main() {
         2.0 * dense_macs / t_dense / 1e9,
         100.0 * 2.0 * dense_macs / t_dense / 1e9 / peak
     );
+    match t_bf16 {
+        Some(t) => println!(
+            "  dense layers in bf16:   {:8.2} ms  {:7.1} GFLOP/s  ({:.2}x the f32 layers)",
+            t * 1e3,
+            2.0 * dense_macs / t / 1e9,
+            t_dense / t
+        ),
+        None => println!("  dense layers in bf16:   (this CPU has no AVX512_BF16)"),
+    }
     println!(
         "  whole step:             {:8.2} ms  {:7.1} GFLOP/s  (dense {:.0} % of the time)",
         t_step * 1e3,
@@ -87,6 +105,16 @@ fn main() {
         100.0 * t_dense / t_step
     );
     println!("  multiply-adds per step: {:.3} G (dense-layer shapes: {:.3} G)", macs / 1e9, dense_macs / 1e9);
+
+    // The model in bf16 (its per-edge products: `DpiNet::set_precision`), where the CPU has AVX512_BF16.
+    let mut net_bf16 = net.clone();
+    let t_step_bf16 = net_bf16.set_precision(Precision::Bf16).is_ok().then(|| {
+        let mut out_bf16 = out.clone();
+        time(|| net_bf16.step_into(&object, &hand, &action, &mut ws, &mut out_bf16))
+    });
+    if let Some(t) = t_step_bf16 {
+        println!("  whole step in bf16:     {:8.2} ms  ({:.2}x the f32 step)", t * 1e3, t_step / t);
+    }
 
     // The step's radius graph: all pairs on vectors (what a step runs at this size) against
     // the cell grid (forced by a neighbour cap no particle reaches), the same edges.
@@ -129,4 +157,11 @@ fn main() {
         100.0 * rate / (threads as f64 * peak),
         2.0 * macs * (batch * steps) as f64 / t_batch / 1e9
     );
+    if t_step_bf16.is_some() {
+        let t = Instant::now();
+        let rolled = net_bf16.rollout_batch(&object, &hand, &actions, steps).expect("valid rollouts");
+        let t_bf16 = t.elapsed().as_secs_f64();
+        assert!(rolled.iter().all(|p| p.iter().all(|c| c.is_finite())));
+        println!("  in bf16: {t_bf16:.2} s ({:.2}x the f32 batch)", t_batch / t_bf16);
+    }
 }

@@ -2,7 +2,7 @@
 
 use crate::error::CliError;
 use dexwm_data::DatasetReader;
-use dexwm_graph::DpiNet;
+use dexwm_graph::{DpiNet, Precision};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -42,8 +42,9 @@ impl Sums {
 
 /// Evaluates `model` on every episode of `data`: one-step prediction from each
 /// recorded state, and `horizon`-step rollouts from every `horizon`-th state.
-pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool) -> Result<(), CliError> {
-    let net = DpiNet::load(model).map_err(|e| CliError::Usage(e.to_string()))?;
+pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool, precision: Precision) -> Result<(), CliError> {
+    let mut net = DpiNet::load(model).map_err(|e| CliError::Usage(e.to_string()))?;
+    net.set_precision(precision).map_err(|e| CliError::Usage(e.to_string()))?;
     let r = DatasetReader::open(data)?;
     // Per hand: the model one-step and over the horizon, then doing nothing (the
     // object stays where it is) over the same windows, the baseline to beat.

@@ -51,6 +51,9 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        /// What the dense layers compute in: f32, or bf16 (CPUs with AVX512_BF16).
+        #[arg(long, default_value = "f32")]
+        precision: dexwm_graph::Precision,
     },
     /// Import recorded real data as a dexwm dataset.
     #[command(
@@ -163,7 +166,9 @@ enum HandCommand {
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Collect(args) => collect::collect(&args),
-        Command::Eval { model, data, horizon, json } => eval::eval(&model, &data, horizon.max(1), json),
+        Command::Eval { model, data, horizon, json, precision } => {
+            eval::eval(&model, &data, horizon.max(1), json, precision)
+        }
         Command::Plan(args) => plan::plan(&args),
         Command::Perceive(args) => perceive::perceive(&args),
         Command::Import { command } => import::import(&command),

@@ -5,7 +5,7 @@
 use crate::error::CliError;
 use crate::hands::HandArgs;
 use dexwm_data::Task;
-use dexwm_graph::DpiNet;
+use dexwm_graph::{DpiNet, Precision};
 use dexwm_kin::Hand;
 use dexwm_plan::{
     Carried, ClosedLoopConfig, Dynamics, Optimizer, Plant, RUN_FILES, RunFiles, RunInfo, RunSummary, UpdateOf,
@@ -53,6 +53,11 @@ pub struct PlanArgs {
     /// predicted costs and carried out only where every member predicts a gain.
     #[arg(long)]
     pub model: Vec<PathBuf>,
+    /// What the world models' dense layers compute in: f32 (as trained), or bf16
+    /// weights and activations with f32 sums, faster on CPUs with AVX512_BF16
+    /// (AMD Zen 4 and later, Intel Sapphire Rapids and later; refused elsewhere).
+    #[arg(long, default_value = "f32")]
+    pub precision: Precision,
     /// Task: reshaping (clay toward a shape) or pushing (the box toward a pose).
     #[arg(long, default_value = "reshaping")]
     pub task: Task,
@@ -134,11 +139,14 @@ fn output(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> CliError + '_ {
 pub fn plan(args: &PlanArgs) -> Result<(), CliError> {
     let hand = args.hand.load("ability")?;
     let config = closed_loop_config(args)?;
-    let models = match (args.model.as_slice(), args.task) {
+    let mut models = match (args.model.as_slice(), args.task) {
         ([], Task::Reshaping) => dexwm_plan::default_reshaping_models()?,
         ([], Task::Pushing) => vec![dexwm_plan::default_pushing_model()?],
         (paths, _) => paths.iter().map(DpiNet::load).collect::<Result<_, _>>()?,
     };
+    for model in &mut models {
+        model.set_precision(args.precision)?;
+    }
     let dynamics = match args.dynamics {
         DynamicsArg::Model => Dynamics::Model(&models),
         DynamicsArg::Simulator => Dynamics::Simulator,

@@ -54,6 +54,9 @@ pub enum GraphError {
         /// Dtype in the file.
         dtype: String,
     },
+    /// A precision this CPU or this model cannot run at.
+    #[error("{0}")]
+    Precision(String),
     /// Inputs of the wrong size or with non-finite values.
     #[error("{0}")]
     Input(String),

@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod bf16;
 mod config;
 mod error;
 mod graph;
@@ -12,5 +13,5 @@ pub mod train;
 pub use config::DpiConfig;
 pub use error::{GraphError, Result};
 pub use graph::{Edges, GraphScratch, radius_graph};
-pub use model::{DpiNet, EDGE_BLOCK, EDGE_INPUTS, NODE_INPUTS, ObjectCache, Workspace, node_inputs};
+pub use model::{DpiNet, EDGE_BLOCK, EDGE_INPUTS, NODE_INPUTS, ObjectCache, Precision, Workspace, node_inputs};
 pub use rigid::project_planar_rigid;

@@ -59,6 +59,39 @@ pub fn node_inputs(
     }
 }
 
+/// What the dense layers compute in: f32 (the weights as trained), or bf16 weights
+/// and activations with f32 sums, twice the multiply-adds per instruction on CPUs
+/// with AVX512_BF16 ([`DpiNet::set_precision`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// f32 throughout.
+    #[default]
+    F32,
+    /// bf16 products, f32 sums.
+    Bf16,
+}
+
+impl std::str::FromStr for Precision {
+    type Err = GraphError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "f32" => Ok(Self::F32),
+            "bf16" => Ok(Self::Bf16),
+            _ => Err(GraphError::Precision(format!("precision {s:?}: expected \"f32\" or \"bf16\""))),
+        }
+    }
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::F32 => "f32",
+            Self::Bf16 => "bf16",
+        })
+    }
+}
+
 /// The weights, named as the PyTorch module's `state_dict`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DpiNet {
@@ -233,11 +266,8 @@ impl DpiNet {
     fn from_named(config: DpiConfig, values: &mut HashMap<String, Vec<f32>>) -> Self {
         let h = config.hidden;
         let mut take = |name: &str| values.remove(name).unwrap_or_default();
-        let mut linear = |name: &str, inputs: usize, outputs: usize| Linear {
-            weight: take(&format!("{name}.weight")),
-            bias: take(&format!("{name}.bias")),
-            inputs,
-            outputs,
+        let mut linear = |name: &str, inputs: usize, outputs: usize| {
+            Linear::new(take(&format!("{name}.weight")), take(&format!("{name}.bias")), inputs, outputs)
         };
         let mut mlp = |prefix: &str, input: usize, output: usize, final_relu: bool| {
             let sizes: Vec<usize> = std::iter::once(input)
@@ -257,6 +287,55 @@ impl DpiNet {
         let edge_propagator = linear("edge_propagator", 3 * h, h);
         let node_propagator = linear("node_propagator", 2 * h, h);
         Self { config, node_encoder, edge_encoder, edge_propagator, node_propagator, predictor }
+    }
+
+    /// Runs the dense layers at `precision` from now on. bf16 needs a CPU with
+    /// AVX512_BF16 ([`crate::bf16::supported`]); elsewhere it is refused and the
+    /// network stays as it was. Set it again after changing the weights.
+    pub fn set_precision(&mut self, precision: Precision) -> Result<()> {
+        let h = self.config.hidden;
+        let whole = |mlp: &mut Mlp| mlp.layers.iter_mut().for_each(|l| l.unpack());
+        whole(&mut self.node_encoder);
+        whole(&mut self.edge_encoder);
+        whole(&mut self.predictor);
+        self.edge_propagator.unpack();
+        self.node_propagator.unpack();
+        if precision == Precision::F32 {
+            return Ok(());
+        }
+        if !crate::bf16::supported() {
+            return Err(GraphError::Precision(
+                "bf16 needs a CPU with AVX512_BF16 (AMD Zen 4 or later, Intel Sapphire Rapids or later); this one \
+                 lacks it: use f32"
+                    .into(),
+            ));
+        }
+        // Only the per-edge products, nine tenths of the work (edge_messages): the edge
+        // encoder after its first layer, which reads the edges' geometry, and the edge
+        // code's block of the propagator. The per-node products stay f32: there bf16
+        // would save a tenth of the time and put 1.4 % (node propagator) and 1.3 %
+        // (predictor) of the clay's motion into a step's error, against 0.3 % and 0.7 %
+        // for these two (tests/precision.rs's scene).
+        let mut packed = true;
+        for l in self.edge_encoder.layers.iter_mut().skip(1) {
+            packed &= l.pack_bf16(&[(0, l.inputs)]);
+        }
+        packed &= self.edge_propagator.pack_bf16(&[(0, h)]);
+        if !packed {
+            let _ = self.set_precision(Precision::F32);
+            return Err(GraphError::Precision(format!(
+                "bf16 takes layers at most {} inputs wide; this model's are wider",
+                crate::bf16::MAX_INPUTS
+            )));
+        }
+        Ok(())
+    }
+
+    /// The precision the dense layers run at.
+    pub fn precision(&self) -> Precision {
+        let mut layers = self.node_encoder.layers.iter().chain(&self.edge_encoder.layers).chain(&self.predictor.layers);
+        let packed = layers.any(Linear::is_bf16) || self.edge_propagator.is_bf16() || self.node_propagator.is_bf16();
+        if packed { Precision::Bf16 } else { Precision::F32 }
     }
 
     /// The tensors by state_dict name, in [`Self::expected_tensors`] order.

@@ -2,6 +2,7 @@
 //! faer's matmul writing into caller-owned outputs, and the per-edge gathers
 //! and scatters of message passing, vectorised for the CPU at run time.
 
+use crate::bf16::{self, PackedBlock};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
@@ -16,6 +17,9 @@ pub struct Linear {
     pub inputs: usize,
     /// Output width.
     pub outputs: usize,
+    /// Blocks of the weights rounded to bf16 ([`Linear::pack_bf16`]): where a
+    /// product uses one, it runs in bf16.
+    packed: Vec<PackedBlock>,
 }
 
 /// A block of columns `[col0, col0 + width)` of a linear layer's weight matrix:
@@ -27,12 +31,34 @@ pub struct WeightBlock<'a> {
     outputs: usize,
     col0: usize,
     width: usize,
+    packed: Option<&'a PackedBlock>,
 }
 
 impl<'a> WeightBlock<'a> {
-    /// Columns `[col0, col0 + width)` of `layer`.
+    /// Columns `[col0, col0 + width)` of `layer` (in bf16 where the layer has that block packed).
     pub fn of(layer: &'a Linear, col0: usize, width: usize) -> Self {
-        Self { weight: &layer.weight, inputs: layer.inputs, outputs: layer.outputs, col0, width }
+        let packed = layer.packed.iter().find(|p| p.col0 == col0 && p.inputs == width);
+        Self { weight: &layer.weight, inputs: layer.inputs, outputs: layer.outputs, col0, width, packed }
+    }
+
+    /// The first column of the block in its layer.
+    pub fn col0(&self) -> usize {
+        self.col0
+    }
+
+    /// Inputs of the block (its columns).
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Outputs of the block (its rows).
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// The weight of output `o` for the block's input `i`.
+    pub fn at(&self, o: usize, i: usize) -> f32 {
+        self.weight[o * self.inputs + self.col0 + i]
     }
 }
 
@@ -41,6 +67,11 @@ impl<'a> WeightBlock<'a> {
 #[inline]
 pub fn matmul_wt(out: &mut [f32], x: &[f32], rows: usize, block: WeightBlock<'_>, accumulate: bool) {
     if rows == 0 {
+        return;
+    }
+    if let Some(packed) = block.packed
+        && bf16::matmul_wt(out, &x[..rows * block.width], rows, packed, accumulate)
+    {
         return;
     }
     let lhs = MatRef::from_row_major_slice(&x[..rows * block.width], rows, block.width);
@@ -53,6 +84,39 @@ pub fn matmul_wt(out: &mut [f32], x: &[f32], rows: usize, block: WeightBlock<'_>
 }
 
 impl Linear {
+    /// A layer from its weights (`outputs × inputs`, row-major) and bias.
+    pub fn new(weight: Vec<f32>, bias: Vec<f32>, inputs: usize, outputs: usize) -> Self {
+        Self { weight, bias, inputs, outputs, packed: Vec::new() }
+    }
+
+    /// Runs the products of column blocks `blocks` (`(col0, width)` each) in bf16
+    /// from now on; false, changing nothing, where the CPU lacks AVX512_BF16 or a
+    /// block is wider than [`bf16::MAX_INPUTS`]. Pack again after changing the weights.
+    pub fn pack_bf16(&mut self, blocks: &[(usize, usize)]) -> bool {
+        if !bf16::supported() {
+            return false;
+        }
+        let packed: Option<Vec<_>> =
+            blocks.iter().map(|&(col0, width)| PackedBlock::pack(WeightBlock::of(self, col0, width))).collect();
+        match packed {
+            Some(p) => {
+                self.packed = p;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Runs every product in f32 again.
+    pub fn unpack(&mut self) {
+        self.packed.clear();
+    }
+
+    /// Whether some of the layer's products run in bf16.
+    pub fn is_bf16(&self) -> bool {
+        !self.packed.is_empty()
+    }
+
     /// `out = x Wᵀ + b` for `rows` rows, then ReLU if `relu`.
     pub fn forward(&self, x: &[f32], rows: usize, out: &mut [f32], relu: bool) {
         matmul_wt(out, x, rows, WeightBlock::of(self, 0, self.inputs), false);

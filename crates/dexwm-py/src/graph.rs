@@ -75,25 +75,28 @@ impl WorldModel {
 
 #[pymethods]
 impl WorldModel {
-    /// `WorldModel(path)` loads a safetensors file; `WorldModel(data=bytes)` reads its contents.
+    /// `WorldModel(path)` loads a safetensors file; `WorldModel(data=bytes)` reads its contents;
+    /// `precision` is "f32" or "bf16" (CPUs with AVX512_BF16).
     #[new]
-    #[pyo3(signature = (path = None, data = None))]
-    fn new(py: Python<'_>, path: Option<PathBuf>, data: Option<Vec<u8>>) -> PyResult<Self> {
-        match (path, data) {
-            (Some(path), None) => Self::load(py, path),
+    #[pyo3(signature = (path = None, data = None, precision = "f32"))]
+    fn new(py: Python<'_>, path: Option<PathBuf>, data: Option<Vec<u8>>, precision: &str) -> PyResult<Self> {
+        let model = match (path, data) {
+            (Some(path), None) => Self::load(py, path)?,
             (None, Some(bytes)) => {
                 let inner =
                     graph::DpiNet::from_safetensors(&bytes, std::path::Path::new("<bytes>")).map_err(graph_err)?;
-                Ok(Self { inner, bytes })
+                Self { inner, bytes }
             }
-            _ => Err(PyValueError::new_err("WorldModel: give either a path or data=")),
-        }
+            _ => return Err(PyValueError::new_err("WorldModel: give either a path or data=")),
+        };
+        model.with_precision(precision)
     }
 
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let py = slf.py();
         let data = pyo3::types::PyBytes::new(py, &slf.get().bytes);
-        Ok((slf.get_type().into_any(), (None::<&str>, data).into_pyobject(py)?.into_any()))
+        let precision = slf.get().inner.precision().to_string();
+        Ok((slf.get_type().into_any(), (None::<&str>, data, precision).into_pyobject(py)?.into_any()))
     }
 
     /// Loads weights and config.
@@ -103,6 +106,22 @@ impl WorldModel {
             std::fs::read(&path).map_err(|source| graph_err(graph::GraphError::Io { path: path.clone(), source }))?;
         let inner = py.detach(|| graph::DpiNet::from_safetensors(&bytes, &path)).map_err(graph_err)?;
         Ok(Self { inner, bytes })
+    }
+
+    /// What the dense layers compute in: "f32" or "bf16".
+    #[getter]
+    fn precision(&self) -> String {
+        self.inner.precision().to_string()
+    }
+
+    /// The same model at `precision` ("f32", or "bf16" where the CPU has
+    /// AVX512_BF16: bf16 weights and activations, f32 sums).
+    fn with_precision(&self, precision: &str) -> PyResult<Self> {
+        let p: graph::Precision =
+            precision.parse().map_err(|e: graph::GraphError| PyValueError::new_err(e.to_string()))?;
+        let mut inner = self.inner.clone();
+        inner.set_precision(p).map_err(graph_err)?;
+        Ok(Self { inner, bytes: self.bytes.clone() })
     }
 
     /// The hyperparameters as a dict.
