@@ -16,9 +16,11 @@ iterations and its time is scaled to 500 x 10 candidates (--python-samples 500
 Python planner scores the Rust plan's best sequence: both predictions of it must agree.
 
     .venv/bin/python benches/plan_vs_python.py [--python-samples 24] [--python-iterations 2] [--keep 0.5]
+        [--precision bf16]
 
 With --keep the Rust planner prunes candidates after each skill (successive halving, `keep` of
-`[planner]`); the Python planner predicts every candidate in full.
+`[planner]`); the Python planner predicts every candidate in full. With --precision bf16 the Rust
+model runs its per-edge products in bf16 (CPUs with AVX512_BF16); the Python one stays in f32.
 """
 
 from __future__ import annotations
@@ -142,6 +144,9 @@ def main() -> None:
     p.add_argument("--iterations", type=int, help="override the paper preset's 10 iterations (both planners)")
     p.add_argument("--keep", type=float, help="successive halving in Rust: share of candidates kept after each skill")
     p.add_argument("--model", type=Path, default=MODEL, help="the model both planners predict with")
+    p.add_argument(
+        "--precision", default="f32", choices=["f32", "bf16"], help="Rust's dense layers (bf16: CPUs with AVX512_BF16)"
+    )
     p.add_argument("--hand", default="ability")
     p.add_argument("--letter", default="X")
     args = p.parse_args()
@@ -150,8 +155,9 @@ def main() -> None:
     scene = dexwm_py.ReshapingScene(args.hand)
     target = dexwm_py.letter_target(args.letter)
     config = None if args.keep is None else {"keep": args.keep}
+    model = dexwm_py.WorldModel(args.model, precision=args.precision)
     planner = dexwm_py.Planner(
-        model=str(args.model), preset="paper", config=config, samples=args.samples, iterations=args.iterations
+        model=model, preset="paper", config=config, samples=args.samples, iterations=args.iterations
     )
     cfg = planner.config
     n_candidates = cfg["samples"] * cfg["iterations"]
@@ -186,10 +192,12 @@ def main() -> None:
         f"{preset}: {cfg['samples']} samples x {cfg['horizon']} skills x {cfg['iterations']} iterations, "
         f"{cfg['space']['steps']} steps per skill = {forwards:,} model forwards; {args.hand}, letter {args.letter}"
     )
+    if args.precision != "f32":
+        print(f"Rust's model runs its per-edge products in {args.precision}; Python's is f32")
     if cfg["keep"] < 1.0:
         print(f"Rust drops all but the best {cfg['keep']} of the candidates after each skill but the last")
     print(
-        f"Rust   (dexwm_py.Planner, 2 threads): {t_rust:8.1f} s; best J {update['cost']:.4f} "
+        f"Rust   (dexwm_py.Planner, 2 threads, {args.precision}): {t_rust:8.1f} s; best J {update['cost']:.4f} "
         f"(doing nothing {update['current_cost']:.4f})"
     )
     print("         CPU time: " + ", ".join(f"{s} {100 * rt[s] / cpu:.2f} %" for s in STAGES))

@@ -38,6 +38,8 @@ def cpu() -> str:
     name = next((line.split(":", 1)[1].strip() for line in text.splitlines() if line.startswith("model name")), "?")
     flags = next((line for line in text.splitlines() if line.startswith("flags")), "")
     isa = "AVX-512" if " avx512f" in flags else "AVX2" if " avx2" in flags else "no AVX2"
+    if " avx512_bf16" in flags:
+        isa += " (with BF16)"
     return f"{name}, {isa}"
 
 

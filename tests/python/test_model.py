@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 import dexwm_py
@@ -147,3 +148,33 @@ def test_point_transformer_is_translation_invariant_round_trips_and_is_refused_b
         assert torch.equal(again(obj, hand, act), out)
     with pytest.raises(dexwm_py.ModelError, match="runs DPI-Net only"):
         dexwm_py.WorldModel(path)
+
+
+def test_bf16_predictions_follow_pytorch_f32_within_a_percent_of_the_motion() -> None:
+    path = Path(__file__).resolve().parents[2] / "models" / "reshaping.safetensors"
+    f32 = dexwm_py.WorldModel(path)
+    assert f32.precision == "f32"
+    with pytest.raises(ValueError, match="bf16"):
+        f32.with_precision("fp16")
+    try:
+        bf16 = f32.with_precision("bf16")
+    except dexwm_py.ModelError as e:
+        assert "AVX512_BF16" in str(e)
+        pytest.skip("this CPU has no AVX512_BF16")
+    assert bf16.precision == "bf16" and f32.precision == "f32", "a new model; the first stays as it was"
+    net = dm.load(path).eval()
+    rng = np.random.default_rng(3)
+    obj, hand = clay_and_hand(rng, net.config)
+    # The hand pressing down 2 mm a step, for 8 steps: PyTorch in f32 is the reference.
+    actions = np.tile(np.array([0.0, 0.0, -0.002], np.float32), (8, 200, 1))
+    with torch.no_grad():
+        want = net.rollout(torch.from_numpy(obj), torch.from_numpy(hand), torch.from_numpy(actions)).numpy()
+    got = bf16.rollout(obj, hand, actions)
+    for step in range(8):
+        motion = np.linalg.norm(want[step] - obj)
+        error = np.linalg.norm(got[step] - want[step])
+        assert motion > 1e-3 and error < 0.01 * motion, f"step {step + 1}: {error} of {motion}"
+    # A pickled bf16 model is a bf16 model.
+    again = pickle.loads(pickle.dumps(bf16))
+    assert again.precision == "bf16"
+    np.testing.assert_array_equal(again.rollout(obj, hand, actions), got)

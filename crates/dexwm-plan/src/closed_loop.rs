@@ -199,6 +199,14 @@ impl Dynamics<'_> {
         }
     }
 
+    /// What the models' dense layers compute in (f32 or bf16; none for the simulator).
+    pub fn precision(&self) -> Option<dexwm_graph::Precision> {
+        match self {
+            Self::Model(models) => models.first().map(DpiNet::precision),
+            Self::Simulator => None,
+        }
+    }
+
     /// How many learned models predict (0 for the simulator).
     pub fn members(&self) -> usize {
         match self {

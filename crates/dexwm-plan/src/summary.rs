@@ -45,6 +45,9 @@ pub struct RunSummary<'r, Pl, Ex, Po> {
     pub members: usize,
     /// `"model"` or `"simulator"`.
     pub dynamics: &'static str,
+    /// What the models' dense layers computed in: `"f32"` or `"bf16"` (absent with the simulator).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub precision: Option<dexwm_graph::Precision>,
     /// Distances to the target at the start.
     pub start: Distances,
     /// Distances to the target at the end.
@@ -111,6 +114,7 @@ impl<'r, Pl, Ex: Carried, Po: Copy> RunSummary<'r, Pl, Ex, Po> {
             },
             members: info.dynamics.members(),
             dynamics: info.dynamics.name(),
+            precision: info.dynamics.precision(),
             start: report.start,
             end: report.end,
             dense: None,
