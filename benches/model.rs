@@ -5,6 +5,8 @@
 //!
 //!     cargo bench -p dexwm-benches --bench model
 //!
+//!     cargo bench -p dexwm-benches --bench model -- 64     # at width 64, the embedded models'
+//!
 //! The scene is `benches/model_vs_torch.py`'s: a 300-particle clay block and the
 //! 200-particle LEAP hand just above it, the reshaping config at width 150.
 
@@ -24,7 +26,11 @@ fn time<F: FnMut()>(mut f: F) -> f64 {
 }
 
 fn main() {
-    let mut net = DpiNet::random(DpiConfig::reshaping(), 7);
+    // The width: the first number among the arguments (`cargo bench --bench model -- 64`), else the authors' 150.
+    let width = std::env::args().skip(1).find_map(|a| a.parse::<usize>().ok());
+    let mut config = DpiConfig::reshaping();
+    config.hidden = width.unwrap_or(config.hidden);
+    let mut net = DpiNet::random(config, 7);
     // A near-zero displacement head, as a trained model's (and PyTorch's initial one): random
     // weights would scatter the clay in one step and leave later steps few edges to time.
     if let Some(head) = net.predictor.layers.last_mut() {
