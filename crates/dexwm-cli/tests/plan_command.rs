@@ -44,6 +44,25 @@ fn a_closed_loop_on_the_default_model_lowers_the_cost_of_a_reachable_target() {
     assert_eq!(read_ply(out.join("final.ply")).unwrap().points.len(), 300);
     assert!(std::fs::metadata(out.join("final.png")).unwrap().len() > 1000);
     assert!(summary.get("dense").is_none(), "press.ply has only the model's 300 points");
+    assert_eq!(summary["precision"], "f32", "f32 unless --precision says otherwise");
+}
+
+/// `--precision bf16` plans where the CPU has AVX512_BF16 and says why not elsewhere.
+#[test]
+fn plan_runs_its_models_in_bf16_where_the_cpu_can() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = repo().join("examples/targets/press.ply");
+    let out = dir.path().join("run");
+    let t = target.to_str().unwrap();
+    let args =
+        ["plan", "--target", t, "--precision", "bf16", "--max-skills", "1", "--samples", "4", "--iterations", "1"];
+    let o = dexwm(&[&args[..], &["--quiet", "--out", out.to_str().unwrap()]].concat());
+    if dexwm_graph::bf16::supported() {
+        assert!(o.status.success(), "{}", text(&o));
+        assert_eq!(read_summary(&out)["precision"], "bf16");
+    } else {
+        assert!(!o.status.success() && text(&o).contains("AVX512_BF16"), "{}", text(&o));
+    }
 }
 
 /// A target file with 1,000 points (the example letters) also scores the whole
@@ -202,6 +221,7 @@ fn plan_and_target_refuse_bad_input_with_a_message() {
         (vec!["plan", "--task", "pushing", "--target-yaw", "0.3", "--target-xy", "1"], "two finite numbers"),
         (vec!["plan", "--task", "reshaping", "--target-yaw", "0.3"], "--target PLY is required"),
         (vec!["plan", "--task", "pushing"], "--target"),
+        (vec!["plan", "--target", small.to_str().unwrap(), "--precision", "fp16"], "\"f32\" or \"bf16\""),
         (vec!["target", "letter", "--letter", "7", "--out", "seven.ply"], "known letters"),
     ] {
         let o = dexwm(&args);
