@@ -143,10 +143,14 @@ fn main() {
     let (batch, steps) = (100, 4);
     let actions: Vec<[f32; 3]> =
         (0..batch * steps * hand.len()).map(|i| [1e-4 * ((i / hand.len()) % 7) as f32, 0.0, -1e-3]).collect();
-    let t = Instant::now();
-    let rolled = net.rollout_batch(&object, &hand, &actions, steps).expect("valid rollouts");
-    let t_batch = t.elapsed().as_secs_f64();
-    assert!(rolled.iter().all(|p| p.iter().all(|c| c.is_finite())));
+    let time_batch = |net: &DpiNet| {
+        let t = Instant::now();
+        let rolled = net.rollout_batch(&object, &hand, &actions, steps).expect("valid rollouts");
+        let seconds = t.elapsed().as_secs_f64();
+        assert!(rolled.iter().all(|p| p.iter().all(|c| c.is_finite())));
+        seconds
+    };
+    let t_batch = time_batch(&net);
     let threads = rayon::current_num_threads();
     // The start's object–object edges are encoded once for the whole batch (see StartCache).
     let shared_edges = net.object_cache(&object).edges().len();
@@ -164,10 +168,7 @@ fn main() {
         2.0 * macs * (batch * steps) as f64 / t_batch / 1e9
     );
     if t_step_bf16.is_some() {
-        let t = Instant::now();
-        let rolled = net_bf16.rollout_batch(&object, &hand, &actions, steps).expect("valid rollouts");
-        let t_bf16 = t.elapsed().as_secs_f64();
-        assert!(rolled.iter().all(|p| p.iter().all(|c| c.is_finite())));
+        let t_bf16 = time_batch(&net_bf16);
         println!("  in bf16: {t_bf16:.2} s ({:.2}x the f32 batch)", t_batch / t_bf16);
     }
 }

@@ -19,8 +19,7 @@ import argparse
 import statistics
 
 import dexwm_py
-from plan_screening import target_cloud
-from timing import ROOT, PlannedUpdate, cpu, planned_update
+from timing import ROOT, SETTING_HEAD, PlannedUpdate, cpu, planned_update, setting_cells, target_cloud
 from tqdm import tqdm
 
 DEFAULT_FOUR = ["reshaping", "reshaping_capped", "reshaping_capped_finetuned", "reshaping_chain"]
@@ -56,15 +55,11 @@ def main() -> None:
         f"{args.hand}, preset {args.preset}{'' if args.keep is None else f' keep {args.keep}'}, models "
         f"{' '.join(args.models)}, targets {' '.join(args.targets)}, seeds {args.seeds}; {cpu()}, 2 threads"
     )
-    print("| precision | s per update | mean best predicted | every member predicts a gain | mean after the skills |")
-    print("|---|---|---|---|---|")
+    head, rule = SETTING_HEAD.split("\n")
+    print(f"| precision {head}\n|---{rule}")
     base = statistics.fmean(x.seconds for x in rows["f32"])
     for prec, got in rows.items():
-        secs = statistics.fmean(x.seconds for x in got)
-        print(
-            f"| {prec} | {secs:.2f} ({base / secs:.2f}x) | {statistics.fmean(x.cost for x in got):.5f} | "
-            f"{sum(x.every_member_gains for x in got)}/{len(got)} | {statistics.fmean(x.done for x in got):.5f} |"
-        )
+        print(f"| {prec} | {setting_cells(got, base)} |")
     print("per update (f32 -> bf16): best predicted, after the skills")
     for i, (_, name, seed) in enumerate(r for r in runs if r[0] == "f32"):
         a, b = rows["f32"][i], rows["bf16"][i]

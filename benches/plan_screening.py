@@ -17,18 +17,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
-from typing import Any
 
 import dexwm_py
-from timing import ROOT, PlannedUpdate, cpu, planned_update
+from timing import SETTING_HEAD, PlannedUpdate, cpu, planned_update, setting_cells, target_cloud
 from tqdm import tqdm
-
-
-def target_cloud(name: str) -> Any:
-    """A letter (one character) or a shipped example target by name."""
-    if len(name) == 1:
-        return dexwm_py.letter_target(name)
-    return dexwm_py.read_ply(str(ROOT / "examples" / "targets" / f"{name}.ply"))[0]
 
 
 def main() -> None:
@@ -52,14 +44,10 @@ def main() -> None:
         f"{args.hand}, preset {args.preset}, the default ensemble, targets {' '.join(args.targets)}, "
         f"seeds {args.seeds}; {cpu()}, 2 threads"
     )
-    print("| screen | s per update | mean best predicted | every member predicts a gain | mean after the first skill |")
-    print("|---|---|---|---|---|")
+    head, rule = SETTING_HEAD.split("\n")
+    print(f"| screen {head}\n|---{rule}")
     for s in args.screens:
-        got = rows[s]
-        print(
-            f"| {s} | {statistics.fmean(x.seconds for x in got):.2f} | {statistics.fmean(x.cost for x in got):.5f} | "
-            f"{sum(x.every_member_gains for x in got)}/{len(got)} | {statistics.fmean(x.done for x in got):.5f} |"
-        )
+        print(f"| {s} | {setting_cells(rows[s])} |")
     print("\nmean best predicted per target:")
     print("| screen | " + " | ".join(args.targets) + " |")
     print("|---|" + "---|" * len(args.targets))

@@ -87,7 +87,34 @@ def planned_update(
 
 def update_cells(updates: list[PlannedUpdate]) -> str:
     """Table cells of `planned_update` results over seeds: mean seconds, the best predicted costs, the costs after."""
-    secs = statistics.mean(u[0] for u in updates)
-    best = ", ".join(f"{u[1]:.4f}" for u in updates)
-    done = ", ".join(f"{u[2]:.4f}" for u in updates)
+    secs = statistics.mean(u.seconds for u in updates)
+    best = ", ".join(f"{u.cost:.4f}" for u in updates)
+    done = ", ".join(f"{u.done:.4f}" for u in updates)
     return f"{secs:.1f} | {best} | {done}"
+
+
+SETTING_HEAD = (
+    "| s per update | mean best predicted | every member predicts a gain | mean after the skills |\n|---|---|---|---|"
+)
+"""The columns of `setting_cells`, for a table with one leading column of its own."""
+
+
+def setting_cells(updates: list[PlannedUpdate], baseline: float | None = None) -> str:
+    """Table cells of one setting's updates: mean seconds (and the speed-up over `baseline`
+    seconds), mean best predicted cost, the updates every member predicts to gain, the mean cost
+    after the skills carried out."""
+    secs = statistics.fmean(u.seconds for u in updates)
+    speed = "" if baseline is None else f" ({baseline / secs:.2f}x)"
+    return (
+        f"{secs:.2f}{speed} | {statistics.fmean(u.cost for u in updates):.5f} | "
+        f"{sum(u.every_member_gains for u in updates)}/{len(updates)} | {statistics.fmean(u.done for u in updates):.5f}"
+    )
+
+
+def target_cloud(name: str) -> Any:
+    """A letter (one character) or a shipped example target by name."""
+    import dexwm_py
+
+    if len(name) == 1:
+        return dexwm_py.letter_target(name)
+    return dexwm_py.read_ply(str(ROOT / "examples" / "targets" / f"{name}.ply"))[0]

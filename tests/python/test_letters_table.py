@@ -12,6 +12,13 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def writes_summary(start: str, end: str) -> str:
+    """Stand-in code that writes a run's summary.json with these start and end expressions."""
+    return (
+        f"(out / 'summary.json').write_text(json.dumps({{'start': {{'total': {start}}}, 'end': {{'total': {end}}}}}))\n"
+    )
+
+
 def write_runs(out: Path, ends: dict[tuple[str, str], list[float]]) -> None:
     """A summary.json per trial with the given ends (X starts at 0.0224, the others at 0.0215)."""
     for (hand, letter), values in ends.items():
@@ -62,11 +69,8 @@ def test_other_targets_run_under_their_names_and_have_no_floor_table(
     script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str], stand_in: Callable[[Path, str], Path]
 ) -> None:
     # A stand-in for the dexwm binary: records the target it was given and writes a summary.
-    fake = stand_in(
-        tmp_path,
-        "(out / 'target.txt').write_text(a[a.index('--target') + 1])\n"
-        "(out / 'summary.json').write_text(json.dumps({'start': {'total': 0.03}, 'end': {'total': 0.01}}))\n",
-    )
+    body = "(out / 'target.txt').write_text(a[a.index('--target') + 1])\n" + writes_summary("0.03", "0.01")
+    fake = stand_in(tmp_path, body)
     own = tmp_path / "mine" / "blob.ply"
     runs = tmp_path / "runs"
     argv = ["--out", str(runs), "--dexwm", str(fake), "--hands", "ability", "--seeds", "1"]
@@ -89,11 +93,8 @@ def test_a_first_seed_runs_and_tables_only_the_later_seeds(
     script: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str], stand_in: Callable[[Path, str], Path]
 ) -> None:
     # The stand-in ends each trial at 0.01 * (seed + 1): the table's range shows which seeds it read.
-    fake = stand_in(
-        tmp_path,
-        "seed = int(a[a.index('--seed') + 1])\n"
-        "(out / 'summary.json').write_text(json.dumps({'start': {'total': 0.05}, 'end': {'total': 0.01 * (seed + 1)}}))\n",
-    )
+    body = "seed = int(a[a.index('--seed') + 1])\n" + writes_summary("0.05", "0.01 * (seed + 1)")
+    fake = stand_in(tmp_path, body)
     runs = tmp_path / "runs"
     argv = ["--out", str(runs), "--dexwm", str(fake), "--hands", "ability", "--targets", "press"]
     assert script.main([*argv, "--seeds", "4", "--first-seed", "2"]) == 0

@@ -354,15 +354,12 @@ pub fn plan_update_ensemble<S: ActionSpace, P: Predictor<Placement = S::Placemen
                         let Candidate { placements, states: slot, costs, alive } = candidate;
                         let states = slot.get_or_insert_with(|| members.iter().map(|m| m.start()).collect());
                         costs.resize(members.len(), f64::NAN);
-                        for m in predicting.clone() {
+                        'members: for m in predicting.clone() {
                             for placement in &placements[skills.clone()] {
                                 if !members[m].advance(&mut states[m], placement, space.steps(), scratch, &mut t)? {
                                     *alive = false;
-                                    break;
+                                    break 'members;
                                 }
-                            }
-                            if !*alive {
-                                break;
                             }
                             let warm_assignment = &mut warm_assignments[k][m];
                             let c0 = Instant::now();
