@@ -11,8 +11,10 @@
 //! 200-particle LEAP hand just above it, the reshaping config at width 150.
 
 use dexwm_graph::bf16::{self, PackedBlock};
-use dexwm_graph::nn::{Linear, WeightBlock, matmul_wt};
-use dexwm_graph::{DpiConfig, DpiNet, EDGE_BLOCK, Edges, GraphScratch, Precision, Workspace, radius_graph};
+use dexwm_graph::nn::{Linear, WeightBlock, matmul_wt, scatter_relu_messages};
+use dexwm_graph::{
+    DpiConfig, DpiNet, EDGE_BLOCK, Edges, GraphScratch, Precision, Workspace, group_by_target, radius_graph,
+};
 use std::time::Instant;
 
 fn time<F: FnMut()>(mut f: F) -> f64 {
@@ -137,6 +139,28 @@ fn main() {
         edges.len(),
         t_pairs * 1e3,
         t_grid * 1e3
+    );
+
+    // One pass of the message scatter over the step's edges, in the graph's (source, target)
+    // order against grouped by target (what a step runs: each target's sum stays in registers).
+    let n = positions.len();
+    let (messages, node_rows) = (vec![0.01f32; edges.len() * h], vec![0.02f32; n * h]);
+    let mut sums = vec![0.0f32; n * h];
+    let mut scatter = |edges: &Edges| {
+        time(|| {
+            sums.fill(0.0);
+            scatter_relu_messages(&mut sums, &messages, &node_rows, &node_rows, (&edges.source, &edges.target), h)
+        })
+    };
+    let t_ungrouped = scatter(&edges);
+    let mut grouped = edges.clone();
+    group_by_target(&mut grouped, 0..edges.len(), n, &mut scratch);
+    let t_grouped = scatter(&grouped);
+    println!(
+        "  message scatter, one pass: {:.3} ms in (source, target) order, {:.3} ms grouped by target ({:.2}x)",
+        t_ungrouped * 1e3,
+        t_grouped * 1e3,
+        t_ungrouped / t_grouped
     );
 
     // Batched rollouts, as a planner runs them: every thread of the pool, one rollout each.

@@ -245,12 +245,60 @@ fn grid(
     }
 }
 
+/// Reorders the edges `range` of `edges` stably by target (a counting sort
+/// over `nodes` particles), so that each target's incoming edges are one run:
+/// the order [`crate::nn::scatter_relu_messages`] sums fastest in. Edges
+/// outside `range` stay where they are.
+pub fn group_by_target(edges: &mut Edges, range: std::ops::Range<usize>, nodes: usize, scratch: &mut GraphScratch) {
+    let GraphScratch { incoming, source_start: start, .. } = scratch;
+    let (lo, hi) = (range.start, range.end.min(edges.len()));
+    if hi <= lo + 1 {
+        return;
+    }
+    incoming.clear();
+    incoming.extend((lo..hi).map(|k| (edges.source[k], edges.target[k], edges.radius[k])));
+    start.clear();
+    start.resize(nodes + 1, 0);
+    for &(_, t, _) in incoming.iter() {
+        start[t as usize + 1] += 1;
+    }
+    for i in 0..nodes {
+        start[i + 1] += start[i];
+    }
+    for &(s, t, r) in incoming.iter() {
+        let k = lo + start[t as usize];
+        start[t as usize] += 1;
+        (edges.source[k], edges.target[k], edges.radius[k]) = (s, t, r);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     /// The all-pairs path and the grid find the same edges in the same order,
     /// on clustered scenes with duplicates and points exactly a radius apart.
+    /// Grouping by target keeps every edge, puts each target's edges in one run
+    /// in their old relative order, and leaves the edges outside the range alone.
+    #[test]
+    fn grouping_by_target_is_a_stable_permutation_of_the_range() {
+        let positions: Vec<[f32; 3]> = (0..40).map(|i| [(i % 7) as f32 * 0.01, (i / 7) as f32 * 0.01, 0.0]).collect();
+        let is_hand: Vec<bool> = (0..40).map(|i| i >= 30).collect();
+        let mut edges = Edges::default();
+        let mut scratch = GraphScratch::default();
+        radius_graph(&positions, &is_hand, 0.025, 0.03, None, &mut scratch, &mut edges);
+        let before = edges.clone();
+        let split = edges.len() / 3;
+        group_by_target(&mut edges, split..before.len(), positions.len(), &mut scratch);
+        let triple = |e: &Edges, k: usize| (e.source[k], e.target[k], e.radius[k].to_bits());
+        assert!((0..split).all(|k| triple(&edges, k) == triple(&before, k)));
+        let mut expected: Vec<_> = (split..before.len()).map(|k| triple(&before, k)).collect();
+        expected.sort_by_key(|&(_, t, _)| t); // stable: ties keep their order
+        let got: Vec<_> = (split..edges.len()).map(|k| triple(&edges, k)).collect();
+        assert_eq!(got, expected);
+        assert!(got.windows(2).any(|w| w[0].1 == w[1].1), "a scene with runs to group");
+    }
+
     #[test]
     fn all_pairs_and_grid_agree() {
         let mut seed = 7u64;

@@ -12,6 +12,6 @@ pub mod train;
 
 pub use config::DpiConfig;
 pub use error::{GraphError, Result};
-pub use graph::{Edges, GraphScratch, radius_graph};
+pub use graph::{Edges, GraphScratch, group_by_target, radius_graph};
 pub use model::{DpiNet, EDGE_BLOCK, EDGE_INPUTS, NODE_INPUTS, ObjectCache, Precision, Workspace, node_inputs};
 pub use rigid::project_planar_rigid;

@@ -4,7 +4,7 @@
 
 use crate::config::DpiConfig;
 use crate::error::{GraphError, Result};
-use crate::graph::{Edges, GraphScratch, radius_graph};
+use crate::graph::{Edges, GraphScratch, group_by_target, radius_graph};
 use crate::nn::{Linear, Mlp, WeightBlock, add_bias, add_endpoint_rows, matmul_wt, scatter_relu_messages};
 use rayon::prelude::*;
 use safetensors::SafeTensors;
@@ -503,6 +503,10 @@ impl DpiNet {
         );
         // The object's edges (identical to the cache's, which was built from the same positions).
         ws.object_edges = object_edges_first(&mut ws.edges, &ws.is_hand, &mut ws.edges_rest);
+        // Each part grouped by target, so that the message scatter sums each target's run in registers.
+        let e = ws.edges.len();
+        group_by_target(&mut ws.edges, 0..ws.object_edges, n, &mut ws.graph);
+        group_by_target(&mut ws.edges, ws.object_edges..e, n, &mut ws.graph);
         debug_assert!(start.is_none_or(|c| c.edges.len() == ws.object_edges));
         // Edge encoder, first layer split over [source input, target input, attributes]:
         // per-node products here, gathered per edge in `edge_messages`.

@@ -242,7 +242,11 @@ pub fn add_endpoint_rows(rows: &mut [f32], a: &[f32], b: &[f32], edges: (&[u32],
 }
 
 /// Message passing: `sums[target[k]] += relu(messages[k] + receiver[target[k]] +
-/// sender[source[k]])` for every edge `k`; rows are `width` wide.
+/// sender[source[k]])` for every edge `k`; rows are `width` wide. Correct in
+/// any edge order, and fastest with edges grouped by target
+/// ([`crate::graph::group_by_target`]): each run of one target's edges sums
+/// into registers, a few vectors of columns at a time, and its row of `sums`
+/// and of `receiver` is read once per run instead of once per edge.
 #[inline(always)]
 pub fn scatter_relu_messages(
     sums: &mut [f32],
@@ -252,19 +256,128 @@ pub fn scatter_relu_messages(
     edges: (&[u32], &[u32]),
     width: usize,
 ) {
-    let (source, target) = edges;
-    vectorised(
-        #[inline(always)]
-        || {
-            for ((m, &s), &t) in messages.chunks_exact(width).zip(source).zip(target) {
-                let (s, t) = (s as usize * width, t as usize * width);
-                let (r, sd) = (&receiver[t..t + width], &sender[s..s + width]);
-                let dst = &mut sums[t..t + width];
-                for (((d, m), r), sd) in dst.iter_mut().zip(m).zip(r).zip(sd) {
-                    let x = m + r + sd;
-                    *d += if x > 0.0 { x } else { 0.0 };
+    crate::simd::dispatch(ScatterRuns { sums, messages, receiver, sender, edges, width });
+}
+
+/// [`scatter_relu_messages`] at one instruction-set level.
+struct ScatterRuns<'a> {
+    sums: &'a mut [f32],
+    messages: &'a [f32],
+    receiver: &'a [f32],
+    sender: &'a [f32],
+    edges: (&'a [u32], &'a [u32]),
+    width: usize,
+}
+
+impl pulp::WithSimd for ScatterRuns<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        // Four vectors of accumulators per pass over a run: they and the receiver's
+        // columns stay in registers at every level (AVX2 has 16, AVX-512 32).
+        match S::F32_LANES {
+            16 => self.runs::<64>(),
+            8 => self.runs::<32>(),
+            _ => self.runs::<8>(),
+        }
+    }
+}
+
+impl ScatterRuns<'_> {
+    #[inline(always)]
+    fn runs<const C: usize>(self) {
+        let Self { sums, messages, receiver, sender, edges: (source, target), width } = self;
+        let e = target.len().min(source.len()).min(messages.len() / width.max(1));
+        let mut k = 0;
+        while k < e {
+            let t = target[k];
+            let end = k + target[k..e].iter().take_while(|&&x| x == t).count();
+            let row = t as usize * width;
+            let (r, dst) = (&receiver[row..row + width], &mut sums[row..row + width]);
+            let mut c0 = 0;
+            while c0 + C <= width {
+                let rc: &[f32; C] = r[c0..c0 + C].try_into().expect("C columns");
+                let mut acc = [0.0f32; C];
+                for j in k..end {
+                    let m: &[f32; C] = messages[j * width + c0..][..C].try_into().expect("C columns");
+                    let s = source[j] as usize * width + c0;
+                    let sd: &[f32; C] = sender[s..s + C].try_into().expect("C columns");
+                    for i in 0..C {
+                        let x = m[i] + rc[i] + sd[i];
+                        acc[i] += if x > 0.0 { x } else { 0.0 };
+                    }
+                }
+                for (d, a) in dst[c0..c0 + C].iter_mut().zip(&acc) {
+                    *d += a;
+                }
+                c0 += C;
+            }
+            // The columns past the last whole pass, summed the same way.
+            if c0 < width {
+                let w = width - c0;
+                let mut acc = [0.0f32; C];
+                for j in k..end {
+                    let s = source[j] as usize * width + c0;
+                    let m = &messages[j * width + c0..][..w];
+                    for (((a, m), r), sd) in acc.iter_mut().zip(m).zip(&r[c0..]).zip(&sender[s..s + w]) {
+                        let x = m + r + sd;
+                        *a += if x > 0.0 { x } else { 0.0 };
+                    }
+                }
+                for (d, a) in dst[c0..].iter_mut().zip(&acc) {
+                    *d += a;
                 }
             }
-        },
-    );
+            k = end;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::simd::{Level, with_level};
+
+    /// The message scatter at every level the host supports, against the sum
+    /// written out edge by edge, for edges in any order and grouped by target,
+    /// at widths with and without a partial pass.
+    #[test]
+    fn the_message_scatter_sums_what_each_edge_sends_at_every_level() {
+        let mut seed = 11u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        };
+        let (nodes, edges) = (23usize, 300usize);
+        for width in [1usize, 37, 64, 150] {
+            let messages: Vec<f32> = (0..edges * width).map(|_| next()).collect();
+            let receiver: Vec<f32> = (0..nodes * width).map(|_| next()).collect();
+            let sender: Vec<f32> = (0..nodes * width).map(|_| next()).collect();
+            let source: Vec<u32> = (0..edges).map(|_| ((next() + 1.0) * 11.4) as u32).collect();
+            let mut target: Vec<u32> = (0..edges).map(|_| ((next() + 1.0) * 11.4) as u32).collect();
+            for grouped in [false, true] {
+                if grouped {
+                    target.sort_unstable();
+                }
+                let mut expected = vec![0.0f64; nodes * width];
+                for k in 0..edges {
+                    let (s, t) = (source[k] as usize, target[k] as usize);
+                    for c in 0..width {
+                        let x = messages[k * width + c] + receiver[t * width + c] + sender[s * width + c];
+                        expected[t * width + c] += x.max(0.0) as f64;
+                    }
+                }
+                for level in Level::supported() {
+                    let mut sums = vec![0.5f32; nodes * width];
+                    with_level(level, || {
+                        scatter_relu_messages(&mut sums, &messages, &receiver, &sender, (&source, &target), width)
+                    });
+                    for (i, (&got, &want)) in sums.iter().zip(&expected).enumerate() {
+                        let err = (got as f64 - 0.5 - want).abs();
+                        assert!(err < 1e-4, "width {width}, grouped {grouped}, {level:?}, entry {i}: {got} vs {want}");
+                    }
+                }
+            }
+        }
+    }
 }
