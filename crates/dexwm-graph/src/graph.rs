@@ -225,24 +225,11 @@ fn grid(
         }
     }
     // `incoming` is in target order; a stable counting sort by source makes it (source, target).
-    let start = source_start;
-    start.clear();
-    start.resize(n + 1, 0);
-    for &(s, _, _) in incoming.iter() {
-        start[s as usize + 1] += 1;
-    }
-    for i in 0..n {
-        start[i + 1] += start[i];
-    }
     let e = incoming.len();
     out.source.resize(e, 0);
     out.target.resize(e, 0);
     out.radius.resize(e, 0.0);
-    for &(s, t, r) in incoming.iter() {
-        let k = start[s as usize];
-        start[s as usize] += 1;
-        (out.source[k], out.target[k], out.radius[k]) = (s, t, r);
-    }
+    write_sorted_by(incoming, |&(s, _, _)| s, n, source_start, out, 0);
 }
 
 /// Reorders the edges `range` of `edges` stably by target (a counting sort
@@ -257,18 +244,33 @@ pub fn group_by_target(edges: &mut Edges, range: std::ops::Range<usize>, nodes: 
     }
     incoming.clear();
     incoming.extend((lo..hi).map(|k| (edges.source[k], edges.target[k], edges.radius[k])));
+    write_sorted_by(incoming, |&(_, t, _)| t, nodes, start, edges, lo);
+}
+
+/// Writes `items` (source, target, radius) into `out` from index `offset`, stably
+/// sorted by `key`, a particle index below `nodes`: a counting sort, `start` its
+/// buffer of bucket starts.
+fn write_sorted_by(
+    items: &[(u32, u32, f32)],
+    key: impl Fn(&(u32, u32, f32)) -> u32,
+    nodes: usize,
+    start: &mut Vec<usize>,
+    out: &mut Edges,
+    offset: usize,
+) {
     start.clear();
     start.resize(nodes + 1, 0);
-    for &(_, t, _) in incoming.iter() {
-        start[t as usize + 1] += 1;
+    for item in items {
+        start[key(item) as usize + 1] += 1;
     }
     for i in 0..nodes {
         start[i + 1] += start[i];
     }
-    for &(s, t, r) in incoming.iter() {
-        let k = lo + start[t as usize];
-        start[t as usize] += 1;
-        (edges.source[k], edges.target[k], edges.radius[k]) = (s, t, r);
+    for item @ &(s, t, r) in items {
+        let bucket = &mut start[key(item) as usize];
+        let k = offset + *bucket;
+        *bucket += 1;
+        (out.source[k], out.target[k], out.radius[k]) = (s, t, r);
     }
 }
 
@@ -276,8 +278,6 @@ pub fn group_by_target(edges: &mut Edges, range: std::ops::Range<usize>, nodes: 
 mod tests {
     use super::*;
 
-    /// The all-pairs path and the grid find the same edges in the same order,
-    /// on clustered scenes with duplicates and points exactly a radius apart.
     /// Grouping by target keeps every edge, puts each target's edges in one run
     /// in their old relative order, and leaves the edges outside the range alone.
     #[test]
@@ -299,6 +299,8 @@ mod tests {
         assert!(got.windows(2).any(|w| w[0].1 == w[1].1), "a scene with runs to group");
     }
 
+    /// The all-pairs path and the grid find the same edges in the same order,
+    /// on clustered scenes with duplicates and points exactly a radius apart.
     #[test]
     fn all_pairs_and_grid_agree() {
         let mut seed = 7u64;
