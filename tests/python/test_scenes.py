@@ -287,6 +287,13 @@ def test_skill_targets_follow_the_primitive() -> None:
     assert "index_q1" in moved and any(n.startswith("thumb") for n in moved), moved
     assert not moved & {"ring_q1", "pinky_q1", "mount_z"}, moved
     assert np.all(pinch >= hand.lower) and np.all(pinch <= hand.upper)
+    stroke = hand.skill_targets(q0, "finger_stroke", depth=0.01, travel=0.03, steps=8)
+    ix, iy = names.index("mount_x"), names.index("mount_y")
+    np.testing.assert_allclose(stroke[1:, iz], q0[iz] - 0.01)  # down over the first quarter
+    walked = np.hypot(stroke[-1, ix] - q0[ix], stroke[-1, iy] - q0[iy])
+    np.testing.assert_allclose(walked, 0.03, atol=1e-12)
+    m = hand.mount_dof
+    np.testing.assert_array_equal(stroke[:, m:], np.broadcast_to(q0[m:], stroke[:, m:].shape))  # fingers hold
     with pytest.raises(ValueError, match="skill: unknown"):
         hand.skill_targets(q0, "wave")
     with pytest.raises(dexwm_py.KinematicsError, match="finite"):

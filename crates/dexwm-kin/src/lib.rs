@@ -22,5 +22,8 @@ pub use hand_mesh::HandMesh;
 pub use mesh_sequence::MeshSequence;
 pub use model::{GeometrySource, Joint, JointKind, KinematicModel, Link, MeshResolver, Mimic, pose_from_urdf};
 pub use particles::ParticleSet;
-pub use skills::{Skill, SkillParams, closed_value, skill_targets, twist_about};
+pub use skills::{
+    STROKE_DESCENT, Skill, SkillParams, closed_value, index_tip, skill_targets, stroke_heading, stroke_start,
+    twist_about,
+};
 pub use spec::{Finger, FingerSpec, HandSpec, MountAxis, MountSpec, ParticleSpec};

@@ -1,7 +1,7 @@
-//! The paper's three reshaping motion primitives, for any hand with finger
-//! groups: each maps a small parameter vector to a sequence of joint
-//! targets. Data collection samples them at random; the planner optimises
-//! their parameters.
+//! The paper's three reshaping motion primitives, and a fourth of ours (a
+//! fingertip drawn through the clay), for any hand with finger groups: each
+//! maps a small parameter vector to a sequence of joint targets. Data
+//! collection samples them at random; the planner optimises their parameters.
 
 use crate::error::{KinError, Result};
 use crate::hand::Hand;
@@ -18,11 +18,19 @@ pub enum Skill {
     PalmPress,
     /// Rotation about z plus the thumb's own joints.
     ThumbPinch,
+    /// The index finger curled to point down, lowered into the clay and drawn
+    /// along the table plane in the direction the hand faces: it carves a
+    /// groove and carries the clay ahead of it, which none of the paper's three
+    /// does (they press down and squeeze). Ours, not the paper's.
+    FingerStroke,
 }
 
 impl Skill {
-    /// All three.
-    pub const ALL: [Skill; 3] = [Skill::FingersPinch, Skill::PalmPress, Skill::ThumbPinch];
+    /// All four.
+    pub const ALL: [Skill; 4] = [Skill::FingersPinch, Skill::PalmPress, Skill::ThumbPinch, Skill::FingerStroke];
+
+    /// The paper's three, which the embedded models were trained on.
+    pub const PAPER: [Skill; 3] = [Skill::FingersPinch, Skill::PalmPress, Skill::ThumbPinch];
 
     /// The mount coordinates every skill moves or is placed by.
     pub const MOUNT: [&str; 4] = ["mount_x", "mount_y", "mount_z", "mount_yaw"];
@@ -33,14 +41,17 @@ impl Skill {
             Self::FingersPinch => "fingers_pinch",
             Self::PalmPress => "palm_press",
             Self::ThumbPinch => "thumb_pinch",
+            Self::FingerStroke => "finger_stroke",
         }
     }
 
-    /// The finger groups of the hand spec the skill closes.
+    /// The finger groups of the hand spec the skill closes (a stroke curls its
+    /// index before it starts, [`stroke_start`], and holds it).
     pub fn fingers(self) -> &'static [Finger] {
         match self {
             Self::FingersPinch => &[Finger::Index, Finger::Thumb],
             Self::ThumbPinch => &[Finger::Thumb],
+            Self::FingerStroke => &[Finger::Index],
             Self::PalmPress => &[],
         }
     }
@@ -74,11 +85,19 @@ pub struct SkillParams {
     /// Total rotation of the wrist about world z over the execution (rad);
     /// [`twist_about`] turns it about a contact point instead.
     pub yaw: f64,
-    /// Closing fraction of the moving fingers in [0, 1] (pinches), 0 for a press.
+    /// Closing fraction of the moving fingers in [0, 1] (pinches; for a stroke,
+    /// how far its start pose curls the index), 0 for a press.
     pub close: f64,
-    /// Downward travel of the wrist (m), for a press; 0 for pinches.
+    /// Downward travel of the wrist (m), for a press and a stroke; 0 for pinches.
     pub depth: f64,
+    /// Travel of the wrist along the table plane (m), for a stroke: in the
+    /// direction from the wrist to the index tip, after the descent; 0 for the others.
+    #[serde(default)]
+    pub travel: f64,
 }
+
+/// Share of a stroke's steps that lower the finger (at least one); the rest draw it along.
+pub const STROKE_DESCENT: f64 = 0.25;
 
 /// Where a flexion joint moves when its finger closes: toward the end of its
 /// range farther from zero; joints whose range is symmetric about zero
@@ -95,13 +114,16 @@ pub fn closed_value(hand: &Hand, qi: usize) -> f64 {
 /// interpolated linearly and clamped into the joint limits.
 pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize) -> Result<Vec<Vec<f64>>> {
     hand.check_q(q0, "q0")?;
-    if ![params.yaw, params.close, params.depth].iter().all(|v| v.is_finite()) {
+    if ![params.yaw, params.close, params.depth, params.travel].iter().all(|v| v.is_finite()) {
         return Err(KinError::Particles {
             hand: hand.name().into(),
             reason: format!("skill parameters must be finite: {params:?}"),
         });
     }
     let (iyaw, iz) = (mount_index(hand, "mount_yaw")?, mount_index(hand, "mount_z")?);
+    if params.skill == Skill::FingerStroke {
+        return stroke_targets(hand, q0, params, steps);
+    }
     let fingers = params.skill.fingers();
     let mut moving = Vec::new();
     for f in fingers {
@@ -128,6 +150,76 @@ pub fn skill_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize
         out.push(hand.clamp(&q));
     }
     Ok(out)
+}
+
+/// A stroke's targets: the wrist lowered by `depth` over the first
+/// [`STROKE_DESCENT`] of the steps, then carried `travel` along the table
+/// plane toward where the index tip points, turning by `yaw` about the wrist
+/// as it goes; the fingers hold `q0`.
+fn stroke_targets(hand: &Hand, q0: &[f64], params: &SkillParams, steps: usize) -> Result<Vec<Vec<f64>>> {
+    let (ix, iy, iz, iyaw) = (
+        mount_index(hand, "mount_x")?,
+        mount_index(hand, "mount_y")?,
+        mount_index(hand, "mount_z")?,
+        mount_index(hand, "mount_yaw")?,
+    );
+    let heading = stroke_heading(hand, q0)?;
+    let descent = ((steps as f64 * STROKE_DESCENT).round() as usize).clamp(1, steps.max(1));
+    let mut out = Vec::with_capacity(steps);
+    for t in 1..=steps {
+        let down = (t as f64 / descent as f64).min(1.0);
+        let along = if steps > descent { (t.saturating_sub(descent)) as f64 / (steps - descent) as f64 } else { down };
+        let mut q = q0.to_vec();
+        q[iz] -= params.depth * down;
+        q[ix] += params.travel * along * heading[0];
+        q[iy] += params.travel * along * heading[1];
+        q[iyaw] += params.yaw * t as f64 / steps as f64;
+        out.push(hand.clamp(&q));
+    }
+    Ok(out)
+}
+
+/// The unit direction in the table plane from the wrist to the index tip at
+/// `q` (where a stroke goes); the wrist's yaw where the tip is right below it.
+pub fn stroke_heading(hand: &Hand, q: &[f64]) -> Result<[f64; 2]> {
+    let (ix, iy, iyaw) =
+        (mount_index(hand, "mount_x")?, mount_index(hand, "mount_y")?, mount_index(hand, "mount_yaw")?);
+    let tip = index_tip(hand, q)?;
+    let d = [tip[0] - q[ix], tip[1] - q[iy]];
+    let n = d[0].hypot(d[1]);
+    Ok(if n > 1e-6 { [d[0] / n, d[1] / n] } else { [q[iyaw].cos(), q[iyaw].sin()] })
+}
+
+/// The index tip's world position at `q`.
+pub fn index_tip(hand: &Hand, q: &[f64]) -> Result<[f64; 3]> {
+    let group = hand.spec().finger(Finger::Index).ok_or_else(|| KinError::Particles {
+        hand: hand.name().into(),
+        reason: "a stroke needs an index finger group in the hand spec".into(),
+    })?;
+    let link = hand.model().link_index(&group.tip).ok_or_else(|| KinError::Particles {
+        hand: hand.name().into(),
+        reason: format!("the index group's tip link {:?} is not in the model", group.tip),
+    })?;
+    let p = hand.link_poses(q)?[link].translation.vector;
+    Ok([p.x, p.y, p.z])
+}
+
+/// A stroke's start pose: `q` with the index finger's joints `curl` of the
+/// way from where they are to closed ([`closed_value`]), the rest as they are.
+pub fn stroke_start(hand: &Hand, q: &[f64], curl: f64) -> Result<Vec<f64>> {
+    hand.check_q(q, "q")?;
+    let group = hand.spec().finger(Finger::Index).ok_or_else(|| KinError::Particles {
+        hand: hand.name().into(),
+        reason: "a stroke needs an index finger group in the hand spec".into(),
+    })?;
+    let curl = if curl.is_finite() { curl.clamp(0.0, 1.0) } else { 0.0 };
+    let mut out = q.to_vec();
+    for j in &group.joints {
+        if let Some(qi) = hand.q_index(j) {
+            out[qi] = q[qi] + (closed_value(hand, qi) - q[qi]) * curl;
+        }
+    }
+    Ok(hand.clamp(&out))
 }
 
 /// The index in q of the mount coordinate `name`, which skills move.

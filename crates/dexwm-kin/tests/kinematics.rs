@@ -488,7 +488,7 @@ fn a_twist_turns_the_whole_hand_rigidly_about_its_pivot() {
         q0[iy] = r.random_range(-0.05..0.05);
         q0[iyaw] = r.random_range(-3.0..3.0);
         let pivot = [r.random_range(-0.03..0.03), r.random_range(-0.03..0.03)];
-        let params = SkillParams { skill: Skill::PalmPress, yaw: 0.6, close: 0.0, depth: 0.01 };
+        let params = SkillParams { skill: Skill::PalmPress, yaw: 0.6, close: 0.0, depth: 0.01, travel: 0.0 };
         let still = skill_targets(&hand, &q0, &SkillParams { yaw: 0.0, ..params }, 4).unwrap();
         let mut twisted = skill_targets(&hand, &q0, &params, 4).unwrap();
         twist_about(&hand, &q0, &mut twisted, pivot).unwrap();
@@ -506,5 +506,59 @@ fn a_twist_turns_the_whole_hand_rigidly_about_its_pivot() {
         }
         let mut none = Vec::new();
         assert!(twist_about(&hand, &q0, &mut none, [f64::NAN, 0.0]).is_err(), "{name}: a NaN pivot is refused");
+    }
+}
+
+/// A stroke holds its curled fingers and moves the whole hand rigidly: every
+/// link goes down by the depth over the descent's steps, then along the
+/// heading by the travel, on every built-in hand; its start pose curls the
+/// index toward closed and nothing else.
+#[test]
+fn a_stroke_lowers_the_curled_index_then_draws_it_along_its_heading() {
+    use dexwm_kin::{
+        STROKE_DESCENT, Skill, SkillParams, closed_value, index_tip, skill_targets, stroke_heading, stroke_start,
+    };
+    let mut r = rng(12);
+    for name in BUILTIN_HANDS {
+        let hand = builtin_hand(name).unwrap();
+        let mut rest = hand.rest_q();
+        let iyaw = hand.q_index("mount_yaw").unwrap();
+        rest[iyaw] = r.random_range(-3.0..3.0);
+        let q0 = stroke_start(&hand, &rest, 0.6).unwrap();
+        let index = hand.spec().finger(dexwm_kin::Finger::Index).unwrap();
+        for (i, (a, b)) in rest.iter().zip(&q0).enumerate() {
+            let name_i = &hand.joint_names()[i];
+            if index.joints.contains(name_i) {
+                let want = a + (closed_value(&hand, i) - a) * 0.6;
+                assert!((b - want).abs() < 1e-12, "{name} {name_i}: {b} vs {want}");
+            } else {
+                assert_eq!(a, b, "{name} {name_i} moved");
+            }
+        }
+        let heading = stroke_heading(&hand, &q0).unwrap();
+        assert!((heading[0].hypot(heading[1]) - 1.0).abs() < 1e-12);
+        let tip = index_tip(&hand, &q0).unwrap();
+        let mount = [q0[hand.q_index("mount_x").unwrap()], q0[hand.q_index("mount_y").unwrap()]];
+        let towards = (tip[0] - mount[0]) * heading[0] + (tip[1] - mount[1]) * heading[1];
+        assert!(towards > 0.0, "{name}: the heading points from the wrist toward the index tip");
+        let (steps, depth, travel) = (8, 0.012, 0.03);
+        let params = SkillParams { skill: Skill::FingerStroke, yaw: 0.0, close: 0.6, depth, travel };
+        let targets = skill_targets(&hand, &q0, &params, steps).unwrap();
+        assert_eq!(targets.len(), steps);
+        let descent = (steps as f64 * STROKE_DESCENT).round() as usize;
+        let start = hand.link_poses(&q0).unwrap();
+        for (t, q) in targets.iter().enumerate() {
+            let down = depth * ((t + 1) as f64 / descent as f64).min(1.0);
+            let along = travel * (t + 1).saturating_sub(descent) as f64 / (steps - descent) as f64;
+            let want = [heading[0] * along, heading[1] * along, -down];
+            for (p0, p) in start.iter().zip(hand.link_poses(q).unwrap()) {
+                let d = p.translation.vector - p0.translation.vector;
+                for k in 0..3 {
+                    assert!((d[k] - want[k]).abs() < 1e-9, "{name} step {t}: moved {d:?}, expected {want:?}");
+                }
+            }
+        }
+        let bad = SkillParams { travel: f64::NAN, ..params };
+        assert!(skill_targets(&hand, &q0, &bad, steps).is_err(), "{name}: a NaN travel is refused");
     }
 }

@@ -11,8 +11,8 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// Continuous parameters per skill: contact offset x and y, start yaw,
-/// rotation during the skill, and the amount (closing fraction of a pinch or
-/// depth of a press); each normalised to [-1, 1].
+/// rotation during the skill (a stroke's travel), and the amount (closing
+/// fraction of a pinch, depth of a press or a stroke); each normalised to [-1, 1].
 pub const PARAMS_PER_SKILL: usize = 5;
 
 /// Index of the start yaw among the parameters: it wraps around instead of clipping.
@@ -39,6 +39,12 @@ pub struct SkillSpace {
     pub close: [f64; 2],
     /// Range of the press depth below the clay top (m).
     pub depth: [f64; 2],
+    /// Range of a stroke's descent from above the clay's top (m).
+    pub stroke_depth: [f64; 2],
+    /// Range of a stroke's travel along the table (m).
+    pub travel: [f64; 2],
+    /// How far a stroke curls the index before it starts, in [0, 1].
+    pub stroke_curl: f64,
     /// Start height of the hand's lowest point above the clay (m).
     pub clearance: f64,
     /// Model steps per skill: match the data the model was trained on.
@@ -53,12 +59,15 @@ impl Default for SkillSpace {
     /// space ended T farther from its target, docs/planning.md).
     fn default() -> Self {
         Self {
-            skills: Skill::ALL.to_vec(),
+            skills: Skill::PAPER.to_vec(),
             offset: 0.01,
             footprint_margin: None,
             yaw: 0.6,
             close: [0.3, 0.9],
             depth: [0.005, 0.02],
+            stroke_depth: dexwm_sim::STROKE_DEPTH,
+            travel: dexwm_sim::STROKE_TRAVEL,
+            stroke_curl: dexwm_sim::STROKE_CURL,
             clearance: 0.002,
             steps: 8,
         }
@@ -78,17 +87,31 @@ impl SkillSpace {
     /// Refuses empty or reversed ranges.
     pub fn validate(&self) -> Result<(), PlanError> {
         let margin = self.footprint_margin.unwrap_or(0.0);
-        let finite =
-            [self.offset, margin, self.yaw, self.close[0], self.close[1], self.depth[0], self.depth[1], self.clearance];
+        let finite = [
+            self.offset,
+            margin,
+            self.yaw,
+            self.close[0],
+            self.close[1],
+            self.depth[0],
+            self.depth[1],
+            self.stroke_depth[0],
+            self.stroke_depth[1],
+            self.travel[0],
+            self.travel[1],
+            self.stroke_curl,
+            self.clearance,
+        ];
         if self.skills.is_empty() || self.steps == 0 {
             return Err(PlanError::Config("the skill space needs at least one skill and one step".into()));
         }
         if !finite.iter().all(|v| v.is_finite() && *v >= 0.0) {
             return Err(PlanError::Config(format!("skill space ranges must be finite and non-negative: {self:?}")));
         }
-        if self.close[0] > self.close[1] || self.close[1] > 1.0 || self.depth[0] > self.depth[1] {
+        let increasing = [self.close, self.depth, self.stroke_depth, self.travel].iter().all(|r| r[0] <= r[1]);
+        if !increasing || self.close[1] > 1.0 || self.stroke_curl > 1.0 {
             return Err(PlanError::Config(format!(
-                "close must be an increasing range within [0, 1] and depth increasing: {self:?}"
+                "skill space: close, depth, stroke_depth and travel must be increasing ranges, close and stroke_curl within [0, 1]: {self:?}"
             )));
         }
         Ok(())
@@ -99,16 +122,21 @@ impl SkillSpace {
         let skill = self.skills[choice.skill.min(self.skills.len() - 1)];
         let v = choice.params.map(|x| x.clamp(-1.0, 1.0));
         let lerp = |r: [f64; 2], x: f64| r[0] + (r[1] - r[0]) * (x + 1.0) / 2.0;
-        let (close, depth) = match skill {
-            Skill::PalmPress => (0.0, self.clearance + lerp(self.depth, v[4])),
-            _ => (lerp(self.close, v[4]), 0.0),
+        let (yaw, close, depth, travel) = match skill {
+            Skill::PalmPress => (self.yaw * v[3], 0.0, self.clearance + lerp(self.depth, v[4]), 0.0),
+            // A stroke goes straight along its start yaw; the twist's parameter is its travel.
+            Skill::FingerStroke => {
+                (0.0, self.stroke_curl, self.clearance + lerp(self.stroke_depth, v[4]), lerp(self.travel, v[3]))
+            }
+            _ => (self.yaw * v[3], lerp(self.close, v[4]), 0.0, 0.0),
         };
         SkillPlacement {
             skill,
             yaw0: PI * v[YAW0],
-            yaw: self.yaw * v[3],
+            yaw,
             close,
             depth,
+            travel,
             offset: match self.footprint_margin {
                 None => [self.offset * v[0], self.offset * v[1]],
                 Some(margin) => object.footprint_offset(margin, [v[0], v[1]]),
@@ -221,4 +249,51 @@ impl ActionSpace for PushSpace {
 /// Wraps a normalised angle into [-1, 1).
 pub fn wrap_unit(x: f64) -> f64 {
     (x + 1.0).rem_euclid(2.0) - 1.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pose() -> ClayPose {
+        ClayPose { centroid: [0.0, 0.0, 0.02], centre: [0.0, 0.0, 0.02], extent: [0.055, 0.055, 0.04] }
+    }
+
+    #[test]
+    fn a_stroke_decodes_its_travel_and_depth_and_goes_straight() {
+        let space = SkillSpace { skills: Skill::ALL.to_vec(), ..SkillSpace::default() };
+        let stroke = Skill::ALL.iter().position(|&s| s == Skill::FingerStroke).unwrap();
+        let p = space.decode(&SkillChoice { skill: stroke, params: [0.5, -0.5, 0.25, -1.0, 1.0] }, &pose());
+        assert_eq!(p.skill, Skill::FingerStroke);
+        assert_eq!((p.yaw, p.close), (0.0, space.stroke_curl));
+        assert!((p.travel - space.travel[0]).abs() < 1e-12, "{p:?}");
+        assert!((p.depth - (space.clearance + space.stroke_depth[1])).abs() < 1e-12, "{p:?}");
+        assert!((p.yaw0 - PI * 0.25).abs() < 1e-12);
+        let p = space.decode(&SkillChoice { skill: stroke, params: [0.0, 0.0, 0.0, 1.0, -1.0] }, &pose());
+        assert!(
+            (p.travel - space.travel[1]).abs() < 1e-12
+                && (p.depth - space.clearance - space.stroke_depth[0]).abs() < 1e-12
+        );
+        // The other skills keep no travel.
+        let press = space.decode(&SkillChoice { skill: 1, params: [0.0, 0.0, 0.0, 1.0, 1.0] }, &pose());
+        assert_eq!((press.skill, press.travel), (Skill::PalmPress, 0.0));
+        assert!((press.yaw - space.yaw).abs() < 1e-12);
+    }
+
+    #[test]
+    fn stroke_ranges_are_checked_and_parse_from_config_files() {
+        let space: SkillSpace =
+            serde_json::from_str(r#"{"skills": ["palm_press", "finger_stroke"], "travel": [0.02, 0.03]}"#).unwrap();
+        assert_eq!(space.skills, vec![Skill::PalmPress, Skill::FingerStroke]);
+        assert_eq!(space.travel, [0.02, 0.03]);
+        space.validate().unwrap();
+        assert_eq!(SkillSpace::default().skills, Skill::PAPER.to_vec(), "the default is what the embedded models know");
+        for bad in [
+            SkillSpace { travel: [0.03, 0.02], ..SkillSpace::default() },
+            SkillSpace { stroke_depth: [-0.01, 0.02], ..SkillSpace::default() },
+            SkillSpace { stroke_curl: 1.5, ..SkillSpace::default() },
+        ] {
+            assert!(bad.validate().unwrap_err().to_string().contains("skill space"), "{bad:?}");
+        }
+    }
 }

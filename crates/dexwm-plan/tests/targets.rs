@@ -50,6 +50,7 @@ fn a_closed_loop_on_known_dynamics_approaches_a_reachable_target_and_records_it(
             yaw: 0.0,
             close: 0.8,
             depth: 0.0,
+            travel: 0.0,
             offset: [0.0, 0.0],
             clearance: 0.002,
         }],
@@ -180,6 +181,7 @@ fn a_target_made_at_the_clay_edge_is_reached_with_the_footprint_space() {
         yaw: 0.0,
         close: 0.8,
         depth: 0.0,
+        travel: 0.0,
         offset: [0.018, 0.0],
         clearance: 0.002,
     };

@@ -289,12 +289,13 @@ impl Hand {
         points_array(py, a)
     }
 
-    /// Joint targets of one motion primitive (`skill`: "fingers_pinch", "palm_press"
-    /// or "thumb_pinch") from `q0` over `steps` model steps: `(steps, dof)` float64,
-    /// interpolated linearly and clamped into the limits. `yaw`: wrist rotation
+    /// Joint targets of one motion primitive (`skill`: "fingers_pinch", "palm_press",
+    /// "thumb_pinch" or "finger_stroke") from `q0` over `steps` model steps: `(steps, dof)`
+    /// float64, interpolated linearly and clamped into the limits. `yaw`: wrist rotation
     /// about z (rad); `close`: closing fraction of pinches in [0, 1]; `depth`:
-    /// downward travel of a press (m).
-    #[pyo3(signature = (q0, skill, *, yaw = 0.0, close = 0.0, depth = 0.0, steps = 8))]
+    /// downward travel of a press or a stroke (m); `travel`: a stroke's travel
+    /// along the table toward where the index points (m; its curl is in `q0`).
+    #[pyo3(signature = (q0, skill, *, yaw = 0.0, close = 0.0, depth = 0.0, travel = 0.0, steps = 8))]
     #[allow(clippy::too_many_arguments)]
     fn skill_targets<'py>(
         &self,
@@ -304,6 +305,7 @@ impl Hand {
         yaw: f64,
         close: f64,
         depth: f64,
+        travel: f64,
         steps: usize,
     ) -> PyResult<Py<PyAny>> {
         let (batched, q0) = joint_rows(q0, "q0", self.inner.dof())?;
@@ -311,9 +313,11 @@ impl Hand {
             return Err(PyValueError::new_err(format!("q0: expected shape ({},)", self.inner.dof())));
         }
         let skill: kin::Skill = serde_json::from_value(serde_json::Value::String(skill.to_string())).map_err(|_| {
-            PyValueError::new_err(format!("skill: unknown {skill:?}; use fingers_pinch, palm_press or thumb_pinch"))
+            PyValueError::new_err(format!(
+                "skill: unknown {skill:?}; use fingers_pinch, palm_press, thumb_pinch or finger_stroke"
+            ))
         })?;
-        let params = kin::SkillParams { skill, yaw, close, depth };
+        let params = kin::SkillParams { skill, yaw, close, depth, travel };
         let rows = kin::skill_targets(&self.inner, &q0, &params, steps).map_err(kin_err)?;
         let a = numpy::ndarray::Array2::from_shape_vec((rows.len(), self.inner.dof()), rows.concat())
             .map_err(|e| PyValueError::new_err(e.to_string()))?;

@@ -26,7 +26,9 @@ pub use pseudo_real::{PseudoRealConfig, default_rig, observe, render_frames};
 pub use push_placement::{PushPlacement, PushPlan, place_push};
 pub use push_sampler::{PushEpisodePlan, PushSampler};
 pub use pushing::{PushingConfig, PushingScene, PushingSetup};
-pub use reshape_sampler::{CloudBounds, FOOTPRINT_MARGIN, Footprint, ReshapeSampler};
+pub use reshape_sampler::{
+    CloudBounds, FOOTPRINT_MARGIN, Footprint, ReshapeSampler, STROKE_CURL, STROKE_DEPTH, STROKE_TRAVEL,
+};
 pub use reshaping::{
     DEFAULT_MAX_HAND_SPEED, MAX_CELLS_PER_SUBSTEP, PLACE_LIFT_STEP, ReshapingConfig, ReshapingScene, ReshapingSetup,
     UnitCube,

@@ -22,6 +22,13 @@ pub struct ReshapeSampler {
     pub close: [f64; 2],
     /// Range of the press depth below the first contact (m).
     pub depth: [f64; 2],
+    /// Range of a stroke's depth: how far the curled index descends from its
+    /// start above the clay's top (m).
+    pub stroke_depth: [f64; 2],
+    /// Range of how far a stroke draws the finger along the table (m).
+    pub travel: [f64; 2],
+    /// How far a stroke curls the index before it starts, in [0, 1] (of the way to closed).
+    pub stroke_curl: f64,
     /// Largest offset of the skill's contact point from the clay centre (m), where
     /// `footprint_margin` is not set.
     pub offset: f64,
@@ -124,14 +131,30 @@ impl CloudBounds {
 /// and presses one part only.
 pub const FOOTPRINT_MARGIN: f64 = 0.01;
 
+/// The default range of a stroke's descent from above the clay's top (m):
+/// from the top centimetre of a 4 cm block to its bottom half.
+pub const STROKE_DEPTH: [f64; 2] = [0.01, 0.035];
+
+/// The default range of a stroke's travel along the table (m): up to most of
+/// a 5.5 cm block's width.
+pub const STROKE_TRAVEL: [f64; 2] = [0.01, 0.04];
+
+/// How far a stroke curls the index by default: enough that the index leads,
+/// the hand's lowest part on every built-in hand (its distal link; the LEAP
+/// Hand's middle one).
+pub const STROKE_CURL: f64 = 0.6;
+
 impl Default for ReshapeSampler {
     fn default() -> Self {
         Self {
             steps: 8,
-            skills: Skill::ALL.to_vec(),
+            skills: Skill::PAPER.to_vec(),
             yaw: 0.6,
             close: [0.3, 0.9],
             depth: [0.005, 0.02],
+            stroke_depth: STROKE_DEPTH,
+            travel: STROKE_TRAVEL,
+            stroke_curl: STROKE_CURL,
             offset: 0.01,
             footprint_margin: Some(FOOTPRINT_MARGIN),
             clearance: [0.0, 0.005],
@@ -147,6 +170,14 @@ impl ReshapeSampler {
         check_range("sampler.close", self.close)?;
         check_range("sampler.depth", self.depth)?;
         check_range("sampler.clearance", self.clearance)?;
+        check_range("sampler.stroke_depth", self.stroke_depth)?;
+        check_range("sampler.travel", self.travel)?;
+        if !(0.0..=1.0).contains(&self.stroke_curl) {
+            return Err(config_err(
+                "sampler.stroke_curl",
+                format!("expected a fraction in [0, 1], found {}", self.stroke_curl),
+            ));
+        }
         if self.close[1] > 1.0 {
             return Err(config_err("sampler.close", "closing fractions are at most 1"));
         }
@@ -205,10 +236,14 @@ impl ReshapeSampler {
         };
         let offset = [uniform(rng, reach(0)), uniform(rng, reach(1))];
         let clearance = uniform(rng, self.clearance);
-        let (close, depth) = match skill {
-            Skill::PalmPress => (0.0, clearance + uniform(rng, self.depth)),
-            _ => (close, 0.0),
+        let (yaw, close, depth, travel) = match skill {
+            Skill::PalmPress => (yaw, 0.0, clearance + uniform(rng, self.depth), 0.0),
+            // A stroke goes straight: its start yaw is its direction.
+            Skill::FingerStroke => {
+                (0.0, self.stroke_curl, clearance + uniform(rng, self.stroke_depth), uniform(rng, self.travel))
+            }
+            _ => (yaw, close, 0.0, 0.0),
         };
-        Ok(SkillPlacement { skill, yaw0, yaw, close, depth, offset, clearance })
+        Ok(SkillPlacement { skill, yaw0, yaw, close, depth, travel, offset, clearance })
     }
 }

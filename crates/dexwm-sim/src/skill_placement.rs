@@ -5,7 +5,7 @@
 
 use crate::error::{Result, config_err};
 use crate::reshaping::{ReshapingScene, ReshapingSetup};
-use dexwm_kin::{Finger, Skill, SkillParams, skill_targets, twist_about};
+use dexwm_kin::{Finger, Skill, SkillParams, skill_targets, stroke_start, twist_about};
 use serde::{Deserialize, Serialize};
 
 /// A fingertip's position in the table plane, where the hand has that finger.
@@ -107,11 +107,15 @@ pub struct SkillPlacement {
     pub yaw0: f64,
     /// Rotation over the skill (rad): a twist about the vertical axis through the contact point.
     pub yaw: f64,
-    /// Closing fraction of pinches in [0, 1].
+    /// Closing fraction of pinches in [0, 1]; for a stroke, how far the index curls before it starts.
     pub close: f64,
-    /// Downward travel of a press (m), from the start height.
+    /// Downward travel of a press or a stroke (m), from the start height.
     pub depth: f64,
-    /// Offset of the skill's contact point from the object's centre in the table plane (m).
+    /// How far a stroke draws the finger along the table plane (m); 0 for the other skills.
+    #[serde(default)]
+    pub travel: f64,
+    /// Offset of the skill's contact point from the object's centre in the table
+    /// plane (m); for a stroke, where the curled hand's lowest point starts.
     pub offset: [f64; 2],
     /// Start height of the hand's lowest point above the object's top (m).
     pub clearance: f64,
@@ -119,8 +123,8 @@ pub struct SkillPlacement {
 
 /// The start configuration and joint targets of `placement` over `steps`
 /// model steps next to `obstacle`: the contact point (the palm for a press,
-/// the closing fingertips at the end of a pinch) over the object's centre plus
-/// the offset, the rotation a twist of the whole hand about that point, the
+/// the closing fingertips at the end of a pinch, the lowest point of a
+/// stroke's curled hand at its start) over the object's centre plus the offset, the rotation a twist of the whole hand about that point, the
 /// hand's lowest point `clearance` above the top, pinches
 /// lowered until the hand would come within the clearance; slowed down where
 /// a step would move the hand faster than the simulator allows.
@@ -130,8 +134,8 @@ pub fn place_skill(
     placement: &SkillPlacement,
     steps: usize,
 ) -> Result<ReshapePlan> {
-    let SkillPlacement { skill, yaw0, yaw, close, depth, offset, clearance } = *placement;
-    if ![yaw0, yaw, close, depth, offset[0], offset[1], clearance].iter().all(|v| v.is_finite()) {
+    let SkillPlacement { skill, yaw0, yaw, close, depth, travel, offset, clearance } = *placement;
+    if ![yaw0, yaw, close, depth, travel, offset[0], offset[1], clearance].iter().all(|v| v.is_finite()) {
         return Err(config_err("skill placement", format!("must be finite: {placement:?}")));
     }
     if steps == 0 {
@@ -145,11 +149,14 @@ pub fn place_skill(
     q0[ix] = 0.0;
     q0[iy] = 0.0;
     q0[iyaw] = yaw0;
+    if skill == Skill::FingerStroke {
+        q0 = stroke_start(hand, &q0, close)?;
+    }
     // Pinches are placed by where their fingers meet at the end of the closing (the
     // twist turns the hand about that point, so it does not move it).
     let pinch_end = match skill {
-        Skill::PalmPress => None,
-        _ => skill_targets(hand, &q0, &SkillParams { skill, yaw: 0.0, close, depth: 0.0 }, steps)?.pop(),
+        Skill::PalmPress | Skill::FingerStroke => None,
+        _ => skill_targets(hand, &q0, &SkillParams { skill, yaw: 0.0, close, depth: 0.0, travel: 0.0 }, steps)?.pop(),
     };
     // The skill's contact point: the palm for a press; for pinches, the closing fingertips
     // at the end of the motion (between index and thumb, or the thumb alone).
@@ -170,6 +177,12 @@ pub fn place_skill(
             _ => None,
         },
         (Skill::ThumbPinch, Some(end)) => tips_at(&end)?.1,
+        // A stroke leads with whatever part of the curled hand is lowest (the index tip
+        // on most hands), which is what goes into the clay first.
+        (Skill::FingerStroke, _) => {
+            let x = hand.particles(&setup.hand_particles, &q0)?;
+            x.iter().min_by(|a, b| a[2].total_cmp(&b[2])).map(|p| [p[0] as f64, p[1] as f64])
+        }
         _ => None,
     };
     let anchor = match anchor {
@@ -194,7 +207,7 @@ pub fn place_skill(
     let low = x.iter().map(|p| p[2] as f64).fold(f64::INFINITY, f64::min);
     let top = obstacle.top();
     q0[iz] += top + clearance - low;
-    if skill != Skill::PalmPress {
+    if !matches!(skill, Skill::PalmPress | Skill::FingerStroke) {
         // Pinches start lower where the fingers straddle the clay: descend while no
         // part of the hand comes within the clearance of the clay.
         let step = 0.002;
@@ -209,8 +222,9 @@ pub fn place_skill(
         }
     }
     let params = match skill {
-        Skill::PalmPress => SkillParams { skill, yaw, close: 0.0, depth },
-        _ => SkillParams { skill, yaw, close, depth: 0.0 },
+        Skill::PalmPress => SkillParams { skill, yaw, close: 0.0, depth, travel: 0.0 },
+        Skill::FingerStroke => SkillParams { skill, yaw, close, depth, travel },
+        _ => SkillParams { skill, yaw, close, depth: 0.0, travel: 0.0 },
     };
     // Targets of a parameter set, twisting about the contact point; fingers that
     // would close through the table lift the wrist instead.
@@ -231,7 +245,10 @@ pub fn place_skill(
             break;
         }
         let s = 0.95 * limit / fastest;
-        params = SkillParams { yaw: params.yaw * s, close: params.close * s, depth: params.depth * s, ..params };
+        // A stroke's curl is its pose, not a motion: it stays.
+        let close = if skill == Skill::FingerStroke { params.close } else { params.close * s };
+        params =
+            SkillParams { yaw: params.yaw * s, close, depth: params.depth * s, travel: params.travel * s, ..params };
         (targets, table_clamps) = make(&params)?;
     }
     Ok(ReshapePlan { params, q0, targets, table_clamps })

@@ -74,7 +74,8 @@ fn palm_press_leaves_a_dent_keeps_volume_and_does_not_penetrate() {
     let mut scene = setup.scene(&above_clay(&hand, &config, 0.002)).unwrap();
     let (h0, v0) = (top(&scene), volume(&scene));
     // PalmPress: 1.4 cm down (1.2 cm into the 3 cm block) while turning 0.2 rad.
-    let press = dexwm_kin::SkillParams { skill: dexwm_kin::Skill::PalmPress, yaw: 0.2, close: 0.0, depth: 0.014 };
+    let press =
+        dexwm_kin::SkillParams { skill: dexwm_kin::Skill::PalmPress, yaw: 0.2, close: 0.0, depth: 0.014, travel: 0.0 };
     for q in dexwm_kin::skill_targets(&hand, scene.q(), &press, 6).unwrap() {
         scene.step_to(&q).unwrap();
     }
@@ -375,5 +376,86 @@ fn a_fast_step_runs_more_substeps_under_the_speed_cap() {
             panic!("max_hand_speed {bad} was accepted");
         };
         assert!(err.to_string().contains("max_hand_speed"), "{err}");
+    }
+}
+
+/// A finger stroke placed on the block starts with the curled hand's lowest
+/// point over its contact point, the hand just above the clay, and carries the clay it
+/// passes through the way it goes: the clay along its path ends lower and the
+/// clay as a whole moves along the stroke's heading, at most at the speed cap.
+#[test]
+fn a_finger_stroke_carves_a_groove_and_carries_clay_along_its_heading() {
+    use dexwm_kin::{Skill, stroke_heading};
+    use dexwm_sim::{Obstacle, SkillPlacement, place_skill};
+    let hand = builtin_hand("ability").unwrap();
+    let config = small();
+    let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
+    let [bx, by, bz] = config.block_size;
+    let (clearance, travel) = (0.002, 0.025);
+    let placement = SkillPlacement {
+        skill: Skill::FingerStroke,
+        yaw0: 0.4,
+        yaw: 0.0,
+        close: 0.6,
+        depth: clearance + 0.015,
+        travel,
+        offset: [-0.012, -0.004],
+        clearance,
+    };
+    let plan = place_skill(&setup, &Obstacle::Block([bx, by, bz]), &placement, 8).unwrap();
+    let x = hand.particles(&setup.hand_particles, &plan.q0).unwrap();
+    let tip = x.iter().copied().min_by(|a, b| a[2].total_cmp(&b[2])).unwrap().map(f64::from);
+    assert!((tip[0] + 0.012).abs() < 1e-5 && (tip[1] + 0.004).abs() < 1e-5, "the stroke starts at {tip:?}");
+    assert!((tip[2] - (bz + clearance)).abs() < 1e-5, "the hand's lowest point starts at {tip:?}");
+    let heading = stroke_heading(&hand, &plan.q0).unwrap();
+    let mut scene = setup.scene(&plan.q0).unwrap();
+    let before = scene.clay_world();
+    let lift = scene.execute_skill::<dexwm_sim::SimError>(&plan, &mut |_, _| Ok(())).unwrap();
+    assert_eq!(lift, Some(0.0));
+    let peak = dexwm_sim::peak_speed(&setup, &plan.q0, &plan.targets).unwrap();
+    assert!(peak <= setup.config().max_hand_speed.unwrap() * (1.0 + 1e-9), "peak speed {peak}");
+    let after = scene.clay_world();
+    // The highest clay within 4 mm of the path's middle (in the table plane).
+    let mid = [tip[0] + heading[0] * travel / 2.0, tip[1] + heading[1] * travel / 2.0];
+    let near = |c: &[[f32; 3]]| {
+        c.iter()
+            .filter(|p| ((p[0] as f64 - mid[0]).powi(2) + (p[1] as f64 - mid[1]).powi(2)).sqrt() < 0.004)
+            .map(|p| p[2])
+            .fold(0.0f32, f32::max)
+    };
+    assert!(near(&after) < near(&before) - 0.008, "groove: top near the path {} -> {}", near(&before), near(&after));
+    let shift =
+        before.iter().zip(&after).map(|(a, b)| (b[0] - a[0]) as f64 * heading[0] + (b[1] - a[1]) as f64 * heading[1]);
+    let mean_shift = shift.sum::<f64>() / before.len() as f64;
+    assert!(mean_shift > 5e-4, "the clay moved {mean_shift} m along the heading");
+}
+
+/// The sampler draws strokes for every built-in hand: straight (no twist),
+/// within their travel range (or slowed below it by the speed cap), led by
+/// the curled hand's lowest point at the drawn contact point.
+#[test]
+fn every_builtin_hand_strokes_from_its_contact_point() {
+    use dexwm_kin::Skill;
+    use rand::SeedableRng;
+    let sampler = ReshapeSampler { skills: vec![Skill::FingerStroke], ..ReshapeSampler::default() };
+    for name in BUILTIN_HANDS {
+        let hand = builtin_hand(name).unwrap();
+        let setup = ReshapingSetup::new(&hand, small()).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let block = setup.config().block_size;
+        for _ in 0..4 {
+            let placement = sampler.placement(block, &mut rng).unwrap();
+            let plan = dexwm_sim::place_skill(&setup, &dexwm_sim::Obstacle::Block(block), &placement, 8).unwrap();
+            let p = plan.params;
+            assert_eq!((p.skill, p.yaw), (Skill::FingerStroke, 0.0), "{name}");
+            assert!(p.travel > 0.0 && p.travel <= sampler.travel[1] + 1e-12, "{name}: travel {}", p.travel);
+            let x = hand.particles(&setup.hand_particles, &plan.q0).unwrap();
+            let (k, low) = x.iter().enumerate().min_by(|a, b| a.1[2].total_cmp(&b.1[2])).unwrap();
+            let link = &hand.model().links()[setup.hand_particles.links()[k]].name;
+            println!("{name}: the stroke leads with {link}");
+            for c in 0..2 {
+                assert!((placement.offset[c] - low[c] as f64).abs() < 1e-5, "{name}: {placement:?} led by {low:?}");
+            }
+        }
     }
 }

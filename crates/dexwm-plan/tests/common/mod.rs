@@ -31,6 +31,7 @@ pub fn press() -> SkillPlacement {
         yaw: 0.2,
         close: 0.0,
         depth: 0.014,
+        travel: 0.0,
         offset: [0.0, 0.0],
         clearance: 0.002,
     }

@@ -174,11 +174,12 @@ class Hand:
     def skill_targets(
         self,
         q0: JointArray,
-        skill: Literal["fingers_pinch", "palm_press", "thumb_pinch"],
+        skill: Literal["fingers_pinch", "palm_press", "thumb_pinch", "finger_stroke"],
         *,
         yaw: float = 0.0,
         close: float = 0.0,
         depth: float = 0.0,
+        travel: float = 0.0,
         steps: int = 8,
     ) -> npt.NDArray[np.float64]: ...
 
