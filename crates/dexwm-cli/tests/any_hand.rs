@@ -72,11 +72,11 @@ fn a_generated_hand_collects_and_plans_closer_to_a_target_it_can_reach() {
     std::fs::write(&spec_path, spec).unwrap();
     let hand = ["--urdf", urdf_path.to_str().unwrap(), "--hand-spec", spec_path.to_str().unwrap()];
 
-    // Every skill has what it needs.
+    // Every skill (the paper's three and the finger stroke) has what it needs.
     let ply = dir.path().join("quad.ply");
     let o = dexwm(&[&["hand", "show"], &hand[..], &["--out", ply.to_str().unwrap()]].concat());
     assert!(o.status.success(), "{}", text(&o));
-    assert_eq!(String::from_utf8_lossy(&o.stdout).matches(" ready: ").count(), 3, "{}", text(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).matches(" ready: ").count(), 4, "{}", text(&o));
 
     // Data.
     let data = dir.path().join("quad.mcap");
