@@ -96,6 +96,18 @@ pub struct SkillParams {
     pub travel: f64,
 }
 
+impl SkillParams {
+    /// `skill` with the amounts it uses and the others zero: a press does not
+    /// close, a pinch has no depth, and only a stroke travels.
+    pub fn of(skill: Skill, yaw: f64, close: f64, depth: f64, travel: f64) -> Self {
+        match skill {
+            Skill::PalmPress => Self { skill, yaw, close: 0.0, depth, travel: 0.0 },
+            Skill::FingerStroke => Self { skill, yaw, close, depth, travel },
+            Skill::FingersPinch | Skill::ThumbPinch => Self { skill, yaw, close, depth: 0.0, travel: 0.0 },
+        }
+    }
+}
+
 /// Share of a stroke's steps that lower the finger (at least one); the rest draw it along.
 pub const STROKE_DESCENT: f64 = 0.25;
 
@@ -192,10 +204,7 @@ pub fn stroke_heading(hand: &Hand, q: &[f64]) -> Result<[f64; 2]> {
 
 /// The index tip's world position at `q`.
 pub fn index_tip(hand: &Hand, q: &[f64]) -> Result<[f64; 3]> {
-    let group = hand.spec().finger(Finger::Index).ok_or_else(|| KinError::Particles {
-        hand: hand.name().into(),
-        reason: "a stroke needs an index finger group in the hand spec".into(),
-    })?;
+    let group = index_group(hand)?;
     let link = hand.model().link_index(&group.tip).ok_or_else(|| KinError::Particles {
         hand: hand.name().into(),
         reason: format!("the index group's tip link {:?} is not in the model", group.tip),
@@ -208,10 +217,7 @@ pub fn index_tip(hand: &Hand, q: &[f64]) -> Result<[f64; 3]> {
 /// way from where they are to closed ([`closed_value`]), the rest as they are.
 pub fn stroke_start(hand: &Hand, q: &[f64], curl: f64) -> Result<Vec<f64>> {
     hand.check_q(q, "q")?;
-    let group = hand.spec().finger(Finger::Index).ok_or_else(|| KinError::Particles {
-        hand: hand.name().into(),
-        reason: "a stroke needs an index finger group in the hand spec".into(),
-    })?;
+    let group = index_group(hand)?;
     let curl = if curl.is_finite() { curl.clamp(0.0, 1.0) } else { 0.0 };
     let mut out = q.to_vec();
     for j in &group.joints {
@@ -220,6 +226,14 @@ pub fn stroke_start(hand: &Hand, q: &[f64], curl: f64) -> Result<Vec<f64>> {
         }
     }
     Ok(hand.clamp(&out))
+}
+
+/// The hand spec's index finger group, which a stroke curls and leads with.
+fn index_group(hand: &Hand) -> Result<&crate::spec::FingerSpec> {
+    hand.spec().finger(Finger::Index).ok_or_else(|| KinError::Particles {
+        hand: hand.name().into(),
+        reason: "a stroke needs an index finger group in the hand spec".into(),
+    })
 }
 
 /// The index in q of the mount coordinate `name`, which skills move.

@@ -156,7 +156,7 @@ pub fn place_skill(
     // twist turns the hand about that point, so it does not move it).
     let pinch_end = match skill {
         Skill::PalmPress | Skill::FingerStroke => None,
-        _ => skill_targets(hand, &q0, &SkillParams { skill, yaw: 0.0, close, depth: 0.0, travel: 0.0 }, steps)?.pop(),
+        _ => skill_targets(hand, &q0, &SkillParams::of(skill, 0.0, close, 0.0, 0.0), steps)?.pop(),
     };
     // The skill's contact point: the palm for a press; for pinches, the closing fingertips
     // at the end of the motion (between index and thumb, or the thumb alone).
@@ -221,11 +221,7 @@ pub fn place_skill(
             descended += step;
         }
     }
-    let params = match skill {
-        Skill::PalmPress => SkillParams { skill, yaw, close: 0.0, depth, travel: 0.0 },
-        Skill::FingerStroke => SkillParams { skill, yaw, close, depth, travel },
-        _ => SkillParams { skill, yaw, close, depth: 0.0, travel: 0.0 },
-    };
+    let params = SkillParams::of(skill, yaw, close, depth, travel);
     // Targets of a parameter set, twisting about the contact point; fingers that
     // would close through the table lift the wrist instead.
     let make = |params: &SkillParams| -> Result<(Vec<Vec<f64>>, usize)> {
