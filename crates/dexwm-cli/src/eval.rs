@@ -3,6 +3,7 @@
 use crate::error::CliError;
 use dexwm_data::DatasetReader;
 use dexwm_graph::{DpiNet, Precision};
+use dexwm_kin::Skill;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -42,15 +43,42 @@ impl Sums {
 
 /// Evaluates `model` on every episode of `data`: one-step prediction from each
 /// recorded state, and `horizon`-step rollouts from every `horizon`-th state.
-pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool, precision: Precision) -> Result<(), CliError> {
+/// The skill a reshaping episode's header records (`params.episode.skill`); none for other episodes.
+fn episode_skill(params: &serde_json::Value) -> Option<&str> {
+    params.get("episode")?.get("skill")?.as_str()
+}
+
+/// `skill`: only the episodes of that skill (an error names the skills the file holds where none match).
+pub fn eval(
+    model: &Path,
+    data: &Path,
+    horizon: usize,
+    json: bool,
+    precision: Precision,
+    skill: Option<&str>,
+) -> Result<(), CliError> {
+    if let Some(name) = skill
+        && !Skill::ALL.iter().any(|s| s.name() == name)
+    {
+        let names: Vec<&str> = Skill::ALL.iter().map(|s| s.name()).collect();
+        return Err(CliError::Usage(format!("--skill {name}: expected one of {}", names.join(", "))));
+    }
     let mut net = DpiNet::load(model).map_err(|e| CliError::Usage(e.to_string()))?;
     net.set_precision(precision).map_err(|e| CliError::Usage(e.to_string()))?;
     let r = DatasetReader::open(data)?;
     // Per hand: the model one-step and over the horizon, then doing nothing (the
     // object stays where it is) over the same windows, the baseline to beat.
     let mut per_hand: BTreeMap<String, [Sums; 4]> = BTreeMap::new();
+    let mut seen = std::collections::BTreeSet::new();
     for entry in r.episodes() {
         let e = r.episode(entry.index)?;
+        if let Some(name) = skill {
+            let this = episode_skill(&e.info.params);
+            seen.insert(this.unwrap_or("none recorded").to_string());
+            if this != Some(name) {
+                continue;
+            }
+        }
         let corr = e.info.object_correspondence;
         let steps = e.steps();
         let sums = per_hand.entry(e.info.hand.clone()).or_default();
@@ -77,7 +105,14 @@ pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool, precision: Pr
         }
     }
     if per_hand.is_empty() {
-        return Err(CliError::Usage(format!("{}: no episodes to evaluate on", data.display())));
+        return Err(CliError::Usage(match skill {
+            Some(name) if !seen.is_empty() => format!(
+                "{}: no episodes of skill {name} to evaluate on (the file's skills: {})",
+                data.display(),
+                seen.into_iter().collect::<Vec<_>>().join(", ")
+            ),
+            _ => format!("{}: no episodes to evaluate on", data.display()),
+        }));
     }
     if json {
         let doc: serde_json::Map<String, serde_json::Value> = per_hand
@@ -94,7 +129,8 @@ pub fn eval(model: &Path, data: &Path, horizon: usize, json: bool, precision: Pr
         println!("{:#}", serde_json::Value::Object(doc));
         return Ok(());
     }
-    println!("{}: prediction error on {}", model.display(), data.display());
+    let only = skill.map(|name| format!(" ({name} episodes only)")).unwrap_or_default();
+    println!("{}: prediction error on {}{only}", model.display(), data.display());
     println!(
         "{:<18} {:>9} {:>11} {:>11} {:>11}   {:>11} {:>11} {:>11}",
         "hand", "horizon", "MSE (m²)", "CD (m)", "EMD (m)", "still: MSE", "CD", "EMD"

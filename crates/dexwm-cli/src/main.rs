@@ -54,6 +54,10 @@ enum Command {
         /// What the dense layers compute in: f32, or bf16 (CPUs with AVX512_BF16).
         #[arg(long, default_value = "f32")]
         precision: dexwm_graph::Precision,
+        /// Only the reshaping episodes of this skill (as their header records it:
+        /// fingers_pinch, palm_press, thumb_pinch, finger_stroke).
+        #[arg(long)]
+        skill: Option<String>,
     },
     /// Import recorded real data as a dexwm dataset.
     #[command(
@@ -166,8 +170,8 @@ enum HandCommand {
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Collect(args) => collect::collect(&args),
-        Command::Eval { model, data, horizon, json, precision } => {
-            eval::eval(&model, &data, horizon.max(1), json, precision)
+        Command::Eval { model, data, horizon, json, precision, skill } => {
+            eval::eval(&model, &data, horizon.max(1), json, precision, skill.as_deref())
         }
         Command::Plan(args) => plan::plan(&args),
         Command::Perceive(args) => perceive::perceive(&args),

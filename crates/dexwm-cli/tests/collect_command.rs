@@ -342,6 +342,42 @@ fn eval_reports_per_hand_metrics() {
 }
 
 #[test]
+fn eval_of_one_skill_scores_only_its_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("d.mcap");
+    let model = dir.path().join("m.safetensors");
+    let strokes = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/collect/with_strokes.toml");
+    let args =
+        ["collect", "--hand", "ability", "--task", "reshaping", "--episodes", "4", "--steps", "3", "--seed", "5"];
+    let o = dexwm(&[&args[..], &["--quiet", "--config", strokes, "--out", data.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", text(&o));
+    dexwm_graph::DpiNet::random(dexwm_graph::DpiConfig { hidden: 16, ..dexwm_graph::DpiConfig::reshaping() }, 1)
+        .save(&model)
+        .unwrap();
+    let r = DatasetReader::open(&data).unwrap();
+    let skills: Vec<String> =
+        (0..4).map(|e| r.episode(e).unwrap().info.params["episode"]["skill"].as_str().unwrap().to_string()).collect();
+    let eval = |skill: &str| {
+        let (m, d) = (model.to_str().unwrap(), data.to_str().unwrap());
+        dexwm(&["eval", "--model", m, "--data", d, "--horizon", "1", "--json", "--skill", skill])
+    };
+    let o = eval(&skills[0]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let of_skill = skills.iter().filter(|s| **s == skills[0]).count();
+    assert_eq!(v["ability"]["one_step"]["samples"], 3 * of_skill, "{skills:?}");
+    // A skill the file does not hold: the error names the ones it does.
+    if let Some(absent) = dexwm_kin::Skill::ALL.iter().map(|s| s.name()).find(|n| !skills.iter().any(|s| s == n)) {
+        let o = eval(absent);
+        assert!(!o.status.success(), "{}", text(&o));
+        assert!(text(&o).contains(&format!("no episodes of skill {absent}")), "{}", text(&o));
+        assert!(text(&o).contains(&skills[0]), "{}", text(&o));
+    }
+    let o = eval("palm_slap");
+    assert!(!o.status.success() && text(&o).contains("expected one of fingers_pinch"), "{}", text(&o));
+}
+
+#[test]
 fn collect_in_the_pseudo_real_domain_writes_perceived_real_episodes() {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("small.toml");
@@ -435,6 +471,10 @@ fn the_example_collection_configs_parse() {
             // The embedded model's data: uncapped, centred skills.
             assert_eq!(config.reshaping.max_hand_speed, None);
             assert_eq!(config.reshape_sampler.footprint_margin, None);
+        }
+        if path.file_stem().is_some_and(|s| s == "with_strokes") {
+            // The stroke model's data: all four skills.
+            assert_eq!(config.reshape_sampler.skills, dexwm_kin::Skill::ALL.to_vec());
         }
         n += 1;
     }

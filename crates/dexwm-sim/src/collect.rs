@@ -412,6 +412,7 @@ pub fn reshaping_clay(
                 "yaw": plan.params.yaw,
                 "close": plan.params.close,
                 "depth": plan.params.depth,
+                "travel": plan.params.travel,
                 "lift": lift,
                 "table_clamps": plan.table_clamps,
                 "substeps": data.frames,
