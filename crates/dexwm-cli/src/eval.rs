@@ -41,14 +41,14 @@ impl Sums {
     }
 }
 
-/// Evaluates `model` on every episode of `data`: one-step prediction from each
-/// recorded state, and `horizon`-step rollouts from every `horizon`-th state.
 /// The skill a reshaping episode's header records (`params.episode.skill`); none for other episodes.
 fn episode_skill(params: &serde_json::Value) -> Option<&str> {
     params.get("episode")?.get("skill")?.as_str()
 }
 
-/// `skill`: only the episodes of that skill (an error names the skills the file holds where none match).
+/// Evaluates `model` on every episode of `data` (with `skill`, on the episodes
+/// of that skill only): one-step prediction from each recorded state, and
+/// `horizon`-step rollouts from every `horizon`-th state.
 pub fn eval(
     model: &Path,
     data: &Path,
