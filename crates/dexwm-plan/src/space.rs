@@ -47,6 +47,10 @@ pub struct SkillSpace {
     pub stroke_curl: f64,
     /// Start height of the hand's lowest point above the clay (m).
     pub clearance: f64,
+    /// Presses start where the hand first comes within the clearance of the clay
+    /// ([`dexwm_sim::SkillPlacement::press_to_contact`]): set it to match the
+    /// data the model was trained on (off for the embedded models).
+    pub press_to_contact: bool,
     /// Model steps per skill: match the data the model was trained on.
     pub steps: usize,
 }
@@ -69,6 +73,7 @@ impl Default for SkillSpace {
             travel: dexwm_sim::STROKE_TRAVEL,
             stroke_curl: dexwm_sim::STROKE_CURL,
             clearance: 0.002,
+            press_to_contact: false,
             steps: 8,
         }
     }
@@ -142,6 +147,7 @@ impl SkillSpace {
                 Some(margin) => object.footprint_offset(margin, [v[0], v[1]]),
             },
             clearance: self.clearance,
+            press_to_contact: self.press_to_contact,
         }
     }
 }

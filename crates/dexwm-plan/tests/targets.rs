@@ -53,6 +53,7 @@ fn a_closed_loop_on_known_dynamics_approaches_a_reachable_target_and_records_it(
             travel: 0.0,
             offset: [0.0, 0.0],
             clearance: 0.002,
+            press_to_contact: false,
         }],
         steps: 4,
     };
@@ -184,6 +185,7 @@ fn a_target_made_at_the_clay_edge_is_reached_with_the_footprint_space() {
         travel: 0.0,
         offset: [0.018, 0.0],
         clearance: 0.002,
+        press_to_contact: false,
     };
     let script = ReachableTarget {
         name: "edge".into(),

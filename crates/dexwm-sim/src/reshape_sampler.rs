@@ -39,6 +39,9 @@ pub struct ReshapeSampler {
     pub footprint_margin: Option<f64>,
     /// Range of the start height of the hand's lowest point above the clay top (m).
     pub clearance: [f64; 2],
+    /// Presses start where the hand first comes within the clearance of the clay
+    /// ([`SkillPlacement::press_to_contact`]); off for the data of the embedded models.
+    pub press_to_contact: bool,
     /// Model steps the scene settles (hand still) before the first recorded state.
     pub settle_steps: usize,
     /// Skills carried out one after the other on the same clay, each recorded
@@ -158,6 +161,7 @@ impl Default for ReshapeSampler {
             offset: 0.01,
             footprint_margin: Some(FOOTPRINT_MARGIN),
             clearance: [0.0, 0.005],
+            press_to_contact: false,
             settle_steps: 1,
             skills_per_clay: 4,
         }
@@ -244,6 +248,16 @@ impl ReshapeSampler {
             }
             _ => (yaw, close, 0.0, 0.0),
         };
-        Ok(SkillPlacement { skill, yaw0, yaw, close, depth, travel, offset, clearance })
+        Ok(SkillPlacement {
+            skill,
+            yaw0,
+            yaw,
+            close,
+            depth,
+            travel,
+            offset,
+            clearance,
+            press_to_contact: self.press_to_contact,
+        })
     }
 }

@@ -119,14 +119,21 @@ pub struct SkillPlacement {
     pub offset: [f64; 2],
     /// Start height of the hand's lowest point above the object's top (m).
     pub clearance: f64,
+    /// Where set, a press starts where the hand first comes within the clearance
+    /// of the object, lowered as pinches are: the hand's lowest point is a
+    /// fingertip, which may lie beyond the object's edge, and a press started
+    /// with it just above the top may never touch the object. Off by default,
+    /// the press every embedded model was trained on.
+    #[serde(default)]
+    pub press_to_contact: bool,
 }
 
 /// The start configuration and joint targets of `placement` over `steps`
 /// model steps next to `obstacle`: the contact point (the palm for a press,
 /// the closing fingertips at the end of a pinch, the lowest point of a
 /// stroke's curled hand at its start) over the object's centre plus the offset, the rotation a twist of the whole hand about that point, the
-/// hand's lowest point `clearance` above the top, pinches
-/// lowered until the hand would come within the clearance; slowed down where
+/// hand's lowest point `clearance` above the top, pinches (and presses with
+/// `press_to_contact`) lowered until the hand would come within the clearance; slowed down where
 /// a step would move the hand faster than the simulator allows.
 pub fn place_skill(
     setup: &ReshapingSetup,
@@ -134,7 +141,7 @@ pub fn place_skill(
     placement: &SkillPlacement,
     steps: usize,
 ) -> Result<ReshapePlan> {
-    let SkillPlacement { skill, yaw0, yaw, close, depth, travel, offset, clearance } = *placement;
+    let SkillPlacement { skill, yaw0, yaw, close, depth, travel, offset, clearance, press_to_contact } = *placement;
     if ![yaw0, yaw, close, depth, travel, offset[0], offset[1], clearance].iter().all(|v| v.is_finite()) {
         return Err(config_err("skill placement", format!("must be finite: {placement:?}")));
     }
@@ -207,9 +214,14 @@ pub fn place_skill(
     let low = x.iter().map(|p| p[2] as f64).fold(f64::INFINITY, f64::min);
     let top = obstacle.top();
     q0[iz] += top + clearance - low;
-    if !matches!(skill, Skill::PalmPress | Skill::FingerStroke) {
-        // Pinches start lower where the fingers straddle the clay: descend while no
-        // part of the hand comes within the clearance of the clay.
+    let descend = match skill {
+        Skill::FingerStroke => false,
+        Skill::PalmPress => press_to_contact,
+        Skill::FingersPinch | Skill::ThumbPinch => true,
+    };
+    if descend {
+        // Pinches (and presses to contact) start lower where the fingers straddle the
+        // clay: descend while no part of the hand comes within the clearance of the clay.
         let step = 0.002;
         let mut descended = 0.0;
         while descended + step <= top {

@@ -401,6 +401,7 @@ fn a_finger_stroke_carves_a_groove_and_carries_clay_along_its_heading() {
         travel,
         offset: [-0.012, -0.004],
         clearance,
+        press_to_contact: false,
     };
     let plan = place_skill(&setup, &Obstacle::Block([bx, by, bz]), &placement, 8).unwrap();
     let x = hand.particles(&setup.hand_particles, &plan.q0).unwrap();
@@ -457,5 +458,46 @@ fn every_builtin_hand_strokes_from_its_contact_point() {
                 assert!((placement.offset[c] - low[c] as f64).abs() < 1e-5, "{name}: {placement:?} led by {low:?}");
             }
         }
+    }
+}
+
+#[test]
+fn a_press_to_contact_starts_where_the_hand_first_meets_the_clay() {
+    use dexwm_kin::Skill;
+    use dexwm_sim::{Obstacle, place_skill};
+    use rand::SeedableRng;
+    let config = ReshapingConfig::default();
+    let block = config.block_size;
+    // The descent's step (2 mm) plus rounding: how far above the clearance a start may stay.
+    let step = 0.002 + 1e-6;
+    for name in ["ability", "xhand"] {
+        let hand = builtin_hand(name).unwrap();
+        let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
+        let sampler = ReshapeSampler { skills: vec![Skill::PalmPress], press_to_contact: true, ..Default::default() };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let (mut lowered, mut missed) = (0, 0);
+        for _ in 0..24 {
+            let to_contact = sampler.placement(block, &mut rng).unwrap();
+            let from_top = dexwm_sim::SkillPlacement { press_to_contact: false, ..to_contact };
+            let near = place_skill(&setup, &Obstacle::Block(block), &to_contact, 8).unwrap();
+            let far = place_skill(&setup, &Obstacle::Block(block), &from_top, 8).unwrap();
+            let iz = hand.q_index("mount_z").unwrap();
+            assert!(near.q0[iz] <= far.q0[iz] + 1e-9, "{name}: a press to contact never starts higher");
+            lowered += usize::from(near.q0[iz] < far.q0[iz] - 1e-6);
+            // Some part of the hand is over the block and within the clearance (plus a step) of
+            // its top, unless no part of it comes over the block (offsets beyond a corner): then
+            // the descent stops as deep as the block is tall.
+            let c = to_contact.clearance;
+            let bottomed = far.q0[iz] - near.q0[iz] > block[2] - step;
+            let x = hand.particles(&setup.hand_particles, &near.q0).unwrap();
+            let over = x.iter().any(|p| {
+                let (px, py, pz) = (p[0] as f64, p[1] as f64, p[2] as f64);
+                px.abs() < block[0] / 2.0 + c && py.abs() < block[1] / 2.0 + c && pz < block[2] + c + step
+            });
+            assert!(over || bottomed, "{name}: {to_contact:?} starts with no part of the hand near the clay");
+            missed += usize::from(bottomed);
+        }
+        // The fingertip that leads a press lies beyond the block for some start yaws and offsets.
+        assert!(lowered > missed, "{name}: {lowered} presses started lower, {missed} of them beside the block");
     }
 }

@@ -34,5 +34,6 @@ pub fn press() -> SkillPlacement {
         travel: 0.0,
         offset: [0.0, 0.0],
         clearance: 0.002,
+        press_to_contact: false,
     }
 }
