@@ -2,6 +2,7 @@
 
     python scripts/clay_motion.py out/default/*_reshape.mcap        # per file: centroid shift per episode
     python scripts/clay_motion.py --steps runs/T/trajectory.mcap    # per step of every episode (skill)
+    python scripts/clay_motion.py --by-skill test48_strokes_xhand.mcap   # per skill: episodes that move nothing
 
 The per-step table gives the clay centroid's horizontal speed, the speed of the hand particles
 touching the clay (within 6 mm), and how many tracked clay particles lie within 4 mm of the table
@@ -18,6 +19,30 @@ import numpy as np
 
 TOUCH = 0.006  # m: hand particles this close to a clay particle count as touching it
 TABLE = 0.004  # m: clay particles this low count as on the table
+MOVED = 0.002  # m: an episode whose clay particles all move less than this touched nothing
+
+
+def largest_displacement(obj: np.ndarray) -> float:
+    """How far the clay particle that moved most moved over the episode (m)."""
+    return float(np.linalg.norm(obj[-1] - obj[0], axis=1).max())
+
+
+def by_skill(path: str) -> dict[str, list[float]]:
+    """Largest clay displacement of every reshaping episode, by the skill its header records."""
+    ds = dexwm_py.Dataset(path)
+    out: dict[str, list[float]] = {}
+    for i, info in enumerate(ds.episodes):
+        skill = info["params"].get("episode", {}).get("skill", "none recorded")
+        out.setdefault(skill, []).append(largest_displacement(ds.episode(i)["object"]))
+    return out
+
+
+def per_skill(paths: list[str]) -> None:
+    print(f"file skill: episodes that move no clay particle by {1e3 * MOVED:g} mm / episodes, median largest (mm)")
+    for path in paths:
+        for skill, moved in sorted(by_skill(path).items()):
+            mm = 1e3 * np.array(moved)
+            print(f"{path} {skill}: {int((mm < 1e3 * MOVED).sum())}/{len(mm)}, {np.median(mm):.1f}")
 
 
 def episode_shift(obj: np.ndarray) -> float:
@@ -59,6 +84,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("files", nargs="+")
     p.add_argument("--steps", action="store_true", help="one line per step of every episode")
+    p.add_argument("--by-skill", action="store_true", help="per skill: episodes that move no clay, largest motion")
     p.add_argument(
         "--step-seconds",
         type=float,
@@ -69,6 +95,8 @@ def main() -> None:
     if a.steps:
         for path in a.files:
             per_step(path, a.step_seconds)
+    elif a.by_skill:
+        per_skill(a.files)
     else:
         per_file(a.files)
 

@@ -55,14 +55,8 @@ pub fn eval(
     horizon: usize,
     json: bool,
     precision: Precision,
-    skill: Option<&str>,
+    skill: Option<Skill>,
 ) -> Result<(), CliError> {
-    if let Some(name) = skill
-        && !Skill::ALL.iter().any(|s| s.name() == name)
-    {
-        let names: Vec<&str> = Skill::ALL.iter().map(|s| s.name()).collect();
-        return Err(CliError::Usage(format!("--skill {name}: expected one of {}", names.join(", "))));
-    }
     let mut net = DpiNet::load(model).map_err(|e| CliError::Usage(e.to_string()))?;
     net.set_precision(precision).map_err(|e| CliError::Usage(e.to_string()))?;
     let r = DatasetReader::open(data)?;
@@ -71,14 +65,15 @@ pub fn eval(
     let mut per_hand: BTreeMap<String, [Sums; 4]> = BTreeMap::new();
     let mut seen = std::collections::BTreeSet::new();
     for entry in r.episodes() {
-        let e = r.episode(entry.index)?;
-        if let Some(name) = skill {
-            let this = episode_skill(&e.info.params);
-            seen.insert(this.unwrap_or("none recorded").to_string());
-            if this != Some(name) {
+        // The header says the skill: episodes of other skills are not read.
+        if let Some(skill) = skill {
+            let this = episode_skill(&entry.info.params);
+            seen.insert(this.unwrap_or("none recorded"));
+            if this != Some(skill.name()) {
                 continue;
             }
         }
+        let e = r.episode(entry.index)?;
         let corr = e.info.object_correspondence;
         let steps = e.steps();
         let sums = per_hand.entry(e.info.hand.clone()).or_default();
@@ -106,9 +101,10 @@ pub fn eval(
     }
     if per_hand.is_empty() {
         return Err(CliError::Usage(match skill {
-            Some(name) if !seen.is_empty() => format!(
-                "{}: no episodes of skill {name} to evaluate on (the file's skills: {})",
+            Some(skill) if !seen.is_empty() => format!(
+                "{}: no episodes of skill {} to evaluate on (the file's skills: {})",
                 data.display(),
+                skill.name(),
                 seen.into_iter().collect::<Vec<_>>().join(", ")
             ),
             _ => format!("{}: no episodes to evaluate on", data.display()),
@@ -129,7 +125,7 @@ pub fn eval(
         println!("{:#}", serde_json::Value::Object(doc));
         return Ok(());
     }
-    let only = skill.map(|name| format!(" ({name} episodes only)")).unwrap_or_default();
+    let only = skill.map(|s| format!(" ({} episodes only)", s.name())).unwrap_or_default();
     println!("{}: prediction error on {}{only}", model.display(), data.display());
     println!(
         "{:<18} {:>9} {:>11} {:>11} {:>11}   {:>11} {:>11} {:>11}",

@@ -57,7 +57,7 @@ enum Command {
         /// Only the reshaping episodes of this skill (as their header records it:
         /// fingers_pinch, palm_press, thumb_pinch, finger_stroke).
         #[arg(long)]
-        skill: Option<String>,
+        skill: Option<dexwm_kin::Skill>,
     },
     /// Import recorded real data as a dexwm dataset.
     #[command(
@@ -171,7 +171,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Collect(args) => collect::collect(&args),
         Command::Eval { model, data, horizon, json, precision, skill } => {
-            eval::eval(&model, &data, horizon.max(1), json, precision, skill.as_deref())
+            eval::eval(&model, &data, horizon.max(1), json, precision, skill)
         }
         Command::Plan(args) => plan::plan(&args),
         Command::Perceive(args) => perceive::perceive(&args),

@@ -367,12 +367,15 @@ fn eval_of_one_skill_scores_only_its_episodes() {
     let of_skill = skills.iter().filter(|s| **s == skills[0]).count();
     assert_eq!(v["ability"]["one_step"]["samples"], 3 * of_skill, "{skills:?}");
     // A skill the file does not hold: the error names the ones it does.
-    if let Some(absent) = dexwm_kin::Skill::ALL.iter().map(|s| s.name()).find(|n| !skills.iter().any(|s| s == n)) {
-        let o = eval(absent);
-        assert!(!o.status.success(), "{}", text(&o));
-        assert!(text(&o).contains(&format!("no episodes of skill {absent}")), "{}", text(&o));
-        assert!(text(&o).contains(&skills[0]), "{}", text(&o));
-    }
+    let absent = dexwm_kin::Skill::ALL
+        .map(|s| s.name())
+        .into_iter()
+        .find(|n| !skills.iter().any(|s| s == n))
+        .expect("seed 5 draws fewer than four skills in four episodes");
+    let o = eval(absent);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains(&format!("no episodes of skill {absent}")), "{}", text(&o));
+    assert!(text(&o).contains(&skills[0]), "{}", text(&o));
     let o = eval("palm_slap");
     assert!(!o.status.success() && text(&o).contains("expected one of fingers_pinch"), "{}", text(&o));
 }

@@ -76,6 +76,14 @@ pub enum KinError {
         /// The built-in names, comma-separated.
         known: String,
     },
+    /// No skill has this name.
+    #[error("unknown skill {name:?}: expected one of {known}")]
+    UnknownSkill {
+        /// The name asked for.
+        name: String,
+        /// The skill names, comma-separated.
+        known: String,
+    },
     /// A joint vector of the wrong length.
     #[error("hand {hand}: {what} has {found} values, expected {expected} ({names})")]
     WrongDof {

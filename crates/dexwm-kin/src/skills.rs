@@ -45,6 +45,14 @@ impl Skill {
         }
     }
 
+    /// The skill called `name` in configs and summaries.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|s| s.name() == name)
+            .ok_or_else(|| KinError::UnknownSkill { name: name.into(), known: Self::ALL.map(Skill::name).join(", ") })
+    }
+
     /// The finger groups of the hand spec the skill closes (a stroke curls its
     /// index before it starts, [`stroke_start`], and holds it).
     pub fn fingers(self) -> &'static [Finger] {
@@ -94,6 +102,13 @@ pub struct SkillParams {
     /// direction from the wrist to the index tip, after the descent; 0 for the others.
     #[serde(default)]
     pub travel: f64,
+}
+
+impl std::str::FromStr for Skill {
+    type Err = KinError;
+    fn from_str(name: &str) -> Result<Self> {
+        Self::from_name(name)
+    }
 }
 
 impl SkillParams {

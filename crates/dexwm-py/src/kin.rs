@@ -312,11 +312,7 @@ impl Hand {
         if batched {
             return Err(PyValueError::new_err(format!("q0: expected shape ({},)", self.inner.dof())));
         }
-        let skill: kin::Skill = serde_json::from_value(serde_json::Value::String(skill.to_string())).map_err(|_| {
-            PyValueError::new_err(format!(
-                "skill: unknown {skill:?}; use fingers_pinch, palm_press, thumb_pinch or finger_stroke"
-            ))
-        })?;
+        let skill = kin::Skill::from_name(skill).map_err(|e| PyValueError::new_err(format!("skill: {e}")))?;
         let params = kin::SkillParams { skill, yaw, close, depth, travel };
         let rows = kin::skill_targets(&self.inner, &q0, &params, steps).map_err(kin_err)?;
         let a = numpy::ndarray::Array2::from_shape_vec((rows.len(), self.inner.dof()), rows.concat())

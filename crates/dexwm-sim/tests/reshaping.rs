@@ -475,13 +475,13 @@ fn a_press_to_contact_starts_where_the_hand_first_meets_the_clay() {
         let setup = ReshapingSetup::new(&hand, config.clone()).unwrap();
         let sampler = ReshapeSampler { skills: vec![Skill::PalmPress], press_to_contact: true, ..Default::default() };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let iz = hand.q_index("mount_z").unwrap();
         let (mut lowered, mut missed) = (0, 0);
         for _ in 0..24 {
             let to_contact = sampler.placement(block, &mut rng).unwrap();
             let from_top = dexwm_sim::SkillPlacement { press_to_contact: false, ..to_contact };
             let near = place_skill(&setup, &Obstacle::Block(block), &to_contact, 8).unwrap();
             let far = place_skill(&setup, &Obstacle::Block(block), &from_top, 8).unwrap();
-            let iz = hand.q_index("mount_z").unwrap();
             assert!(near.q0[iz] <= far.q0[iz] + 1e-9, "{name}: a press to contact never starts higher");
             lowered += usize::from(near.q0[iz] < far.q0[iz] - 1e-6);
             // Some part of the hand is over the block and within the clearance (plus a step) of
