@@ -146,6 +146,41 @@ def test_every_arm_command_is_within_the_limits_and_dropped_replies_are_retried(
         assert all(lo <= v <= hi for v, lo, hi in zip(pose.position, limits.workspace_min, limits.workspace_max))
 
 
+class HeldDriver(CountingDriver):
+    """A driver whose first joint stops short of its target, as a finger the clay holds."""
+
+    def read_state(self):  # noqa: ANN201
+        state = dict(self.inner.read_state())
+        target = self.inner.last_target()
+        if target is not None:
+            state["position"] = [target[0] - 0.2, *state["position"][1:]]
+        return state
+
+
+def test_a_move_ends_with_the_fingers_at_their_targets_or_where_they_stopped(tmp_path: Path) -> None:
+    stand_ins = deploy.dry_run_devices("ability", tmp_path / "frames")
+    devices = stand_ins.devices
+    try:
+        q = list(devices.q())
+        m = devices.hand.mount_dof
+        lower, upper = devices.hand.lower, devices.hand.upper
+        # Close every finger halfway at once: the servos lag their commands (a 50 ms time constant).
+        q[m:] = [lo + 0.5 * (hi - lo) for lo, hi in zip(lower[m:], upper[m:], strict=True)]
+        measured = devices.move_to(q)
+        sent = stand_ins.driver.last_target()
+        position = stand_ins.driver.read_state()["position"]
+        assert max(abs(a - b) for a, b in zip(position, sent, strict=True)) <= devices.finger_arrival
+        assert max(abs(a - b) for a, b in zip(measured[m:], q[m:], strict=True)) <= devices.finger_arrival
+        # A finger held short of its target: the move ends once it stops, without an error.
+        devices.driver = HeldDriver(stand_ins.driver)
+        q[m:] = [lo + 0.3 * (hi - lo) for lo, hi in zip(lower[m:], upper[m:], strict=True)]
+        measured = devices.move_to(q)
+        held = m + devices.hand.joint_names[m:].index(stand_ins.driver.joint_names[0])
+        assert abs(measured[held] - q[held]) > 0.1
+    finally:
+        stand_ins.close()
+
+
 class StuckArm(SimulatedArm):
     """An arm that accepts commands and does not move."""
 

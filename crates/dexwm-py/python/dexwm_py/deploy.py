@@ -137,7 +137,8 @@ class Devices:
     `SafeArm`'s caps, the fingers follow in proportion (the driver's safety
     layer ramps them), until both arrive; the measured wrist must follow the
     commands within `max_lag` (m, rad) and end within `arrival` of its
-    target. A move that takes longer than `timeout` seconds raises
+    target; the fingers must then come within `finger_arrival` (rad) of
+    theirs or stop where the object holds them. A move that takes longer than `timeout` seconds raises
     HardwareError (the loop then stops the devices). Each
     observation captures every camera into `frames/<k>/` and perceives the
     clay with the hand's particles masked out."""
@@ -157,6 +158,7 @@ class Devices:
         timeout: float = 30.0,
         arrival: tuple[float, float] = (0.002, 0.02),
         max_lag: tuple[float, float] = (0.02, 0.2),
+        finger_arrival: float = 0.01,
         world: World | None = None,
         sleep: Callable[[float], None] = time.sleep,
         clock: Callable[[], float] = time.monotonic,
@@ -179,6 +181,7 @@ class Devices:
         self.n_object = n_object
         self.perception = dict(PERCEPTION if perception is None else perception)
         self.rate_hz, self.timeout, self.arrival, self.max_lag = rate_hz, timeout, arrival, max_lag
+        self.finger_arrival = finger_arrival
         self.world, self.sleep, self.clock = world, sleep, clock
         self._observations = itertools.count()
         self._cameras: Path | None = None
@@ -252,10 +255,34 @@ class Devices:
                     f"{metres * 1e3:.1f} mm and {angle:.3f} rad away"
                 )
             self.sleep(1.0 / self.rate_hz)
+        self._settle_fingers(deadline)
         measured = self.q()
         if self.world is not None:
             self.world.follow(measured)
         return measured
+
+    def _settle_fingers(self, deadline: float) -> None:
+        """Waits until the fingers are within `finger_arrival` of the targets the driver let
+        through last (its limits clamp them) or have stopped
+        (moved less than a tenth of it in one period: held by the object), so that what the
+        move ends at does not depend on how fast the host ran the loop."""
+        target = [float(v) for v in self.driver.last_target() or []]
+        previous: list[float] | None = None
+        while target:
+            now = [float(v) for v in self.driver.read_state()["position"]]
+            if max(abs(a - b) for a, b in zip(now, target, strict=True)) <= self.finger_arrival:
+                return
+            if previous is not None and max(abs(a - b) for a, b in zip(now, previous, strict=True)) <= (
+                0.1 * self.finger_arrival
+            ):
+                return
+            if self.clock() > deadline:
+                off = max(abs(a - b) for a, b in zip(now, target, strict=True))
+                raise HardwareError(
+                    f"move_to: the fingers did not settle within {self.timeout} s: {off:.3f} rad from their targets"
+                )
+            previous = now
+            self.sleep(1.0 / self.rate_hz)
 
     def observe(self, hand: np.ndarray, n: int) -> np.ndarray:
         """`n` clay particles perceived from one frame of every camera, `hand` masked out."""
