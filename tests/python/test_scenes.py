@@ -9,6 +9,7 @@ import pickle
 import signal
 import threading
 from pathlib import Path
+from typing import Any
 
 import dexwm_py
 import numpy as np
@@ -169,6 +170,26 @@ def test_an_ensemble_plans_with_the_mean_of_its_members_costs() -> None:
     assert run["model"] == "<WorldModel> + <WorldModel>" and run["members"] == 2
 
 
+def test_a_motion_gate_holds_the_clay_far_from_the_hand_in_the_planners_predictions() -> None:
+    scene = dexwm_py.ReshapingScene("ability")
+    scene.settle(1)
+    target = dexwm_py.letter_target("T")
+    model = dexwm_py.WorldModel.load(Path(__file__).resolve().parents[2] / "models/reshaping.safetensors")
+
+    def plan(config: dict[str, float]) -> dict[str, Any]:
+        return dexwm_py.Planner(model=model, samples=8, iterations=1, seed=3, config=config).plan(scene, target)
+
+    plain = plan({})
+    # A gate wider than the scene holds nothing: the same plan, to the bit.
+    wide = plan({"motion_gate": 10.0})
+    assert wide["choices"] == plain["choices"] and wide["cost"] == plain["cost"]
+    # A gate of a micrometre holds every particle: every candidate predicts the clay as it is.
+    obj = scene.object_particles()
+    still = plan({"motion_gate": 1e-6})
+    assert still["cost"] == pytest.approx(dexwm_py.chamfer(obj, target) + dexwm_py.emd(obj, target)[0], abs=1e-6)
+    assert plain["cost"] != still["cost"]
+
+
 def test_a_skill_placed_from_python_gives_the_planners_particle_actions() -> None:
     scene = dexwm_py.ReshapingScene("ability")
     hand = dexwm_py.Hand.builtin(scene.hand)
@@ -206,6 +227,8 @@ def test_planner_refuses_bad_settings_and_targets() -> None:
         dexwm_py.Planner(preset="slow")
     with pytest.raises(ValueError, match=r"keep must be in \(0, 1\]"):
         dexwm_py.Planner(config={"keep": 0.0})
+    with pytest.raises(ValueError, match="motion_gate must be a positive distance"):
+        dexwm_py.Planner(config={"motion_gate": -0.03})
     with pytest.raises(ValueError, match="dynamics"):
         dexwm_py.Planner(dynamics="oracle")
     with pytest.raises(FileNotFoundError):

@@ -85,6 +85,10 @@ pub struct PlanArgs {
     /// that the members after the first predict, the first member's best (1: all).
     #[arg(long)]
     pub screen: Option<f64>,
+    /// Reshaping: hold clay farther than this (m) from every hand particle in
+    /// each predicted model step (`[planner] motion_gate`; overrides the config's).
+    #[arg(long)]
+    pub motion_gate: Option<f32>,
     /// Most skills (pushes) carried out.
     #[arg(long)]
     pub max_skills: Option<usize>,
@@ -121,6 +125,7 @@ fn closed_loop_config(args: &PlanArgs) -> Result<ClosedLoopConfig, CliError> {
     config.planner.samples = args.samples.unwrap_or(config.planner.samples);
     config.planner.iterations = args.iterations.unwrap_or(config.planner.iterations);
     config.planner.screen = args.screen.unwrap_or(config.planner.screen);
+    config.planner.motion_gate = args.motion_gate.or(config.planner.motion_gate);
     config.max_skills = args.max_skills.unwrap_or(config.max_skills);
     config.planner.seed = args.seed;
     config.validate()?;

@@ -116,6 +116,8 @@ fn plan_takes_an_ensemble_of_models() {
         "1",
         "--max-skills",
         "1",
+        "--motion-gate",
+        "0.03",
         "--quiet",
         "--out",
         out.to_str().unwrap(),
@@ -123,6 +125,8 @@ fn plan_takes_an_ensemble_of_models() {
     assert!(o.status.success(), "{}", text(&o));
     let summary = read_summary(&out);
     assert_eq!(summary["members"], 2);
+    // The flag lands in the recorded planner config, which every member predicts with.
+    assert!((summary["config"]["planner"]["motion_gate"].as_f64().unwrap() - 0.03).abs() < 1e-6);
     assert_eq!(summary["model"], format!("{} + {}", model.display(), other.display()));
     for u in summary["updates"].as_array().unwrap() {
         let members: Vec<f64> =
@@ -222,6 +226,7 @@ fn plan_and_target_refuse_bad_input_with_a_message() {
         (vec!["plan", "--task", "reshaping", "--target-yaw", "0.3"], "--target PLY is required"),
         (vec!["plan", "--task", "pushing"], "--target"),
         (vec!["plan", "--target", small.to_str().unwrap(), "--precision", "fp16"], "\"f32\" or \"bf16\""),
+        (vec!["plan", "--target", small.to_str().unwrap(), "--motion-gate", "0"], "motion_gate must be a positive"),
         (vec!["target", "letter", "--letter", "7", "--out", "seven.ply"], "known letters"),
     ] {
         let o = dexwm(&args);

@@ -458,8 +458,12 @@ pub fn plan_on<P: Plant>(
     match dynamics {
         Dynamics::Model(models) => {
             let observed = plant.observe();
-            let members: Vec<_> =
-                models.iter().map(|model| ModelPredictor::new(plant.placer(), model, observed.clone())).collect();
+            let members = models
+                .iter()
+                .map(|model| {
+                    ModelPredictor::new(plant.placer(), model, observed.clone()).with_motion_gate(config.motion_gate)
+                })
+                .collect::<Result<Vec<_>>>()?;
             plan_update_ensemble(config, space, &members, target, warm, update)
         }
         Dynamics::Simulator => plan_update_in(config, space, &plant.simulator()?, target, warm, update),

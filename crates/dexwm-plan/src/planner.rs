@@ -55,6 +55,14 @@ pub struct PlannerConfig {
     /// cost; the rest count as infeasible in the refit. 1 has every member
     /// predict every candidate. One model: no effect.
     pub screen: f64,
+    /// Reshaping: in the world model's predictions, clay particles farther than
+    /// this (m) from every hand particle at the start of a model step keep their
+    /// place in that step. The models move clay the hand cannot be moving (their
+    /// drift: predicted skills that leave the clay as it was change its cost by
+    /// up to 0.001, the size of the gains toward a letter); `None` keeps every
+    /// predicted motion. The pushing models' box moves as one rigid body and
+    /// refuses it.
+    pub motion_gate: Option<f32>,
 }
 
 impl Default for PlannerConfig {
@@ -75,6 +83,7 @@ impl Default for PlannerConfig {
             // With the default ensemble of four, 1.6× less model work and plans as good
             // (docs/benchmarks.md, "Ensemble screening").
             screen: 0.5,
+            motion_gate: None,
         }
     }
 }
@@ -155,6 +164,11 @@ impl PlannerConfig {
         }
         if !(self.screen > 0.0 && self.screen <= 1.0) {
             return bad(format!("screen must be in (0, 1], got {}", self.screen));
+        }
+        if let Some(g) = self.motion_gate
+            && !(g.is_finite() && g > 0.0)
+        {
+            return bad(format!("motion_gate must be a positive distance in metres, got {g}"));
         }
         if !self.init_std.iter().all(|s| s.is_finite() && *s > 0.0) {
             return bad(format!("init_std must be positive: {:?}", self.init_std));

@@ -4,7 +4,7 @@
 //! rollouts ([`ModelPredictor`]); each task's simulator answers by running the
 //! skills itself (the known-dynamics reference, in the task's module).
 
-use crate::error::Result;
+use crate::error::{PlanError, Result};
 use dexwm_graph::{DpiNet, ObjectCache, Workspace};
 use dexwm_kin::{Hand, ParticleSet};
 use std::borrow::Cow;
@@ -128,13 +128,28 @@ pub struct ModelPredictor<'a, T> {
     object: Vec<[f32; 3]>,
     /// The observed object's part of every candidate's first step, computed once.
     shared: ObjectCache,
+    /// [`crate::PlannerConfig::motion_gate`].
+    motion_gate: Option<f32>,
 }
 
 impl<'a, T: Placer> ModelPredictor<'a, T> {
     /// Predicts from the observed `object` particles with the hand of `placer`.
     pub fn new(placer: &'a T, model: &'a DpiNet, object: Vec<[f32; 3]>) -> Self {
         let shared = model.object_cache(&object);
-        Self { placer, model, object, shared }
+        Self { placer, model, object, shared, motion_gate: None }
+    }
+
+    /// Predicts with clay farther than `gate` (m) from every hand particle held
+    /// in place at each model step ([`crate::PlannerConfig::motion_gate`]).
+    /// Refused for models of a rigid object.
+    pub fn with_motion_gate(mut self, gate: Option<f32>) -> Result<Self> {
+        if gate.is_some() && self.model.config.rigid_planar {
+            return Err(PlanError::Config(
+                "motion_gate is for clay: this model moves its object as one rigid body".into(),
+            ));
+        }
+        self.motion_gate = gate;
+        Ok(self)
     }
 }
 
@@ -144,6 +159,8 @@ pub struct ModelScratch {
     ws: Workspace,
     actions: Vec<[f32; 3]>,
     out: Vec<[f32; 3]>,
+    /// The hand particles at the current step of a gated rollout.
+    gated_hand: Vec<[f32; 3]>,
 }
 
 impl<T: Placer> Predictor for ModelPredictor<'_, T> {
@@ -203,11 +220,44 @@ impl<T: Placer> ModelPredictor<'_, T> {
         timing.fk += t.elapsed();
         let t = Instant::now();
         let (n, no) = (motion.targets.len(), object.len());
-        scratch.out.resize(n * no, [0.0; 3]);
         let shared = Some(&self.shared).filter(|c| c.object() == object);
-        self.model.rollout_in(object, &start, &scratch.actions, n, shared, &mut scratch.ws, &mut scratch.out)?;
-        object.copy_from_slice(&scratch.out[(n - 1) * no..]);
+        let ModelScratch { ws, actions, out, gated_hand } = scratch;
+        match self.motion_gate {
+            None => {
+                out.resize(n * no, [0.0; 3]);
+                self.model.rollout_in(object, &start, actions, n, shared, ws, out)?;
+                object.copy_from_slice(&out[(n - 1) * no..]);
+            }
+            Some(gate) => {
+                // One model step at a time, so that each step's gate sees where the hand is.
+                let nh = start.len();
+                out.resize(no, [0.0; 3]);
+                gated_hand.clear();
+                gated_hand.extend_from_slice(&start);
+                for (step, action) in actions.chunks_exact(nh).enumerate() {
+                    self.model.rollout_in(object, gated_hand, action, 1, shared.filter(|_| step == 0), ws, out)?;
+                    hold_beyond(object, out, gated_hand, gate);
+                    for (p, d) in gated_hand.iter_mut().zip(action) {
+                        for k in 0..3 {
+                            p[k] += d[k];
+                        }
+                    }
+                }
+            }
+        }
         timing.model += t.elapsed();
         Ok(())
+    }
+}
+
+/// Moves `object` to `predicted` except the particles farther than `gate` from
+/// every particle of `hand`, which keep their place.
+fn hold_beyond(object: &mut [[f32; 3]], predicted: &[[f32; 3]], hand: &[[f32; 3]], gate: f32) {
+    let g2 = gate * gate;
+    for (p, q) in object.iter_mut().zip(predicted) {
+        let near = hand.iter().any(|h| (h[0] - p[0]).powi(2) + (h[1] - p[1]).powi(2) + (h[2] - p[2]).powi(2) <= g2);
+        if near {
+            *p = *q;
+        }
     }
 }
