@@ -138,10 +138,10 @@ class Devices:
     layer ramps them), until both arrive; the measured wrist must follow the
     commands within `max_lag` (m, rad) and end within `arrival` of its
     target; the fingers must then come within `finger_arrival` (rad) of
-    theirs or stop where the object holds them. A move that takes longer than `timeout` seconds raises
-    HardwareError (the loop then stops the devices). Each
-    observation captures every camera into `frames/<k>/` and perceives the
-    clay with the hand's particles masked out."""
+    theirs or stop where the object holds them. A move that takes longer
+    than `timeout` seconds raises HardwareError (the loop then stops the
+    devices). Each observation captures every camera into `frames/<k>/` and
+    perceives the clay with the hand's particles masked out."""
 
     def __init__(
         self,
@@ -263,21 +263,20 @@ class Devices:
 
     def _settle_fingers(self, deadline: float) -> None:
         """Waits until the fingers are within `finger_arrival` of the targets the driver let
-        through last (its limits clamp them) or have stopped
-        (moved less than a tenth of it in one period: held by the object), so that what the
-        move ends at does not depend on how fast the host ran the loop."""
+        through last (its limits clamp them) or have stopped (moved less than a tenth of it in
+        one period: held by the object), so that what the move ends at does not depend on how
+        fast the host ran the loop."""
         target = [float(v) for v in self.driver.last_target() or []]
         previous: list[float] | None = None
         while target:
             now = [float(v) for v in self.driver.read_state()["position"]]
-            if max(abs(a - b) for a, b in zip(now, target, strict=True)) <= self.finger_arrival:
-                return
-            if previous is not None and max(abs(a - b) for a, b in zip(now, previous, strict=True)) <= (
+            off = max(abs(a - b) for a, b in zip(now, target, strict=True))
+            stopped = previous is not None and max(abs(a - b) for a, b in zip(now, previous, strict=True)) <= (
                 0.1 * self.finger_arrival
-            ):
+            )
+            if off <= self.finger_arrival or stopped:
                 return
             if self.clock() > deadline:
-                off = max(abs(a - b) for a, b in zip(now, target, strict=True))
                 raise HardwareError(
                     f"move_to: the fingers did not settle within {self.timeout} s: {off:.3f} rad from their targets"
                 )
