@@ -31,10 +31,6 @@ from tqdm import tqdm
 LEVEL_STEPS = 3
 
 
-def cost(x: np.ndarray, target: np.ndarray) -> float:
-    return float(dexwm_py.chamfer(x, target) + dexwm_py.emd(x, target)[0])
-
-
 class Pinches:
     """The variants of one hand's pinches on a fresh block."""
 
@@ -101,7 +97,7 @@ def rows(
     """The block's cost and, per start yaw, the cost after each variant (NaN: could not start)."""
     pinches = Pinches(hand)
     target = np.asarray(dexwm_py.letter_target(letter, 300))
-    start = cost(np.asarray(pinches.block.object_particles()), target)
+    start = dexwm_py.cd_emd(np.asarray(pinches.block.object_particles()), target)
     out = []
     for yaw0 in tqdm(np.linspace(-math.pi, math.pi, yaws, endpoint=False), desc="start yaws"):
         placement = {
@@ -116,7 +112,7 @@ def rows(
         plans = [pinches.planned(placement), pinches.symmetric(placement, None)]
         plans += [pinches.symmetric(placement, h) for h in heights]
         clays = [pinches.clay_after(*p) for p in plans]
-        out.append((float(yaw0), [math.nan if c is None else cost(c, target) for c in clays]))
+        out.append((float(yaw0), [math.nan if c is None else dexwm_py.cd_emd(c, target) for c in clays]))
     return start, out
 
 

@@ -24,10 +24,6 @@ import dexwm_py
 import numpy as np
 
 
-def cost(a: np.ndarray, b: np.ndarray) -> float:
-    return float(dexwm_py.chamfer(a, b) + dexwm_py.emd(a, b)[0])
-
-
 def replay(roots: list[Path], models: list[Path]) -> tuple[np.ndarray, np.ndarray]:
     """Realised gains (skills,) and each model's predicted gains (models, skills)."""
     nets = [dexwm_py.WorldModel.load(m) for m in models]
@@ -43,10 +39,10 @@ def replay(roots: list[Path], models: list[Path]) -> tuple[np.ndarray, np.ndarra
         for i in range(len(data)):
             e = data.episode(i)
             start, hand, actions = e["object"][0], e["hand"][0], e["particle_action"][:-1]
-            before = cost(start, target)
-            realised.append(before - cost(e["object"][-1], target))
+            before = dexwm_py.cd_emd(start, target)
+            realised.append(before - dexwm_py.cd_emd(e["object"][-1], target))
             for k, net in enumerate(nets):
-                predicted[k].append(before - cost(net.rollout(start, hand, actions)[-1], target))
+                predicted[k].append(before - dexwm_py.cd_emd(net.rollout(start, hand, actions)[-1], target))
     return np.array(realised), np.array(predicted)
 
 

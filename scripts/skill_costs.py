@@ -29,29 +29,16 @@ from scipy.stats import spearmanr
 STILL = 5e-5  # a skill whose simulated cost is within this of the start's left the clay as it was
 
 
-def cost(a: np.ndarray, b: np.ndarray) -> float:
-    """The planner's CD + EMD of two clouds (m)."""
-    return float(dexwm_py.chamfer(a, b) + dexwm_py.emd(a, b)[0])
-
-
 def predict(model: dexwm_py.WorldModel, ep: Any, gate: float | None) -> np.ndarray:
     """The clay after the episode's recorded hand motion as `model` predicts it from the first frame.
 
-    With `gate`, each step's predicted displacement of clay particles farther than `gate` (m) from
-    every hand particle is dropped: a probe of how much of the model's drift comes from clay the
-    hand cannot be moving.
+    With `gate`, each step holds the clay particles farther than `gate` (m) from every hand particle
+    (the planner's `motion_gate`): a probe of how much of the model's drift comes from clay the hand
+    cannot be moving.
     """
     # Frame t's action moves it to frame t + 1; the last frame's is empty.
     obj, hand, act = ep["object"], ep["hand"], ep["particle_action"][: len(ep["object"]) - 1]
-    if gate is None:
-        return np.asarray(model.rollout(obj[0], hand[0], act)[-1])
-    x = np.asarray(obj[0], dtype=np.float32)
-    for t in range(len(act)):
-        step = np.asarray(model.step(x, hand[t], act[t])) - x
-        far = np.linalg.norm(x[:, None, :] - hand[t][None, :, :], axis=2).min(axis=1) > gate
-        step[far] = 0.0
-        x = x + step
-    return x
+    return np.asarray(model.rollout(obj[0], hand[0], act, motion_gate=gate)[-1])
 
 
 def skill_costs(
@@ -66,9 +53,9 @@ def skill_costs(
             {
                 "episode": i,
                 "skill": info["params"].get("episode", {}).get("skill", "?"),
-                "start": cost(ep["object"][0], target),
-                "simulated": cost(ep["object"][-1], target),
-                "predicted": [cost(predict(m, ep, gate), target) for m in models],
+                "start": dexwm_py.cd_emd(ep["object"][0], target),
+                "simulated": dexwm_py.cd_emd(ep["object"][-1], target),
+                "predicted": [dexwm_py.cd_emd(predict(m, ep, gate), target) for m in models],
             }
         )
     return rows

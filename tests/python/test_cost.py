@@ -58,3 +58,17 @@ def test_bad_inputs() -> None:
         dexwm_py.chamfer(np.array([[np.nan, 0, 0]]), np.zeros((2, 3)))
     with pytest.raises(ValueError, match="square"):
         dexwm_py.linear_sum_assignment(np.zeros((2, 3)))
+
+
+def test_cd_emd_is_the_planning_cost_against_scipy() -> None:
+    rng = np.random.default_rng(2)
+    a, b = clouds("clustered", rng)
+    cost = cdist(a.astype(np.float64), b.astype(np.float64))
+    r, c = linear_sum_assignment(cost)
+    expected = cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean() + cost[r, c].mean()
+    assert dexwm_py.cd_emd(a, b) == pytest.approx(expected, rel=1e-5)
+    assert dexwm_py.cd_emd(a, a) == 0.0
+    with pytest.raises(ValueError, match="equal size"):
+        dexwm_py.cd_emd(np.zeros((3, 3)), np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="not finite"):
+        dexwm_py.cd_emd(np.array([[np.inf, 0, 0]] * 2), np.zeros((2, 3)))

@@ -178,3 +178,33 @@ def test_bf16_predictions_follow_pytorch_f32_within_a_percent_of_the_motion() ->
     again = pickle.loads(pickle.dumps(bf16))
     assert again.precision == "bf16"
     np.testing.assert_array_equal(again.rollout(obj, hand, actions), got)
+
+
+def test_a_gated_rollout_holds_the_clay_no_hand_particle_is_near() -> None:
+    path = Path(__file__).resolve().parents[2] / "models" / "reshaping.safetensors"
+    model = dexwm_py.WorldModel(path)
+    rng = np.random.default_rng(4)
+    obj, hand = clay_and_hand(rng, dm.load(path).config)
+    actions = np.tile(np.array([0.001, 0.0, -0.002], np.float32), (6, 200, 1))
+    gate = 0.02
+    # The reference: one step at a time, each step's displacement dropped where the particle
+    # was farther than the gate from every hand particle at the step's start.
+    x, h = obj.copy(), hand.copy()
+    want, never_near = [], np.ones(len(obj), bool)
+    for a in actions:
+        step = np.asarray(model.step(x, h, a)) - x
+        far = np.linalg.norm(x[:, None, :] - h[None, :, :], axis=2).min(axis=1) > gate
+        step[far] = 0.0
+        never_near &= far
+        x, h = x + step, h + a
+        want.append(x)
+    got = model.rollout(obj, hand, actions, motion_gate=gate)
+    np.testing.assert_allclose(got, np.stack(want), atol=1e-6, rtol=0)
+    assert 0 < never_near.sum() < len(obj), "some clay is near the hand and some never is"
+    np.testing.assert_array_equal(got[-1][never_near], obj[never_near], "clay never near the hand stays put")
+    np.testing.assert_array_equal(
+        model.rollout(obj, hand, actions, motion_gate=10.0), model.rollout(obj, hand, actions)
+    )
+    for bad in (0.0, -0.01, float("nan")):
+        with pytest.raises(ValueError, match="motion gate"):
+            model.rollout(obj, hand, actions, motion_gate=bad)

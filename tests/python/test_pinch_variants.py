@@ -46,6 +46,6 @@ def test_rows_score_every_variant_at_every_yaw(script: ModuleType) -> None:
     start, table = script.rows("ability", "X", "fingers_pinch", [0.0, 0.0], 0.5, 2, [0.01])
     target = np.asarray(dexwm_py.letter_target("X", 300))
     block = np.asarray(dexwm_py.ReshapingScene("ability").object_particles())
-    assert math.isclose(start, script.cost(block, target))
+    assert math.isclose(start, dexwm_py.cd_emd(block, target))
     assert [len(c) for _, c in table] == [3, 3] and table[0][0] == -math.pi
     assert all(math.isfinite(c) and c > 0 for _, costs in table for c in costs)

@@ -53,15 +53,15 @@ def test_each_recorded_skill_is_scored_as_simulated_and_as_predicted_from_its_st
         ep = ds.episode(r["episode"])
         obj = np.asarray(ep["object"])
         assert r["skill"] == info["params"]["episode"]["skill"]
-        assert abs(r["start"] - script.cost(obj[0], target)) < 1e-9
-        assert abs(r["simulated"] - script.cost(obj[-1], target)) < 1e-9
+        assert abs(r["start"] - dexwm_py.cd_emd(obj[0], target)) < 1e-9
+        assert abs(r["simulated"] - dexwm_py.cd_emd(obj[-1], target)) < 1e-9
         # The prediction steps the model once per recorded step (frames - 1), step by step here.
         x = obj[0]
         for t in range(len(obj) - 1):
             x = model.step(x, ep["hand"][t], ep["particle_action"][t])
-        assert abs(r["predicted"][0] - script.cost(x, target)) < 1e-6
-    # A gate of 0 m drops every predicted motion: the prediction is the start.
-    gated = script.skill_costs(str(out), target, [model], gate=0.0)
+        assert abs(r["predicted"][0] - dexwm_py.cd_emd(x, target)) < 1e-6
+    # A gate of 1 µm holds every particle: the prediction is the start.
+    gated = script.skill_costs(str(out), target, [model], gate=1e-6)
     assert all(abs(g["predicted"][0] - g["start"]) < 1e-9 for g in gated)
     # One skill per clay: every episode starts from the block (settled afresh: alike to 1e-5).
     assert abs(rows[0]["start"] - rows[1]["start"]) < 1e-5

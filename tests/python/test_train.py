@@ -4,6 +4,7 @@ the training loss can fit data (a single window is learned)."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import dexwm_py
@@ -291,3 +292,38 @@ def test_validation_can_be_capped_to_a_fixed_subset(tmp_path: Path) -> None:
     assert run(4).do_nothing_loss == capped.do_nothing_loss
     assert capped.do_nothing_loss != full.do_nothing_loss
     assert run(20).val_windows == 9, "a cap above the set keeps it whole"
+
+
+def test_state_noise_moves_each_particle_by_one_offset_and_keeps_the_displacements() -> None:
+    rng = np.random.default_rng(3)
+    obj = rng.normal(size=(4, 50, 3)).astype(np.float32)
+    hand = rng.normal(size=(4, 7, 3)).astype(np.float32)
+    paired = tr.Window(obj=obj, hand=hand, action=np.diff(hand, axis=0), correspondence=True)
+    unpaired = replace(paired, correspondence=False)
+    noisy, kept = tr.with_state_noise([paired, unpaired], 0.002, np.random.default_rng(0))
+    offset = noisy.obj - paired.obj
+    # One offset per particle, the same in every state: the recorded displacements are the targets.
+    np.testing.assert_allclose(np.diff(noisy.obj, axis=0), np.diff(paired.obj, axis=0), atol=1e-6)
+    np.testing.assert_allclose(offset, np.broadcast_to(offset[:1], offset.shape), atol=1e-6)
+    assert 0.0015 < offset[0].std() < 0.0025, offset[0].std()
+    np.testing.assert_array_equal(noisy.hand, paired.hand)
+    assert kept is unpaired, "clouds without correspondence have no particle to move"
+    assert tr.with_state_noise([paired], 0.0, np.random.default_rng(0))[0] is paired
+
+
+def test_state_noise_is_checked_and_reaches_the_training_run(tmp_path: Path) -> None:
+    data = tmp_path / "d.mcap"
+    pushing_dataset(data)
+    base = tr.config_from_args(
+        ["--data", str(data), "--task", "pushing", "--out", str(tmp_path / "m.safetensors")]
+        + ["--epochs", "1", "--batch", "4", "--seq", "2", "--hidden", "8", "--quiet", "--state-noise", "0.001"]
+    )
+    assert base.state_noise == 0.001
+    for bad in (-0.001, float("nan")):
+        with pytest.raises(ValueError, match="state_noise"):
+            tr.train(replace(base, state_noise=bad))
+    # Same seed, same windows: only the noise tells the two runs' training losses apart.
+    still = tr.train(replace(base, state_noise=0.0, out=tmp_path / "a.safetensors"))
+    noisy = tr.train(replace(base, out=tmp_path / "b.safetensors"))
+    assert noisy.epochs[0]["train_loss"] != still.epochs[0]["train_loss"]
+    assert noisy.do_nothing_loss == still.do_nothing_loss, "validation is scored as recorded"

@@ -48,7 +48,9 @@ fn episode_skill(params: &serde_json::Value) -> Option<&str> {
 
 /// Evaluates `model` on every episode of `data` (with `skill`, on the episodes
 /// of that skill only): one-step prediction from each recorded state, and
-/// `horizon`-step rollouts from every `horizon`-th state.
+/// `horizon`-step rollouts from every `horizon`-th state; with `motion_gate`,
+/// every predicted step holds the object particles no hand particle is near
+/// ([`dexwm_graph::gate`]), as the planner's gated predictions do.
 pub fn eval(
     model: &Path,
     data: &Path,
@@ -56,9 +58,19 @@ pub fn eval(
     json: bool,
     precision: Precision,
     skill: Option<Skill>,
+    motion_gate: Option<f32>,
 ) -> Result<(), CliError> {
     let mut net = DpiNet::load(model).map_err(|e| CliError::Usage(e.to_string()))?;
     net.set_precision(precision).map_err(|e| CliError::Usage(e.to_string()))?;
+    if let Some(g) = motion_gate {
+        dexwm_graph::gate::check_gate(g).map_err(|e| CliError::Usage(format!("--motion-gate: {e}")))?;
+    }
+    let gate = |prev: &[[f32; 3]], hand: &[[f32; 3]], next: &mut [[f32; 3]]| {
+        if let Some(g) = motion_gate {
+            dexwm_graph::gate::hold_beyond(prev, next, hand, g);
+        }
+    };
+    let mut ws = dexwm_graph::Workspace::default();
     let r = DatasetReader::open(data)?;
     // Per hand: the model one-step and over the horizon, then doing nothing (the
     // object stays where it is) over the same windows, the baseline to beat.
@@ -84,7 +96,8 @@ pub fn eval(
         };
         for t in 0..steps.saturating_sub(1) {
             let (obj, hand) = state(t);
-            let next = net.step(obj, hand, &action(t)).map_err(|e| CliError::Usage(e.to_string()))?;
+            let mut next = net.step(obj, hand, &action(t)).map_err(|e| CliError::Usage(e.to_string()))?;
+            gate(obj, hand, &mut next);
             sums[0].add(&next, state(t + 1).0, corr)?;
             sums[2].add(obj, state(t + 1).0, corr)?;
         }
@@ -92,7 +105,9 @@ pub fn eval(
         while t + horizon < steps {
             let (obj, hand) = state(t);
             let actions: Vec<[f32; 3]> = (t..t + horizon).flat_map(action).collect();
-            let out = net.rollout(obj, hand, &actions, horizon).map_err(|e| CliError::Usage(e.to_string()))?;
+            let mut out = vec![[0.0; 3]; horizon * obj.len()];
+            net.rollout_in_with(obj, hand, &actions, horizon, None, &mut ws, &mut out, gate)
+                .map_err(|e| CliError::Usage(e.to_string()))?;
             let last = &out[(horizon - 1) * obj.len()..];
             sums[1].add(last, state(t + horizon).0, corr)?;
             sums[3].add(obj, state(t + horizon).0, corr)?;
@@ -126,7 +141,8 @@ pub fn eval(
         return Ok(());
     }
     let only = skill.map(|s| format!(" ({} episodes only)", s.name())).unwrap_or_default();
-    println!("{}: prediction error on {}{only}", model.display(), data.display());
+    let gated = motion_gate.map(|g| format!(", clay beyond {g} m of the hand held")).unwrap_or_default();
+    println!("{}: prediction error on {}{only}{gated}", model.display(), data.display());
     println!(
         "{:<18} {:>9} {:>11} {:>11} {:>11}   {:>11} {:>11} {:>11}",
         "hand", "horizon", "MSE (m²)", "CD (m)", "EMD (m)", "still: MSE", "CD", "EMD"

@@ -58,6 +58,10 @@ enum Command {
         /// fingers_pinch, palm_press, thumb_pinch, finger_stroke).
         #[arg(long)]
         skill: Option<dexwm_kin::Skill>,
+        /// Predict as the planner does with `--motion-gate M`: at each step, object
+        /// particles farther than M (m) from every hand particle keep their place.
+        #[arg(long)]
+        motion_gate: Option<f32>,
     },
     /// Import recorded real data as a dexwm dataset.
     #[command(
@@ -170,8 +174,8 @@ enum HandCommand {
 fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Collect(args) => collect::collect(&args),
-        Command::Eval { model, data, horizon, json, precision, skill } => {
-            eval::eval(&model, &data, horizon.max(1), json, precision, skill)
+        Command::Eval { model, data, horizon, json, precision, skill, motion_gate } => {
+            eval::eval(&model, &data, horizon.max(1), json, precision, skill, motion_gate)
         }
         Command::Plan(args) => plan::plan(&args),
         Command::Perceive(args) => perceive::perceive(&args),

@@ -483,3 +483,34 @@ fn the_example_collection_configs_parse() {
     }
     assert!(n >= 1, "{n} example collection configs");
 }
+
+#[test]
+fn eval_with_a_motion_gate_scores_the_planners_gated_predictions() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("d.mcap");
+    let model = dir.path().join("m.safetensors");
+    let args =
+        ["collect", "--hand", "ability", "--task", "reshaping", "--episodes", "2", "--steps", "3", "--seed", "9"];
+    let o = dexwm(&[&args[..], &["--quiet", "--out", data.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", text(&o));
+    dexwm_graph::DpiNet::random(dexwm_graph::DpiConfig { hidden: 16, ..dexwm_graph::DpiConfig::reshaping() }, 2)
+        .save(&model)
+        .unwrap();
+    let eval = |gate: &[&str]| {
+        let (m, d) = (model.to_str().unwrap(), data.to_str().unwrap());
+        let o = dexwm(&[&["eval", "--model", m, "--data", d, "--horizon", "3", "--json"][..], gate].concat());
+        assert!(o.status.success(), "{}", text(&o));
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()["ability"].clone()
+    };
+    let (plain, wide, held) = (eval(&[]), eval(&["--motion-gate", "1e6"]), eval(&["--motion-gate", "1e-6"]));
+    // The random weights throw the clay metres: the gate must be wider than that.
+    assert_eq!(plain, wide, "a gate wider than the scene changes nothing");
+    // A 1 µm gate holds every particle: the model scores as doing nothing, one step and three.
+    for h in ["one_step", "3_step"] {
+        assert_eq!(held[h]["mse"], held["do_nothing"][h]["mse"], "{h}: {held}");
+        assert_ne!(plain[h]["mse"], plain["do_nothing"][h]["mse"], "{h}: the random model moves the clay");
+    }
+    let (m, d) = (model.to_str().unwrap(), data.to_str().unwrap());
+    let o = dexwm(&["eval", "--model", m, "--data", d, "--motion-gate=-0.01"]);
+    assert!(!o.status.success() && text(&o).contains("motion gate"), "{}", text(&o));
+}

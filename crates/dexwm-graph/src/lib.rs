@@ -3,6 +3,7 @@
 pub mod bf16;
 mod config;
 mod error;
+pub mod gate;
 mod graph;
 mod model;
 pub mod nn;

@@ -690,6 +690,26 @@ impl DpiNet {
         ws: &mut Workspace,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
+        self.rollout_in_with(object, hand, actions, steps, shared, ws, out, |_, _, _| {})
+    }
+
+    /// [`Self::rollout_in`] with `after_step(object, hand, next)` called after each
+    /// model step, before the next step reads it: `object` and `hand` are the
+    /// particles the step started from, `next` its predicted object particles,
+    /// which the hook may change (the planner's motion gate holds clay that no
+    /// hand particle is near).
+    #[allow(clippy::too_many_arguments)]
+    pub fn rollout_in_with(
+        &self,
+        object: &[[f32; 3]],
+        hand: &[[f32; 3]],
+        actions: &[[f32; 3]],
+        steps: usize,
+        shared: Option<&ObjectCache>,
+        ws: &mut Workspace,
+        out: &mut [[f32; 3]],
+        after_step: impl FnMut(&[[f32; 3]], &[[f32; 3]], &mut [[f32; 3]]),
+    ) -> Result<()> {
         if actions.len() != steps * hand.len() {
             return Err(GraphError::Input(format!(
                 "actions hold {} points; {steps} steps of {} hand particles need {}",
@@ -714,7 +734,7 @@ impl DpiNet {
         }
         // Whether shared or not, the object part is computed the same way, so a rollout
         // equals its entry in a batch bit for bit.
-        self.rollout_into(object, hand, shared, actions, steps, ws, out);
+        self.rollout_into(object, hand, shared, actions, steps, ws, out, after_step);
         Ok(())
     }
 
@@ -727,7 +747,8 @@ impl DpiNet {
         Ok(())
     }
 
-    /// Rolls out from (object, hand), the first step's object part from `shared` when given.
+    /// Rolls out from (object, hand), the first step's object part from `shared` when given;
+    /// `after_step` as in [`Self::rollout_in_with`].
     #[allow(clippy::too_many_arguments)]
     fn rollout_into(
         &self,
@@ -738,6 +759,7 @@ impl DpiNet {
         steps: usize,
         ws: &mut Workspace,
         out: &mut [[f32; 3]],
+        mut after_step: impl FnMut(&[[f32; 3]], &[[f32; 3]], &mut [[f32; 3]]),
     ) {
         let (no, nh) = (object.len(), hand.len());
         // The rolled state lives in the workspace, so batched rollouts do not allocate per rollout.
@@ -750,6 +772,7 @@ impl DpiNet {
             let a = &actions[t * nh..(t + 1) * nh];
             let dst = &mut out[t * no..(t + 1) * no];
             self.step_with(&obj, &hnd, a, if t == 0 { shared } else { None }, ws, dst);
+            after_step(&obj, &hnd, dst);
             obj.copy_from_slice(dst);
             for (p, d) in hnd.iter_mut().zip(a) {
                 for k in 0..3 {
@@ -785,7 +808,7 @@ impl DpiNet {
         out.par_chunks_mut(steps * object.len()).zip(actions.par_chunks(per)).for_each_init(
             Workspace::default,
             |ws, (dst, a)| {
-                self.rollout_into(object, hand, Some(&shared), a, steps, ws, dst);
+                self.rollout_into(object, hand, Some(&shared), a, steps, ws, dst, |_, _, _| {});
             },
         );
         Ok(out)

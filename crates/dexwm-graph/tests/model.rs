@@ -145,6 +145,42 @@ fn batched_rollouts_equal_single_rollouts() {
 }
 
 #[test]
+fn a_rollout_hook_sees_each_step_and_its_changes_carry_on() {
+    let net = DpiNet::random(DpiConfig::default(), 6);
+    let (o, h) = scene(5, 50, 30);
+    let steps = 4;
+    let actions: Vec<[f32; 3]> =
+        (0..steps * h.len()).map(|i| [0.0004 * ((i % 5) as f32 - 2.0), 0.0003, -0.0006]).collect();
+    let mut ws = dexwm_graph::Workspace::default();
+    let plain = net.rollout(&o, &h, &actions, steps).unwrap();
+    // A hook that changes nothing: the plain rollout bit for bit; it is called once a step,
+    // with the step's start (the previous prediction, the hand moved by the earlier actions).
+    let mut out = vec![[0.0; 3]; steps * o.len()];
+    let mut seen = Vec::new();
+    net.rollout_in_with(&o, &h, &actions, steps, None, &mut ws, &mut out, |obj, hand, _| {
+        seen.push((obj.to_vec(), hand.to_vec()))
+    })
+    .unwrap();
+    assert_eq!(out, plain);
+    assert_eq!(seen.len(), steps);
+    for (t, (obj, hand)) in seen.iter().enumerate() {
+        let want_obj = if t == 0 { o.clone() } else { plain[(t - 1) * o.len()..t * o.len()].to_vec() };
+        assert_eq!(obj, &want_obj, "step {t}");
+        for (i, p) in hand.iter().enumerate() {
+            let moved: f32 = (0..t).map(|s| actions[s * h.len() + i][2]).sum();
+            assert!((p[2] - h[i][2] - moved).abs() < 1e-6, "step {t}, hand particle {i}");
+        }
+    }
+    // A hook that holds every particle: the next step starts from what it left.
+    net.rollout_in_with(&o, &h, &actions, steps, None, &mut ws, &mut out, |obj, _, next| next.copy_from_slice(obj))
+        .unwrap();
+    assert!(out.chunks_exact(o.len()).all(|step| step == o.as_slice()));
+    // Its inputs are checked as an unhooked rollout's.
+    let e = net.rollout_in_with(&o, &h, &actions[1..], steps, None, &mut ws, &mut out, |_, _, _| {}).unwrap_err();
+    assert!(matches!(e, GraphError::Input(_)), "{e}");
+}
+
+#[test]
 fn multiply_adds_count_the_dense_layers() {
     let net = DpiNet::random(DpiConfig::reshaping(), 5);
     // 300 + 200 nodes and 10k edges: dominated by the per-edge 150×150 products (3 of them).

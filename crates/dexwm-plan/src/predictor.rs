@@ -159,8 +159,6 @@ pub struct ModelScratch {
     ws: Workspace,
     actions: Vec<[f32; 3]>,
     out: Vec<[f32; 3]>,
-    /// The hand particles at the current step of a gated rollout.
-    gated_hand: Vec<[f32; 3]>,
 }
 
 impl<T: Placer> Predictor for ModelPredictor<'_, T> {
@@ -221,43 +219,19 @@ impl<T: Placer> ModelPredictor<'_, T> {
         let t = Instant::now();
         let (n, no) = (motion.targets.len(), object.len());
         let shared = Some(&self.shared).filter(|c| c.object() == object);
-        let ModelScratch { ws, actions, out, gated_hand } = scratch;
+        let ModelScratch { ws, actions, out } = scratch;
+        out.resize(n * no, [0.0; 3]);
         match self.motion_gate {
-            None => {
-                out.resize(n * no, [0.0; 3]);
-                self.model.rollout_in(object, &start, actions, n, shared, ws, out)?;
-                object.copy_from_slice(&out[(n - 1) * no..]);
-            }
+            None => self.model.rollout_in(object, &start, actions, n, shared, ws, out)?,
+            // Each step's gate sees where the hand is at that step.
             Some(gate) => {
-                // One model step at a time, so that each step's gate sees where the hand is.
-                let nh = start.len();
-                out.resize(no, [0.0; 3]);
-                gated_hand.clear();
-                gated_hand.extend_from_slice(&start);
-                for (step, action) in actions.chunks_exact(nh).enumerate() {
-                    self.model.rollout_in(object, gated_hand, action, 1, shared.filter(|_| step == 0), ws, out)?;
-                    hold_beyond(object, out, gated_hand, gate);
-                    for (p, d) in gated_hand.iter_mut().zip(action) {
-                        for k in 0..3 {
-                            p[k] += d[k];
-                        }
-                    }
-                }
+                self.model.rollout_in_with(object, &start, actions, n, shared, ws, out, |prev, hand, next| {
+                    dexwm_graph::gate::hold_beyond(prev, next, hand, gate)
+                })?
             }
         }
+        object.copy_from_slice(&out[(n - 1) * no..]);
         timing.model += t.elapsed();
         Ok(())
-    }
-}
-
-/// Moves `object` to `predicted` except the particles farther than `gate` from
-/// every particle of `hand`, which keep their place.
-fn hold_beyond(object: &mut [[f32; 3]], predicted: &[[f32; 3]], hand: &[[f32; 3]], gate: f32) {
-    let g2 = gate * gate;
-    for (p, q) in object.iter_mut().zip(predicted) {
-        let near = hand.iter().any(|h| (h[0] - p[0]).powi(2) + (h[1] - p[1]).powi(2) + (h[2] - p[2]).powi(2) <= g2);
-        if near {
-            *p = *q;
-        }
     }
 }

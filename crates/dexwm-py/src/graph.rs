@@ -145,17 +145,36 @@ impl WorldModel {
     }
 
     /// A rollout: `actions` `(H, Nh, 3)`; returns object positions after each step `(H, No, 3)`.
+    /// With `motion_gate` (m), each step holds the object particles farther than it from every
+    /// hand particle, as the planner predicts with `[planner] motion_gate`.
+    #[pyo3(signature = (object, hand, actions, motion_gate = None))]
     fn rollout<'py>(
         &self,
         py: Python<'py>,
         object: &Bound<'py, PyAny>,
         hand: &Bound<'py, PyAny>,
         actions: &Bound<'py, PyAny>,
+        motion_gate: Option<f32>,
     ) -> PyResult<Py<PyAny>> {
         let (o, h) = (points(object, "object", None)?, points(hand, "hand", None)?);
         let (shape, a) = f32_array(actions, "actions", &[None, Some(h.len()), Some(3)])?;
         let acts = a.as_chunks::<3>().0.to_vec();
-        let out = py.detach(|| self.inner.rollout(&o, &h, &acts, shape[0])).map_err(graph_err)?;
+        if let Some(g) = motion_gate {
+            dexwm_graph::gate::check_gate(g).map_err(graph_err)?;
+        }
+        let out = py
+            .detach(|| {
+                let mut out = vec![[0.0; 3]; shape[0] * o.len()];
+                let mut ws = dexwm_graph::Workspace::default();
+                self.inner
+                    .rollout_in_with(&o, &h, &acts, shape[0], None, &mut ws, &mut out, |prev, hand, next| {
+                        if let Some(g) = motion_gate {
+                            dexwm_graph::gate::hold_beyond(prev, next, hand, g)
+                        }
+                    })
+                    .map(|()| out)
+            })
+            .map_err(graph_err)?;
         let arr = Array3::from_shape_vec((shape[0], o.len(), 3), out.into_flattened())
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(arr.into_pyarray(py).into_any().unbind())

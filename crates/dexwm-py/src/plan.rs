@@ -1,4 +1,4 @@
-//! dexwm-plan from Python: `chamfer`, `emd`, `linear_sum_assignment`,
+//! dexwm-plan from Python: `chamfer`, `emd`, `cd_emd`, `linear_sum_assignment`,
 //! `letter_target`, `Planner` (one planning update at a time) and
 //! `plan_reshaping` (the closed loop).
 
@@ -14,6 +14,7 @@ use std::sync::Arc;
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chamfer, m)?)?;
     m.add_function(wrap_pyfunction!(emd, m)?)?;
+    m.add_function(wrap_pyfunction!(cd_emd, m)?)?;
     m.add_function(wrap_pyfunction!(linear_sum_assignment, m)?)?;
     m.add_function(wrap_pyfunction!(letter_target, m)?)?;
     m.add_function(wrap_pyfunction!(letter_floor, m)?)?;
@@ -393,6 +394,14 @@ fn emd<'py>(py: Python<'py>, a: &Bound<'py, PyAny>, b: &Bound<'py, PyAny>) -> Py
     let (cost, sol) = py.detach(|| plan::emd(&a, &b, None)).map_err(plan_err)?;
     let idx = Array1::from_iter(sol.row_to_col.iter().map(|&j| j as i64));
     Ok((cost, idx.into_pyarray(py).into_any().unbind()))
+}
+
+/// The planning cost J = CD + EMD of equal-size clouds `a` and `b` `(N, 3)`: what `dexwm plan`
+/// scores a predicted or observed cloud by against its target.
+#[pyfunction]
+fn cd_emd(py: Python<'_>, a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let (a, b) = (points(a, "a", None)?, points(b, "b", None)?);
+    py.detach(|| plan::cost(&a, &b, None)).map(|(j, _)| j).map_err(plan_err)
 }
 
 /// Optimal assignment of a square float64 cost matrix, as scipy's function of the same name:

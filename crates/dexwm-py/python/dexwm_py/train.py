@@ -153,6 +153,25 @@ def window_loss(net: torch.nn.Module, w: Window) -> torch.Tensor:
     return total / seq
 
 
+def with_state_noise(windows: list[Window], sigma: float, rng: np.random.Generator) -> list[Window]:
+    """`windows` with every object particle moved by its own Gaussian offset (std `sigma`, m per
+    coordinate), the same offset in every state of a window: the clay starts from a perturbed
+    configuration and the recorded displacements stay the targets. The model learns motion that does
+    not depend on small irregularities of the particles, such as its own rollouts' errors (the
+    authors' training state noise; here the targets move with the noise, so untouched clay stays put).
+    Windows without correspondence are kept as they are (their particles are no track to move)."""
+    if sigma <= 0:
+        return windows
+    out = []
+    for w in windows:
+        if not w.correspondence:
+            out.append(w)
+            continue
+        offset = rng.normal(0.0, sigma, size=w.obj.shape[1:]).astype(w.obj.dtype)
+        out.append(replace(w, obj=w.obj + offset[None]))
+    return out
+
+
 def batch_loss(net: torch.nn.Module, windows: list[Window]) -> torch.Tensor:
     """The mean of `window_loss` over `windows` (all of one length). A DPINet
     steps every window at once (`DPINet.step_batch`: one graph for the batch,
@@ -237,6 +256,9 @@ class TrainConfig:
     threads: int | None = None
     kernels: Literal["rust", "torch"] = "rust"
     """DPI-Net's forward and backward passes: dexwm's Rust training kernels, or PyTorch's."""
+    state_noise: float = 0.0
+    """Std (m) of a per-particle offset added to each training window's object states
+    (`with_state_noise`); validation windows are scored as recorded. 0: none."""
     log: Path | None = None
     quiet: bool = False
 
@@ -274,6 +296,8 @@ def train(config: TrainConfig) -> TrainResult:
         torch.set_num_threads(c.threads)
         dexwm_py.set_num_threads(c.threads)
     torch.manual_seed(c.seed)
+    if not (math.isfinite(c.state_noise) and c.state_noise >= 0):
+        raise ValueError(f"state_noise must be a finite std in m, at least 0; got {c.state_noise}")
     paths, weights = parse_data(c.data)
     train_w, val, hands = load_windows(paths, c.task, c.seq, c.val_fraction, c.seed)
     if c.max_val_windows is not None and len(val) > c.max_val_windows:
@@ -305,6 +329,7 @@ def train(config: TrainConfig) -> TrainResult:
     c.out.parent.mkdir(parents=True, exist_ok=True)
     best = math.inf
     rng = random.Random(c.seed)
+    noise_rng = np.random.default_rng(c.seed)
     records: list[dict[str, float]] = []
     with open(log_path, "w") as log:
         bar = tqdm(range(c.epochs), desc="epochs", disable=c.quiet)
@@ -316,7 +341,7 @@ def train(config: TrainConfig) -> TrainResult:
             losses = []
             for start in range(0, len(order), c.batch):
                 opt.zero_grad()
-                batch = [train_w[i] for i in order[start : start + c.batch]]
+                batch = with_state_noise([train_w[i] for i in order[start : start + c.batch]], c.state_noise, noise_rng)
                 loss = batch_loss(net, batch)
                 loss.backward()  # type: ignore[no-untyped-call]
                 opt.step()
@@ -420,6 +445,13 @@ def parser() -> argparse.ArgumentParser:
         choices=["rust", "torch"],
         default=d.kernels,
         help="DPI-Net's forward and backward: dexwm's Rust training kernels (default) or PyTorch's",
+    )
+    p.add_argument(
+        "--state-noise",
+        type=float,
+        default=d.state_noise,
+        help="std (m) of a per-particle offset added to each training window's object states, the recorded "
+        "displacements kept as targets (0: none)",
     )
     p.add_argument(
         "--log", type=Path, default=d.log, help="loss log, one JSON object per epoch (default: OUT.log.jsonl)"
