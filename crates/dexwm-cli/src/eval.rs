@@ -65,12 +65,8 @@ pub fn eval(
     if let Some(g) = motion_gate {
         dexwm_graph::gate::check_gate(g).map_err(|e| CliError::Usage(format!("--motion-gate: {e}")))?;
     }
-    let gate = |prev: &[[f32; 3]], hand: &[[f32; 3]], next: &mut [[f32; 3]]| {
-        if let Some(g) = motion_gate {
-            dexwm_graph::gate::hold_beyond(prev, next, hand, g);
-        }
-    };
-    let mut ws = dexwm_graph::Workspace::default();
+    let gate = dexwm_graph::gate::hook(motion_gate);
+    let (mut ws, mut out) = (dexwm_graph::Workspace::default(), Vec::new());
     let r = DatasetReader::open(data)?;
     // Per hand: the model one-step and over the horizon, then doing nothing (the
     // object stays where it is) over the same windows, the baseline to beat.
@@ -105,7 +101,7 @@ pub fn eval(
         while t + horizon < steps {
             let (obj, hand) = state(t);
             let actions: Vec<[f32; 3]> = (t..t + horizon).flat_map(action).collect();
-            let mut out = vec![[0.0; 3]; horizon * obj.len()];
+            out.resize(horizon * obj.len(), [0.0; 3]);
             net.rollout_in_with(obj, hand, &actions, horizon, None, &mut ws, &mut out, gate)
                 .map_err(|e| CliError::Usage(e.to_string()))?;
             let last = &out[(horizon - 1) * obj.len()..];

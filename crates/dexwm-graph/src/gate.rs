@@ -16,6 +16,19 @@ pub fn hold_beyond(object: &[[f32; 3]], next: &mut [[f32; 3]], hand: &[[f32; 3]]
     }
 }
 
+/// Particle positions (m).
+type Points = [[f32; 3]];
+
+/// The rollout hook of an optional gate: [`hold_beyond`] with `gate`, or
+/// nothing without one; what [`crate::DpiNet::rollout_in_with`] takes.
+pub fn hook(gate: Option<f32>) -> impl Fn(&Points, &Points, &mut Points) + Copy {
+    move |object, hand, next| {
+        if let Some(g) = gate {
+            hold_beyond(object, next, hand, g);
+        }
+    }
+}
+
 /// Checks a gate from user input: positive and finite (m).
 pub fn check_gate(gate: f32) -> crate::Result<()> {
     if gate.is_finite() && gate > 0.0 {
@@ -39,6 +52,12 @@ mod tests {
         assert_eq!(next, [[1.0, 0.0, 0.0], [0.05, 0.0, 0.0], [3.0, 0.0, 0.0]]);
         hold_beyond(&object, &mut next, &hand, 0.028);
         assert_eq!(next[2], object[2], "2.9 cm is beyond a 2.8 cm gate");
+        // The hook: the same as `hold_beyond` with a gate, nothing without one.
+        let mut by_hook = [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]];
+        hook(None)(&object, &hand, &mut by_hook);
+        assert_eq!(by_hook, [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]]);
+        hook(Some(0.03))(&object, &hand, &mut by_hook);
+        assert_eq!(by_hook, [[1.0, 0.0, 0.0], [0.05, 0.0, 0.0], [3.0, 0.0, 0.0]]);
         assert!(check_gate(0.03).is_ok());
         for bad in [0.0, -0.01, f32::NAN, f32::INFINITY] {
             assert!(check_gate(bad).unwrap_err().to_string().contains("motion gate"), "{bad}");

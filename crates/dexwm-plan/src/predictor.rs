@@ -221,15 +221,9 @@ impl<T: Placer> ModelPredictor<'_, T> {
         let shared = Some(&self.shared).filter(|c| c.object() == object);
         let ModelScratch { ws, actions, out } = scratch;
         out.resize(n * no, [0.0; 3]);
-        match self.motion_gate {
-            None => self.model.rollout_in(object, &start, actions, n, shared, ws, out)?,
-            // Each step's gate sees where the hand is at that step.
-            Some(gate) => {
-                self.model.rollout_in_with(object, &start, actions, n, shared, ws, out, |prev, hand, next| {
-                    dexwm_graph::gate::hold_beyond(prev, next, hand, gate)
-                })?
-            }
-        }
+        // Each step's gate sees where the hand is at that step.
+        let gate = dexwm_graph::gate::hook(self.motion_gate);
+        self.model.rollout_in_with(object, &start, actions, n, shared, ws, out, gate)?;
         object.copy_from_slice(&out[(n - 1) * no..]);
         timing.model += t.elapsed();
         Ok(())

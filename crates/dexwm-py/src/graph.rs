@@ -166,13 +166,8 @@ impl WorldModel {
             .detach(|| {
                 let mut out = vec![[0.0; 3]; shape[0] * o.len()];
                 let mut ws = dexwm_graph::Workspace::default();
-                self.inner
-                    .rollout_in_with(&o, &h, &acts, shape[0], None, &mut ws, &mut out, |prev, hand, next| {
-                        if let Some(g) = motion_gate {
-                            dexwm_graph::gate::hold_beyond(prev, next, hand, g)
-                        }
-                    })
-                    .map(|()| out)
+                let gate = dexwm_graph::gate::hook(motion_gate);
+                self.inner.rollout_in_with(&o, &h, &acts, shape[0], None, &mut ws, &mut out, gate).map(|()| out)
             })
             .map_err(graph_err)?;
         let arr = Array3::from_shape_vec((shape[0], o.len(), 3), out.into_flattened())
